@@ -1,0 +1,9 @@
+"""Subcommands of the ``ipp-opt`` command line, one module each.
+
+Each module defines ``register(subparsers)``; :data:`SUBCOMMANDS` lists them in the
+order ``ipp-opt --help`` shows them.
+"""
+
+from ipp_opt.commands import trajectory
+
+SUBCOMMANDS = (trajectory,)

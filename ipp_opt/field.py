@@ -1,0 +1,216 @@
+"""The field's geometry (:class:`FieldSpec`) and ground-truth weed fields.
+
+Conventions used everywhere in ipp-opt: the field frame has its origin at the
+south-west corner, x east, y north, z up from the ground, in metres.  Grids are
+``(ny, nx)`` arrays indexed ``[iy, ix]``; cell ``(iy, ix)`` covers
+``[ix*c, (ix+1)*c) x [iy*c, (iy+1)*c)`` and its centre is ``((ix+.5)c, (iy+.5)c)``.
+
+A ground-truth generator is any object with ``sample(field, rng) -> (ny, nx) bool``;
+three ship here: :class:`PoissonWeeds` (the seed paper's), :class:`ThomasClusters`
+(clustered, harder) and :class:`MaskField` (a user's own map from ``.npy`` or PNG).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ipp_opt._validate import positive
+
+_GRID_TOL = 1e-9  # relative tolerance for "the cell size divides the extent"
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """A rectangular field discretised into square cells.
+
+    Parameters
+    ----------
+    size_x, size_y : float, metres
+        Extent east and north (seed: 50 x 50 m).
+    cell_size : float, metres
+        Side of a square cell (arXiv v1: 0.5 m); must divide both extents.
+    """
+
+    size_x: float = 50.0
+    size_y: float = 50.0
+    cell_size: float = 0.5
+
+    def __post_init__(self):
+        for name in ("size_x", "size_y", "cell_size"):
+            object.__setattr__(self, name, positive(f"field.{name}", getattr(self, name)))
+        for name in ("size_x", "size_y"):
+            size = getattr(self, name)
+            if self.cell_size > size:
+                raise ValueError(
+                    f"field.cell_size must not exceed field.{name}, got "
+                    f"cell_size={self.cell_size!r} > {name}={size!r}"
+                )
+            n = size / self.cell_size
+            if abs(n - round(n)) > _GRID_TOL * n:
+                raise ValueError(
+                    f"field.cell_size must divide field.{name}, got {size!r} / "
+                    f"{self.cell_size!r} = {n!r} cells"
+                )
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(ny, nx)``: the grid's shape, rows north, columns east."""
+        return (round(self.size_y / self.cell_size), round(self.size_x / self.cell_size))
+
+    @property
+    def n_cells(self) -> int:
+        ny, nx = self.shape
+        return ny * nx
+
+    @property
+    def centre(self) -> np.ndarray:
+        """(2,) array, metres: the field's centre (x, y)."""
+        return np.array([self.size_x / 2.0, self.size_y / 2.0])
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(xs (nx,), ys (ny,))``, metres: the cell centres along each axis."""
+        ny, nx = self.shape
+        c = self.cell_size
+        return (np.arange(nx) + 0.5) * c, (np.arange(ny) + 0.5) * c
+
+    def cells_of(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """``(iy, ix)`` integer arrays of the cells holding points ``xy`` ((N, 2), metres).
+
+        Points on the far edges belong to the last row/column; points outside the
+        field raise ``ValueError``.
+        """
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        inside = (
+            (xy[:, 0] >= 0) & (xy[:, 0] <= self.size_x) & (xy[:, 1] >= 0) & (xy[:, 1] <= self.size_y)
+        )
+        if not np.all(inside):
+            bad = xy[~inside][0]
+            raise ValueError(f"point {bad.tolist()} lies outside the field {self.size_x} x {self.size_y} m")
+        ny, nx = self.shape
+        ix = np.minimum((xy[:, 0] / self.cell_size).astype(int), nx - 1)
+        iy = np.minimum((xy[:, 1] / self.cell_size).astype(int), ny - 1)
+        return iy, ix
+
+
+def _mask_from_points(field: FieldSpec, xy: np.ndarray) -> np.ndarray:
+    mask = np.zeros(field.shape, dtype=bool)
+    if len(xy):
+        iy, ix = field.cells_of(xy)
+        mask[iy, ix] = True
+    return mask
+
+
+@dataclass(frozen=True)
+class PoissonWeeds:
+    """Homogeneous Poisson weeds conditioned on their count: ``count`` uniform
+    positions; a cell is weed when at least one weed falls in it (seed: 120)."""
+
+    count: int = 120
+
+    def __post_init__(self):
+        if isinstance(self.count, bool) or int(self.count) != self.count or self.count < 0:
+            raise ValueError(f"weeds.count must be a non-negative integer, got {self.count!r}")
+
+    def positions(self, field: FieldSpec, rng: np.random.Generator) -> np.ndarray:
+        """(count, 2) array, metres: the weed positions."""
+        return rng.uniform((0.0, 0.0), (field.size_x, field.size_y), size=(int(self.count), 2))
+
+    def sample(self, field: FieldSpec, rng: np.random.Generator) -> np.ndarray:
+        """(ny, nx) bool: the ground-truth weed cells."""
+        return _mask_from_points(field, self.positions(field, rng))
+
+
+@dataclass(frozen=True)
+class ThomasClusters:
+    """A Thomas cluster process conditioned on the total count: ``n_clusters``
+    uniform parents, each of ``count`` weeds attached to a uniformly chosen parent
+    and displaced by an isotropic normal offset of standard deviation ``spread``
+    (metres).  Offsets that leave the field are redrawn, so exactly ``count``
+    weeds fall inside it."""
+
+    count: int = 120
+    n_clusters: int = 6
+    spread: float = 2.5
+
+    def __post_init__(self):
+        for name in ("count", "n_clusters"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 1:
+                raise ValueError(f"weeds.{name} must be a positive integer, got {v!r}")
+        object.__setattr__(self, "spread", positive("weeds.spread", self.spread))
+
+    def positions(self, field: FieldSpec, rng: np.random.Generator) -> np.ndarray:
+        """(count, 2) array, metres: the weed positions."""
+        hi = np.array([field.size_x, field.size_y])
+        parents = rng.uniform((0.0, 0.0), hi, size=(int(self.n_clusters), 2))
+        owner = rng.integers(0, int(self.n_clusters), size=int(self.count))
+        xy = parents[owner] + rng.normal(0.0, self.spread, size=(int(self.count), 2))
+        for _ in range(1000):
+            out = np.any((xy < 0) | (xy > hi), axis=1)
+            if not out.any():
+                return xy
+            xy[out] = parents[owner[out]] + rng.normal(0.0, self.spread, size=(int(out.sum()), 2))
+        xy[out] = rng.uniform((0.0, 0.0), hi, size=(int(out.sum()), 2))  # pathological spread
+        return xy
+
+    def sample(self, field: FieldSpec, rng: np.random.Generator) -> np.ndarray:
+        """(ny, nx) bool: the ground-truth weed cells."""
+        return _mask_from_points(field, self.positions(field, rng))
+
+
+@dataclass(frozen=True, eq=False)
+class MaskField:
+    """A user's own weed map: a fixed ``(ny, nx)`` boolean mask, row 0 the
+    southernmost row (array convention of :class:`FieldSpec`)."""
+
+    mask: np.ndarray
+
+    def __post_init__(self):
+        m = np.asarray(self.mask)
+        if m.ndim != 2:
+            raise ValueError(f"mask must be a 2-D array, got shape {m.shape}")
+        if m.dtype != bool:
+            values = np.unique(m)
+            if not np.all(np.isin(values, (0, 1))):
+                raise ValueError(f"mask must hold booleans or 0/1, got values {values[:5].tolist()}")
+        m = m.astype(bool)
+        m.setflags(write=False)
+        object.__setattr__(self, "mask", m)
+
+    @classmethod
+    def load(cls, path) -> MaskField:
+        """Load a mask from ``.npy`` (bool or 0/1) or an image (PNG etc.: pixels
+        brighter than half intensity are weed; the image's top row is north)."""
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"mask file {str(path)!r} does not exist")
+        if path.suffix.lower() == ".npy":
+            return cls(np.load(path, allow_pickle=False))
+        try:
+            from PIL import Image
+        except ImportError as exc:  # pragma: no cover - pillow ships with matplotlib
+            raise ValueError("reading image masks needs Pillow (pip install pillow)") from exc
+        try:
+            with Image.open(path) as im:
+                grey = np.asarray(im.convert("L"), dtype=float) / 255.0
+        except OSError as exc:
+            raise ValueError(f"mask file {str(path)!r} is not a readable image: {exc}") from None
+        return cls(np.flipud(grey > 0.5))
+
+    def sample(self, field: FieldSpec, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The mask itself (a copy); ``rng`` is ignored.  Its shape must match the field."""
+        if self.mask.shape != field.shape:
+            raise ValueError(
+                f"mask shape {self.mask.shape} does not match the field grid {field.shape} "
+                f"({field.size_x} x {field.size_y} m at {field.cell_size} m cells)"
+            )
+        return self.mask.copy()
+
+
+def weed_fraction(truth: np.ndarray) -> float:
+    """Fraction of weed cells in a ground-truth mask."""
+    return float(np.mean(truth)) if truth.size else math.nan

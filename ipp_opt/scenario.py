@@ -1,0 +1,122 @@
+"""A mission's settings: the field, its weeds, the UAV, the camera, the
+classifier, the thresholds, the budget and the start.  Pure, validated data:
+``Scenario()`` is the seed paper's default (see docs/architecture.md for sources).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from dataclasses import field as _field
+
+import numpy as np
+
+from ipp_opt._validate import finite, positive, probability, vector3
+from ipp_opt.field import FieldSpec, PoissonWeeds
+from ipp_opt.sensor import Camera, Classifier, Sensor
+
+
+@dataclass(frozen=True)
+class UAVLimits:
+    """Dynamic and altitude limits (arXiv v1: 3 m/s, 1.5 m/s^2; 1-45 m).
+
+    Exposes ``max_speed`` and ``max_accel`` like
+    :class:`ipp_opt.trajectory.DynamicLimits`, so it can be passed wherever
+    dynamic limits are expected.
+    """
+
+    max_speed: float = 3.0  # m/s, Euclidean norm
+    max_accel: float = 1.5  # m/s^2, Euclidean norm
+    min_altitude: float = 1.0  # m
+    max_altitude: float = 45.0  # m
+
+    def __post_init__(self):
+        for name in ("max_speed", "max_accel", "min_altitude", "max_altitude"):
+            object.__setattr__(self, name, positive(f"limits.{name}", getattr(self, name)))
+        if self.min_altitude >= self.max_altitude:
+            raise ValueError(
+                f"limits.min_altitude must be < limits.max_altitude, got "
+                f"{self.min_altitude!r} >= {self.max_altitude!r}"
+            )
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Classification thresholds: a cell is non-weed below ``non_weed``, weed
+    above ``weed``, unclassified between (seed: 0.25, 0.75)."""
+
+    non_weed: float = 0.25
+    weed: float = 0.75
+
+    def __post_init__(self):
+        object.__setattr__(self, "non_weed", probability("thresholds.non_weed", self.non_weed))
+        object.__setattr__(self, "weed", probability("thresholds.weed", self.weed))
+        if self.non_weed >= self.weed:
+            raise ValueError(
+                f"thresholds.non_weed must be < thresholds.weed, got {self.non_weed!r} >= {self.weed!r}"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class StartState:
+    """The UAV's state when the mission starts: position (m), velocity (m/s),
+    acceleration (m/s^2), each (3,)."""
+
+    position: np.ndarray
+    velocity: np.ndarray = _field(default_factory=lambda: np.zeros(3))
+    acceleration: np.ndarray = _field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for name in ("position", "velocity", "acceleration"):
+            object.__setattr__(self, name, vector3(f"start.{name}", getattr(self, name)))
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything that defines a mission except the random seed.
+
+    ``start=None`` means the seed's start: the field centre at the maximum
+    altitude, at rest.  ``weeds`` is a ground-truth generator (``sample(field, rng)``).
+    """
+
+    field: FieldSpec = _field(default_factory=FieldSpec)
+    weeds: object = _field(default_factory=PoissonWeeds)
+    limits: UAVLimits = _field(default_factory=UAVLimits)
+    camera: Camera = _field(default_factory=Camera)
+    classifier: Classifier = _field(default_factory=Classifier)
+    thresholds: Thresholds = _field(default_factory=Thresholds)
+    budget_s: float = 300.0
+    prior: float = 0.5
+    start: StartState | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "budget_s", positive("budget_s", self.budget_s))
+        object.__setattr__(self, "prior", probability("prior", self.prior))
+        for name, kind in (("field", FieldSpec), ("limits", UAVLimits), ("camera", Camera),
+                           ("thresholds", Thresholds), ("classifier", Classifier)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
+        if not callable(getattr(self.weeds, "sample", None)):
+            raise ValueError(f"weeds must have a sample(field, rng) method, got {self.weeds!r}")
+        self.classifier.validate(self.limits.min_altitude, self.limits.max_altitude)
+        if self.start is None:
+            cx, cy = self.field.centre
+            object.__setattr__(self, "start", StartState(np.array([cx, cy, self.limits.max_altitude])))
+        elif not isinstance(self.start, StartState):
+            raise ValueError(f"start must be a StartState, got {self.start!r}")
+        x, y, z = self.start.position
+        if not (0 <= x <= self.field.size_x and 0 <= y <= self.field.size_y):
+            raise ValueError(f"start.position must lie over the field, got {self.start.position.tolist()}")
+        lo, hi = self.limits.min_altitude, self.limits.max_altitude
+        if not lo <= z <= hi:
+            raise ValueError(f"start.position altitude must lie in [{lo}, {hi}] m, got {finite('z', z)!r}")
+
+    @property
+    def sensor(self) -> Sensor:
+        return Sensor(self.field, self.camera, self.classifier)
+
+    def sample_truth(self, rng: np.random.Generator) -> np.ndarray:
+        """(ny, nx) bool ground truth drawn from ``weeds`` with ``rng``."""
+        truth = np.asarray(self.weeds.sample(self.field, rng), dtype=bool)
+        if truth.shape != self.field.shape:
+            raise ValueError(f"weeds.sample returned shape {truth.shape}, expected {self.field.shape}")
+        return truth
