@@ -85,11 +85,16 @@ class FieldSpec:
         """
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         inside = (
-            (xy[:, 0] >= 0) & (xy[:, 0] <= self.size_x) & (xy[:, 1] >= 0) & (xy[:, 1] <= self.size_y)
+            (xy[:, 0] >= 0)
+            & (xy[:, 0] <= self.size_x)
+            & (xy[:, 1] >= 0)
+            & (xy[:, 1] <= self.size_y)
         )
         if not np.all(inside):
             bad = xy[~inside][0]
-            raise ValueError(f"point {bad.tolist()} lies outside the field {self.size_x} x {self.size_y} m")
+            raise ValueError(
+                f"point {bad.tolist()} lies outside the field {self.size_x} x {self.size_y} m"
+            )
         ny, nx = self.shape
         ix = np.minimum((xy[:, 0] / self.cell_size).astype(int), nx - 1)
         iy = np.minimum((xy[:, 1] / self.cell_size).astype(int), ny - 1)
@@ -176,7 +181,9 @@ class MaskField:
         if m.dtype != bool:
             values = np.unique(m)
             if not np.all(np.isin(values, (0, 1))):
-                raise ValueError(f"mask must hold booleans or 0/1, got values {values[:5].tolist()}")
+                raise ValueError(
+                    f"mask must hold booleans or 0/1, got values {values[:5].tolist()}"
+                )
         m = m.astype(bool)
         m.setflags(write=False)
         object.__setattr__(self, "mask", m)

@@ -55,7 +55,11 @@ def classification_rate(grid: OccupancyGrid, non_weed: float = 0.25, weed: float
 
 
 def map_metrics(
-    grid: OccupancyGrid, truth: np.ndarray, t: float = 0.0, non_weed: float = 0.25, weed: float = 0.75
+    grid: OccupancyGrid,
+    truth: np.ndarray,
+    t: float = 0.0,
+    non_weed: float = 0.25,
+    weed: float = 0.75,
 ) -> MapMetrics:
     """All metrics of ``grid`` against ``truth`` ((ny, nx) bool); weed cells are
     those with ``p >= weed``."""

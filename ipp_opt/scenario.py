@@ -52,7 +52,8 @@ class Thresholds:
         object.__setattr__(self, "weed", probability("thresholds.weed", self.weed))
         if self.non_weed >= self.weed:
             raise ValueError(
-                f"thresholds.non_weed must be < thresholds.weed, got {self.non_weed!r} >= {self.weed!r}"
+                "thresholds.non_weed must be < thresholds.weed, got "
+                f"{self.non_weed!r} >= {self.weed!r}"
             )
 
 
@@ -91,8 +92,13 @@ class Scenario:
     def __post_init__(self):
         object.__setattr__(self, "budget_s", positive("budget_s", self.budget_s))
         object.__setattr__(self, "prior", probability("prior", self.prior))
-        for name, kind in (("field", FieldSpec), ("limits", UAVLimits), ("camera", Camera),
-                           ("thresholds", Thresholds), ("classifier", Classifier)):
+        for name, kind in (
+            ("field", FieldSpec),
+            ("limits", UAVLimits),
+            ("camera", Camera),
+            ("thresholds", Thresholds),
+            ("classifier", Classifier),
+        ):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(f"{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
         if not callable(getattr(self.weeds, "sample", None)):
@@ -100,15 +106,21 @@ class Scenario:
         self.classifier.validate(self.limits.min_altitude, self.limits.max_altitude)
         if self.start is None:
             cx, cy = self.field.centre
-            object.__setattr__(self, "start", StartState(np.array([cx, cy, self.limits.max_altitude])))
+            object.__setattr__(
+                self, "start", StartState(np.array([cx, cy, self.limits.max_altitude]))
+            )
         elif not isinstance(self.start, StartState):
             raise ValueError(f"start must be a StartState, got {self.start!r}")
         x, y, z = self.start.position
         if not (0 <= x <= self.field.size_x and 0 <= y <= self.field.size_y):
-            raise ValueError(f"start.position must lie over the field, got {self.start.position.tolist()}")
+            raise ValueError(
+                f"start.position must lie over the field, got {self.start.position.tolist()}"
+            )
         lo, hi = self.limits.min_altitude, self.limits.max_altitude
         if not lo <= z <= hi:
-            raise ValueError(f"start.position altitude must lie in [{lo}, {hi}] m, got {finite('z', z)!r}")
+            raise ValueError(
+                f"start.position altitude must lie in [{lo}, {hi}] m, got {finite('z', z)!r}"
+            )
 
     @property
     def sensor(self) -> Sensor:
@@ -118,5 +130,7 @@ class Scenario:
         """(ny, nx) bool ground truth drawn from ``weeds`` with ``rng``."""
         truth = np.asarray(self.weeds.sample(self.field, rng), dtype=bool)
         if truth.shape != self.field.shape:
-            raise ValueError(f"weeds.sample returned shape {truth.shape}, expected {self.field.shape}")
+            raise ValueError(
+                f"weeds.sample returned shape {truth.shape}, expected {self.field.shape}"
+            )
         return truth

@@ -40,7 +40,9 @@ class QuadraticCurve:
         h = tuple(finite(f"curve.heights[{i}]", v) for i, v in enumerate(self.heights))
         p = tuple(finite(f"curve.values[{i}]", v) for i, v in enumerate(self.values))
         if len(h) != 3 or len(p) != 3:
-            raise ValueError(f"a quadratic curve needs 3 points, got {len(h)} heights, {len(p)} values")
+            raise ValueError(
+                f"a quadratic curve needs 3 points, got {len(h)} heights, {len(p)} values"
+            )
         if len(set(h)) != 3:
             raise ValueError(f"curve.heights must be distinct, got {h}")
         for i, v in enumerate(p):
@@ -84,8 +86,10 @@ class TableCurve:
         h = np.array([finite(f"curve.heights[{i}]", v) for i, v in enumerate(self.heights)])
         p = np.array([finite(f"curve.values[{i}]", v) for i, v in enumerate(self.values)])
         if h.size < 1 or h.size != p.size:
-            raise ValueError(f"curve.heights and curve.values must be non-empty and of equal length, "
-                             f"got {h.size} and {p.size}")
+            raise ValueError(
+                f"curve.heights and curve.values must be non-empty and of equal length, "
+                f"got {h.size} and {p.size}"
+            )
         if np.any(np.diff(h) <= 0):
             raise ValueError(f"curve.heights must be strictly increasing, got {h.tolist()}")
         for i, v in enumerate(p):
@@ -101,8 +105,11 @@ class TableCurve:
 def _ml_threshold(tp, fp):
     gap = tp - fp
     with np.errstate(divide="ignore", invalid="ignore"):
-        p = np.clip((UNINFORMATIVE - fp) / gap, 1e-300, 1 - 1e-16)
+        p = (UNINFORMATIVE - fp) / gap
         l_star = np.log(p) - np.log1p(-p)
+    # p* >= 1 (tp <= 1/2): never "weed"; p* <= 0 (fp >= 1/2): always.  Infinite, so
+    # no log-odds, whatever the grid's clamp, lands on the wrong side.
+    l_star = np.where(p >= 1.0, np.inf, np.where(p <= 0.0, -np.inf, l_star))
     return np.where(gap > 0, l_star, 0.0)
 
 
@@ -142,7 +149,8 @@ class Classifier:
 
         ``P(z = weed) = p tp + (1 - p) fp > 1/2  <=>  p > (1/2 - fp) / (tp - fp)``.
         Where the classifier is uninformative (tp = fp) the threshold is 0 (the
-        observation then changes nothing).
+        observation then changes nothing); it is ``+inf`` where ``tp <= 1/2`` (never
+        "weed") and ``-inf`` where ``fp >= 1/2`` (always "weed").
         """
         return _ml_threshold(*self.likelihoods(h))
 
@@ -207,8 +215,10 @@ class Camera:
     def half_extent(self, h):
         """``(hx, hy)`` half-sides (m) of the footprint at altitude ``h`` (m)."""
         h = np.asarray(h, dtype=float)
-        return (h * math.tan(math.radians(self.fov_x_deg) / 2.0),
-                h * math.tan(math.radians(self.fov_y_deg) / 2.0))
+        return (
+            h * math.tan(math.radians(self.fov_x_deg) / 2.0),
+            h * math.tan(math.radians(self.fov_y_deg) / 2.0),
+        )
 
     def windows(self, field: FieldSpec, poses) -> np.ndarray:
         """Cells seen from each pose, as half-open windows.

@@ -43,13 +43,17 @@ class MLSimulation:
         the drop of the total value, ``sum(value(before)) - sum(value(after))``.
     """
 
-    def __init__(self, sensor: Sensor, grid: OccupancyGrid, cell_value: CellValue):
+    def __init__(
+        self, sensor: Sensor, grid: OccupancyGrid, cell_value: CellValue, expected: bool = False
+    ):
+        self.expected = bool(expected)
         self.sensor = sensor
         self.cell_value = cell_value
         self.clamp = float(grid.clamp)
         self.logodds = grid.logodds.astype(_DTYPE)
         self.values = np.asarray(cell_value(self.logodds), dtype=_DTYPE)
         self.total = float(self.values.sum(dtype=np.float64))
+        self.max_abs = float(np.abs(self.logodds).max())
 
     def gain(self, poses) -> float:
         """Drop of the total cell value after ML images from ``poses``.
@@ -69,8 +73,10 @@ class MLSimulation:
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         windows = self.sensor.camera.windows(self.sensor.field, poses)
         hit, miss, thr = self.sensor.classifier.ml_model(poses[:, 2])
-        keep = ((hit != 0.0) | (miss != 0.0)) & (windows[:, 1] > windows[:, 0]) & (
-            windows[:, 3] > windows[:, 2]
+        keep = (
+            ((hit != 0.0) | (miss != 0.0))
+            & (windows[:, 1] > windows[:, 0])
+            & (windows[:, 3] > windows[:, 2])
         )
         L = self.logodds.copy()
         if not keep.any():
@@ -78,11 +84,43 @@ class MLSimulation:
         V = self.values.copy()
         clamp = self.clamp
         value = self.cell_value
-        rows = zip(windows[keep].tolist(), hit[keep].tolist(), miss[keep].tolist(),
-                   thr[keep].tolist(), strict=True)
+        hit, miss, thr = hit[keep], miss[keep], thr[keep]
+        # clamping can only matter if the largest reachable |log-odds| exceeds the clamp
+        must_clip = self.max_abs + float(np.maximum(np.abs(hit), np.abs(miss)).sum()) > clamp
+        if self.expected:
+            tp, fp = self.sensor.classifier.likelihoods(poses[keep, 2])
+            gain = 0.0
+            rows = zip(
+                windows[keep].tolist(),
+                hit.tolist(),
+                miss.tolist(),
+                thr.tolist(),
+                tp.tolist(),
+                fp.tolist(),
+                strict=True,
+            )
+            for (iy0, iy1, ix0, ix1), h, m, t, a, b in rows:
+                block = L[iy0:iy1, ix0:ix1]
+                up = block + _DTYPE(h)
+                down = block + _DTYPE(m)
+                if must_clip:
+                    np.minimum(up, clamp, out=up)
+                    np.maximum(down, -clamp, out=down)
+                vu = value(up)
+                vd = value(down)
+                pw = _DTYPE(b) + _DTYPE(a - b) / (1 + np.exp(-block))
+                old = V[iy0:iy1, ix0:ix1]
+                gain += float(old.sum() - (vd + pw * (vu - vd)).sum())
+                ml = block > t
+                L[iy0:iy1, ix0:ix1] = np.where(ml, up, down)
+                V[iy0:iy1, ix0:ix1] = np.where(ml, vu, vd)
+            return gain, L
+        rows = zip(windows[keep].tolist(), hit.tolist(), miss.tolist(), thr.tolist(), strict=True)
         for (iy0, iy1, ix0, ix1), h, m, t in rows:
             block = L[iy0:iy1, ix0:ix1]
             block += np.where(block > t, _DTYPE(h), _DTYPE(m))
-            np.clip(block, -clamp, clamp, out=block)
+            if must_clip:
+                np.minimum(block, clamp, out=block)
+                np.maximum(block, -clamp, out=block)
             V[iy0:iy1, ix0:ix1] = value(block)
         return self.total - float(V.sum(dtype=np.float64)), L
