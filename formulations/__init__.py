@@ -1,0 +1,85 @@
+"""Named formulations: the seed paper's configurations as factories.
+
+A formulation is a frozen dataclass composed of objects
+(:class:`ipp_opt.planning.planner.Formulation` or
+:class:`ipp_opt.planning.coverage.Lawnmower`); names live only here and in the
+CLI.  ``<objective>-<optimiser>`` with objective in {information,
+classification, time-varying} and optimiser in {none, local, global}, plus
+``lawnmower``.  Register your own with :func:`register`.
+
+>>> import dataclasses, formulations
+>>> from ipp_opt.planning.objectives import Classification
+>>> f = dataclasses.replace(formulations.get("information-global"), objective=Classification())
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from ipp_opt.planning.cmaes import CMAES
+from ipp_opt.planning.coverage import Lawnmower
+from ipp_opt.planning.objectives import Classification, Information, TimeVarying
+from ipp_opt.planning.planner import Formulation
+
+OBJECTIVES = {
+    "information": (Information, "entropy reduction per second (seed Eq. 3)"),
+    "classification": (Classification, "reduction of unclassified cells per second (seed Eq. 4)"),
+    "time-varying": (TimeVarying, "classification with probability t/B, else information"),
+}
+OPTIMISERS = {
+    "none": (lambda: None, "greedy lattice viewpoints only"),
+    "local": (lambda: CMAES(scope="local"), "CMA-ES on the intermediate viewpoints"),
+    "global": (lambda: CMAES(scope="global"), "CMA-ES on all viewpoints"),
+}
+
+_REGISTRY: dict[str, tuple[Callable[[], object], str]] = {}
+
+
+def register(name: str, factory: Callable[[], object], description: str) -> None:
+    """Add a named formulation; ``factory()`` must return an object with
+    ``name`` and ``plan(...)`` (see docs/formulations.md)."""
+    if name in _REGISTRY:
+        raise ValueError(f"formulation {name!r} is already registered")
+    _REGISTRY[name] = (factory, description)
+
+
+def _adaptive(obj: str, opt: str) -> Callable[[], Formulation]:
+    def make() -> Formulation:
+        return Formulation(
+            name=f"{obj}-{opt}", objective=OBJECTIVES[obj][0](), optimiser=OPTIMISERS[opt][0]()
+        )
+
+    return make
+
+
+for _obj, (_, _obj_doc) in OBJECTIVES.items():
+    for _opt, (_, _opt_doc) in OPTIMISERS.items():
+        register(f"{_obj}-{_opt}", _adaptive(_obj, _opt), f"{_obj_doc}; {_opt_doc}")
+register(
+    "lawnmower",
+    Lawnmower,
+    "boustrophedon coverage at 8.66 m, lanes one footprint apart, finishing within B",
+)
+
+
+def names() -> list[str]:
+    """Registered names, in registration order."""
+    return list(_REGISTRY)
+
+
+def describe(name: str) -> str:
+    return _get(name)[1]
+
+
+def get(name: str):
+    """A fresh formulation object for ``name``."""
+    return _get(name)[0]()
+
+
+def _get(name: str):
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown formulation {name!r}; choose one of: {', '.join(_REGISTRY)}"
+        ) from None

@@ -9,9 +9,21 @@ base belief and its per-cell values are computed once per replan
 (:class:`MLSimulation`), and each candidate works on private copies, so
 candidates never see each other's simulated images.
 
-The simulation runs in float32: planning compares candidates whose gains differ
-by far more than float32's relative error (~1e-7 per cell, pairwise sums), and
-it is ~30 % faster than float64.  The mission's own belief stays float64.
+Two gain models, one belief propagation.  The belief copy always advances with
+the ML observation (the seed's "simulate using ML").  What an image is *worth*:
+
+- ``expected_gain=False`` (the seed): the drop of the value caused by the ML
+  observation itself;
+- ``expected_gain=True``: the drop expected under the sensor model,
+  ``v(l) - [P(z=w) v(l + l_hit) + P(z=nw) v(l + l_miss)]`` with
+  ``P(z=w) = tp p + fp (1 - p)``; for entropy this is the mutual information
+  between the cell and the image.  ML assumes every image agrees with the
+  belief, so it overrates repeated weak (high-altitude) images; an optimiser
+  exploits that (docs/planning.md shows the measurements).
+
+The simulation runs in float32: candidates' gains differ by far more than
+float32's rounding (tests compare with the float64 public API), and it halves
+the memory traffic.  The mission's own belief stays float64.
 """
 
 from __future__ import annotations
@@ -40,15 +52,22 @@ class MLSimulation:
         The belief to simulate from (not modified; its log-odds are copied).
     cell_value : callable
         Per-cell value of a log-odds array; the gain of a sequence of images is
-        the drop of the total value, ``sum(value(before)) - sum(value(after))``.
+        the drop of the total value.
+    expected_gain : bool
+        Score each image by its expected value drop instead of its ML drop
+        (module docstring).
     """
 
     def __init__(
-        self, sensor: Sensor, grid: OccupancyGrid, cell_value: CellValue, expected: bool = False
+        self,
+        sensor: Sensor,
+        grid: OccupancyGrid,
+        cell_value: CellValue,
+        expected_gain: bool = False,
     ):
-        self.expected = bool(expected)
         self.sensor = sensor
         self.cell_value = cell_value
+        self.expected_gain = bool(expected_gain)
         self.clamp = float(grid.clamp)
         self.logodds = grid.logodds.astype(_DTYPE)
         self.values = np.asarray(cell_value(self.logodds), dtype=_DTYPE)
@@ -56,23 +75,19 @@ class MLSimulation:
         self.max_abs = float(np.abs(self.logodds).max())
 
     def gain(self, poses) -> float:
-        """Drop of the total cell value after ML images from ``poses``.
-
-        Parameters
-        ----------
-        poses : (K, 3) array, metres (x, y, altitude), in the order taken.
-        """
+        """Gain of images from ``poses`` ((K, 3) m: x, y, altitude, in order)."""
         return self.run(poses)[0]
 
     def run(self, poses) -> tuple[float, np.ndarray]:
-        """Simulate ML images from ``poses`` ((K, 3), m) in order.
+        """Simulate images from ``poses`` ((K, 3), m) in order.
 
-        Returns ``(gain, logodds)``: the drop of the total cell value and the
-        (ny, nx) float32 log-odds after the images (a fresh array).
+        Returns ``(gain, logodds)``: the gain and the (ny, nx) float32 log-odds
+        after the ML images (a fresh array).
         """
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         windows = self.sensor.camera.windows(self.sensor.field, poses)
-        hit, miss, thr = self.sensor.classifier.ml_model(poses[:, 2])
+        clf = self.sensor.classifier
+        hit, miss, thr = clf.ml_model(poses[:, 2])
         keep = (
             ((hit != 0.0) | (miss != 0.0))
             & (windows[:, 1] > windows[:, 0])
@@ -81,41 +96,18 @@ class MLSimulation:
         L = self.logodds.copy()
         if not keep.any():
             return 0.0, L
-        V = self.values.copy()
-        clamp = self.clamp
-        value = self.cell_value
         hit, miss, thr = hit[keep], miss[keep], thr[keep]
         # clamping can only matter if the largest reachable |log-odds| exceeds the clamp
-        must_clip = self.max_abs + float(np.maximum(np.abs(hit), np.abs(miss)).sum()) > clamp
-        if self.expected:
-            tp, fp = self.sensor.classifier.likelihoods(poses[keep, 2])
-            gain = 0.0
-            rows = zip(
-                windows[keep].tolist(),
-                hit.tolist(),
-                miss.tolist(),
-                thr.tolist(),
-                tp.tolist(),
-                fp.tolist(),
-                strict=True,
-            )
-            for (iy0, iy1, ix0, ix1), h, m, t, a, b in rows:
-                block = L[iy0:iy1, ix0:ix1]
-                up = block + _DTYPE(h)
-                down = block + _DTYPE(m)
-                if must_clip:
-                    np.minimum(up, clamp, out=up)
-                    np.maximum(down, -clamp, out=down)
-                vu = value(up)
-                vd = value(down)
-                pw = _DTYPE(b) + _DTYPE(a - b) / (1 + np.exp(-block))
-                old = V[iy0:iy1, ix0:ix1]
-                gain += float(old.sum() - (vd + pw * (vu - vd)).sum())
-                ml = block > t
-                L[iy0:iy1, ix0:ix1] = np.where(ml, up, down)
-                V[iy0:iy1, ix0:ix1] = np.where(ml, vu, vd)
-            return gain, L
+        must_clip = self.max_abs + float(np.maximum(np.abs(hit), np.abs(miss)).sum()) > self.clamp
         rows = zip(windows[keep].tolist(), hit.tolist(), miss.tolist(), thr.tolist(), strict=True)
+        if self.expected_gain:
+            tp, fp = clf.likelihoods(poses[keep, 2])
+            return self._expected(L, rows, tp.tolist(), fp.tolist(), must_clip), L
+        return self._ml(L, rows, must_clip), L
+
+    def _ml(self, L, rows, must_clip) -> float:
+        V = self.values.copy()
+        clamp, value = self.clamp, self.cell_value
         for (iy0, iy1, ix0, ix1), h, m, t in rows:
             block = L[iy0:iy1, ix0:ix1]
             block += np.where(block > t, _DTYPE(h), _DTYPE(m))
@@ -123,4 +115,25 @@ class MLSimulation:
                 np.minimum(block, clamp, out=block)
                 np.maximum(block, -clamp, out=block)
             V[iy0:iy1, ix0:ix1] = value(block)
-        return self.total - float(V.sum(dtype=np.float64)), L
+        # the value only changed inside the windows: one sum at the end
+        return self.total - float(V.sum(dtype=np.float64))
+
+    def _expected(self, L, rows, tps, fps, must_clip) -> float:
+        V = self.values.copy()
+        clamp, value = self.clamp, self.cell_value
+        gain = 0.0
+        for ((iy0, iy1, ix0, ix1), h, m, t), tp, fp in zip(rows, tps, fps, strict=True):
+            block = L[iy0:iy1, ix0:ix1]
+            up = block + _DTYPE(h)
+            down = block + _DTYPE(m)
+            if must_clip:
+                np.minimum(up, clamp, out=up)
+                np.maximum(down, -clamp, out=down)
+            v_up, v_down = value(up), value(down)
+            p_weed = _DTYPE(fp) + _DTYPE(tp - fp) / (1 + np.exp(-block))  # P(z = weed)
+            old = V[iy0:iy1, ix0:ix1]
+            gain += float(old.sum() - (v_down + p_weed * (v_up - v_down)).sum())
+            ml = block > t
+            V[iy0:iy1, ix0:ix1] = np.where(ml, v_up, v_down)
+            L[iy0:iy1, ix0:ix1] = np.where(ml, up, down)
+        return gain

@@ -117,8 +117,12 @@ def test_one_image_on_a_fresh_map_by_hand():
 def test_images_that_see_nothing_gain_nothing():
     grid = noisy_belief(1, 10)
     sim = MLSimulation(SENSOR, grid, entropy_bits)
-    for poses in ([[-30.0, 25.0, 10.0]], [[25.0, 25.0, 40.0]], [[80.0, 80.0, 5.0]] * 3,
-                  np.zeros((0, 3))):
+    for poses in (
+        [[-30.0, 25.0, 10.0]],
+        [[25.0, 25.0, 40.0]],
+        [[80.0, 80.0, 5.0]] * 3,
+        np.zeros((0, 3)),
+    ):
         gain, L = sim.run(poses)
         assert gain == 0.0
         np.testing.assert_array_equal(L, grid.logodds.astype(np.float32))
@@ -146,3 +150,65 @@ def test_clamp_is_respected():
     _, slow_l, _ = slow_path(grid, np.array([[25.0, 25.0, 1.0]] * 5), entropy_bits)
     assert float(L.max()) == grid.clamp
     np.testing.assert_allclose(L, slow_l, atol=LOGODDS_TOL)
+
+
+# ---------------------------------------------------------------- expected gain
+def slow_expected(grid, poses, value):
+    """Independent float64 loop: per image, sum over seen cells of
+    v(l) - [P(z=w) v(l + hit) + P(z=nw) v(l + miss)], then the ML update."""
+    g = grid.copy()
+    total = 0.0
+    for pose in poses:
+        h = pose[2]
+        tp, fp = (float(v) for v in SCENARIO.classifier.likelihoods(h))
+        if tp == fp:
+            continue
+        m = SENSOR.observe_ml(g.logodds, pose)
+        block = g.logodds[m.cells]
+        p = 1.0 / (1.0 + np.exp(-block))
+        p_weed = tp * p + fp * (1.0 - p)
+        up = np.clip(block + math.log(tp / fp), -g.clamp, g.clamp)
+        down = np.clip(block + math.log((1 - tp) / (1 - fp)), -g.clamp, g.clamp)
+        exp_after = p_weed * value(up) + (1 - p_weed) * value(down)
+        total += float(np.sum(value(block) - exp_after, dtype=np.float64))
+        g.apply(m)
+    return total, g.logodds
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_images=st.integers(0, 20),
+    poses=st.lists(pose_strategy, min_size=1, max_size=10),
+)
+def test_expected_gain_equals_an_independent_loop(seed, n_images, poses):
+    grid = noisy_belief(seed, n_images)
+    poses = np.array(poses)
+    _, _, margin = slow_path(grid, poses, entropy_bits)
+    assume(margin > TIE_MARGIN)
+    for value in (entropy_bits, unclassified_value):
+        want, want_l = slow_expected(grid, poses, value)
+        sim = MLSimulation(SENSOR, grid, value, expected_gain=True)
+        gain, l_after = sim.run(poses)
+        np.testing.assert_allclose(l_after, want_l, rtol=0, atol=LOGODDS_TOL)
+        assert abs(gain - want) <= GAIN_TOL_BITS + 1e-6 * abs(want), (gain, want)
+
+
+def test_expected_entropy_gain_is_the_mutual_information_of_one_image():
+    """On a fresh map, one image's expected entropy drop per cell is
+    I(m; z) = H(z) - H(z | m) with P(z=w) = (tp + fp) / 2."""
+    h = 25.0
+    tp, fp = (float(v) for v in SCENARIO.classifier.likelihoods(h))
+    pz = 0.5 * (tp + fp)
+    mi = binary_entropy_bits(pz) - 0.5 * (binary_entropy_bits(tp) + binary_entropy_bits(fp))
+    sim = MLSimulation(SENSOR, OccupancyGrid(SCENARIO.field.shape), entropy_bits, True)
+    pose = np.array([[25.0, 25.0, h]])
+    iy0, iy1, ix0, ix1 = SCENARIO.camera.windows(SCENARIO.field, pose)[0]
+    cells = (iy1 - iy0) * (ix1 - ix0)
+    assert sim.gain(pose) == pytest.approx(cells * mi, rel=1e-5)
+    # ML rates a second weak image of the same cells higher than the first;
+    # the expected gain rates it lower (diminishing returns)
+    ml = MLSimulation(SENSOR, OccupancyGrid(SCENARIO.field.shape), entropy_bits)
+    twice = np.vstack([pose, pose])
+    assert ml.gain(twice) - ml.gain(pose) > ml.gain(pose)
+    assert sim.gain(twice) - sim.gain(pose) < sim.gain(pose)

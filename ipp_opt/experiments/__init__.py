@@ -1,0 +1,1 @@
+"""Experiments: writing results, plotting, and (later) sweeps over seeds."""

@@ -1,0 +1,131 @@
+"""CMA-ES over viewpoints (seed Alg. 1 line 10), with pycma's ask/tell loop.
+
+``scope="global"`` moves every viewpoint; ``scope="local"`` only the
+intermediate ones (the greedy global points stay).  Determinism without
+touching numpy's global generator: pycma draws its normal samples through the
+``randn`` option, which we bind to the mission's ``numpy.random.Generator``
+(pycma reseeds the global RNG only when ``randn`` is its default).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cma
+import numpy as np
+
+SCOPES = ("local", "global")
+BOUND_INSET = 1e-6  # x0 is moved this far (relative to the box) inside the bounds
+
+
+@dataclass(frozen=True, eq=False)
+class OptimiserResult:
+    """``x`` (H, 3) best viewpoints, ``cost`` its fitness, ``evaluations``,
+    ``iterations``, ``status`` (pycma's stop reasons, or why nothing ran),
+    ``improved`` (False when the start point was kept)."""
+
+    x: np.ndarray
+    cost: float
+    evaluations: int
+    iterations: int
+    status: str
+    improved: bool
+
+
+@dataclass(frozen=True)
+class CMAES:
+    """CMA-ES settings.
+
+    Parameters
+    ----------
+    scope : "local" | "global"
+    sigma : (3,) metres — initial step size per axis (x, y, z).
+    popsize : population per iteration.
+    iterations : maximum iterations.
+    """
+
+    scope: str = "global"
+    sigma: tuple[float, float, float] = (3.0, 3.0, 4.0)
+    popsize: int = 12
+    iterations: int = 45
+
+    def __post_init__(self):
+        if self.scope not in SCOPES:
+            raise ValueError(f"cmaes.scope must be one of {SCOPES}, got {self.scope!r}")
+        sigma = tuple(float(s) for s in self.sigma)
+        if len(sigma) != 3 or not all(np.isfinite(s) and s > 0 for s in sigma):
+            raise ValueError(f"cmaes.sigma must be 3 positive numbers (m), got {self.sigma!r}")
+        object.__setattr__(self, "sigma", sigma)
+        for name in ("popsize", "iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < (2 if name == "popsize" else 1):
+                raise ValueError(
+                    f"cmaes.{name} must be an integer >= {2 if name == 'popsize' else 1}, got {v!r}"
+                )
+
+    def free_mask(self, is_global: np.ndarray) -> np.ndarray:
+        """(H,) bool: which viewpoints this scope optimises."""
+        is_global = np.asarray(is_global, dtype=bool)
+        return np.ones_like(is_global) if self.scope == "global" else ~is_global
+
+    def minimise(
+        self,
+        cost: Callable[[np.ndarray], float],
+        x0: np.ndarray,
+        free: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        rng: np.random.Generator,
+    ) -> OptimiserResult:
+        """Minimise ``cost((H, 3) viewpoints)`` over the ``free`` rows of ``x0``.
+
+        ``lower``/``upper``: (3,) box of every viewpoint (m).  The returned point
+        is never worse than ``x0``: if CMA-ES finds nothing better, ``x0`` is kept.
+        """
+        x0 = np.asarray(x0, dtype=float).reshape(-1, 3)
+        free = np.asarray(free, dtype=bool)
+        lower = np.asarray(lower, float)
+        upper = np.asarray(upper, float)
+        f0 = float(cost(x0))
+        n_free = int(free.sum())
+        if n_free == 0:
+            return OptimiserResult(x0, f0, 1, 0, "nothing to optimise", False)
+        inset = BOUND_INSET * (upper - lower)
+        start = np.clip(x0[free], lower + inset, upper - inset).ravel()
+        lo = np.tile(lower, n_free)
+        hi = np.tile(upper, n_free)
+
+        def full(z):
+            x = x0.copy()
+            x[free] = np.asarray(z).reshape(n_free, 3)
+            return x
+
+        opts = {
+            "bounds": [lo.tolist(), hi.tolist()],
+            "CMA_stds": np.tile(self.sigma, n_free).tolist(),
+            "popsize": int(self.popsize),
+            "maxiter": int(self.iterations),
+            "randn": lambda lam, n: rng.standard_normal((int(lam), int(n))),
+            "seed": np.nan,
+            "verbose": -9,
+            "verb_log": 0,
+            "verb_disp": 0,
+            "tolfun": 1e-11,
+            "tolflatfitness": 3,
+        }
+        es = cma.CMAEvolutionStrategy(start, 1.0, opts)
+        best_x, best_f, evals = x0, f0, 1
+        while not es.stop():
+            zs = es.ask()
+            fs = []
+            for z in zs:
+                f = float(cost(full(z)))
+                fs.append(f if np.isfinite(f) else 1e12)
+            evals += len(zs)
+            es.tell(zs, fs)
+            i = int(np.argmin(fs))
+            if fs[i] < best_f:
+                best_f, best_x = fs[i], full(zs[i])
+        status = ",".join(f"{k}" for k in es.stop()) or "stopped"
+        return OptimiserResult(best_x, best_f, evals, int(es.countiter), status, best_f < f0)

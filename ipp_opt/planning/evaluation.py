@@ -1,0 +1,175 @@
+"""Scoring a candidate path: the planner's inner loop (seed Eq. 1).
+
+A candidate is a sequence of viewpoints after the UAV's current position.  Its
+score is built in four steps, thousands of times per replan:
+
+1. a minimum-snap trajectory from the current state (position, velocity,
+   acceleration) through the viewpoints, with velocity-ramp segment times
+   (closed form: the fast path);
+2. a cheap limit check on a fixed grid of samples per segment; if the limits
+   are exceeded, all segment times are stretched by the excess and the
+   trajectory is solved again (the exact check and time scaling happen once, on
+   the plan that is flown: :mod:`ipp_opt.planning.planner`);
+3. camera poses along it at the mission's image times (0.2 Hz by default);
+4. ML images simulated on a copy of the belief; utility = gain / duration.
+
+Candidates whose path leaves the field or the altitude range, or stays over the
+limits after stretching, keep their utility minus a *graded* penalty
+proportional to the excursion, so CMA-ES always sees a slope (pycma stops on a
+flat fitness and accepts NaN silently).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ipp_opt.simulate import MLSimulation
+from ipp_opt.trajectory import BoundaryState, Trajectory, velocity_ramp_times
+
+PENALTY_PER_METRE = 50.0  # utility units lost per metre of excursion outside the box
+PENALTY_PER_RATIO = 50.0  # utility units lost per unit of limit excess after stretching
+SAMPLES_PER_SEGMENT = 12  # inner-loop limit check; the flown plan is checked exactly
+STRETCH_MARGIN = 1.02  # stretch a little beyond the sampled excess: samples miss peaks
+MIN_SEGMENT_M = 1e-3  # viewpoints closer than this to the previous one are nudged apart
+
+
+def path_points(position, waypoints, max_altitude: float) -> np.ndarray:
+    """(H + 1, 3) knots of a path: the current ``position`` then ``waypoints``
+    ((H, 3), m), with any point that coincides with its predecessor (closer
+    than ``MIN_SEGMENT_M``) moved vertically by that much, away from
+    ``max_altitude``, so every segment has a length."""
+    pts = np.vstack([np.asarray(position, float), np.asarray(waypoints, float).reshape(-1, 3)])
+    gaps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    for i in np.flatnonzero(gaps < MIN_SEGMENT_M):
+        step = MIN_SEGMENT_M if pts[i, 2] + MIN_SEGMENT_M <= max_altitude else -MIN_SEGMENT_M
+        pts[i + 1, 2] = pts[i, 2] + step
+    return pts
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """A scored candidate path.
+
+    ``waypoints``: (H, 3) m, the viewpoints after the current position;
+    ``trajectory``: from the current state through them; ``utility``: gain per
+    second minus penalties; ``gain``: drop of the objective's value over the
+    simulated images; ``penalty``: what was subtracted; ``image_times``: (K,)
+    s after the plan starts.
+    """
+
+    waypoints: np.ndarray
+    trajectory: Trajectory
+    utility: float
+    gain: float
+    penalty: float
+    image_times: np.ndarray
+
+
+class PathEvaluator:
+    """Scores candidate viewpoint sequences from one replanning state.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    sim : MLSimulation
+        The belief and the objective's cell value, fixed for this replan.
+    generator
+        Trajectory generator with ``solve(waypoints, segment_times, start)``
+        (the closed form in the inner loop).
+    start : BoundaryState
+        The UAV's current position, velocity and acceleration.
+    first_image_s : float, seconds
+        Time from now to the next image of the camera's schedule.
+    """
+
+    def __init__(
+        self, scenario, sim: MLSimulation, generator, start: BoundaryState, first_image_s: float
+    ):
+        self.scenario = scenario
+        self.sim = sim
+        self.generator = generator
+        self.start = start
+        self.first_image_s = float(first_image_s)
+        self.period_s = scenario.camera.period_s
+        f, lim = scenario.field, scenario.limits
+        self.lower = np.array([0.0, 0.0, lim.min_altitude])
+        self.upper = np.array([f.size_x, f.size_y, lim.max_altitude])
+        self.evaluations = 0
+        self._tau = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
+        self._basis_cache = None
+
+    def trajectory(self, waypoints) -> tuple[Trajectory, float]:
+        """Minimum-snap trajectory through ``waypoints`` ((H, 3), m) from the
+        start, and the remaining sampled limit excess ratio (1 = at the limit)."""
+        pts = path_points(self.start.position, waypoints, self.upper[2])
+        lim = self.scenario.limits
+        times = velocity_ramp_times(pts, lim)
+        traj = self.generator.solve(pts, times, self.start).trajectory
+        excess = self._sampled_excess(traj)
+        if excess > 1.0:
+            traj = self.generator.solve(
+                pts, times * (excess * STRETCH_MARGIN), self.start
+            ).trajectory
+            excess = self._sampled_excess(traj)
+        return traj, excess
+
+    def _basis(self, n_coeffs: int) -> np.ndarray:
+        """(3M, C): tau^k and its first two derivatives at the M check taus, stacked."""
+        if self._basis_cache is None or self._basis_cache.shape[1] != n_coeffs:
+            k = np.arange(n_coeffs)
+            tau = self._tau[:, None]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                b0 = tau**k
+                b1 = np.where(k >= 1, k * tau ** np.maximum(k - 1, 0), 0.0)
+                b2 = np.where(k >= 2, k * (k - 1) * tau ** np.maximum(k - 2, 0), 0.0)
+            self._basis_cache = np.concatenate([b0, b1, b2])
+        return self._basis_cache
+
+    def _samples(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity, acceleration at the check samples, each (S, M, 3)."""
+        b = self._basis(traj.coeffs.shape[1])
+        out = np.matmul(b, traj.coeffs)  # (S, 3M, 3)
+        m = len(self._tau)
+        inv_t = (1.0 / traj.segment_times)[:, None, None]
+        return out[:, :m], out[:, m : 2 * m] * inv_t, out[:, 2 * m :] * (inv_t * inv_t)
+
+    def _sampled_excess(self, traj: Trajectory) -> float:
+        lim = self.scenario.limits
+        _, v, a = self._samples(traj)
+        v2 = (v * v).sum(axis=2).max()
+        a2 = (a * a).sum(axis=2).max()
+        # speed scales with 1/stretch, acceleration with 1/stretch^2
+        return float(max(np.sqrt(v2) / lim.max_speed, (a2**0.25) / np.sqrt(lim.max_accel)))
+
+    def image_times(self, duration: float) -> np.ndarray:
+        """(K,) seconds after the plan starts at which the camera fires."""
+        if duration < self.first_image_s:
+            return np.empty(0)
+        return self.first_image_s + self.period_s * np.arange(
+            int(np.floor((duration - self.first_image_s) / self.period_s + 1e-9)) + 1
+        )
+
+    def evaluate(self, waypoints) -> Candidate:
+        """Score one candidate ((H, 3) viewpoints, m)."""
+        self.evaluations += 1
+        wp = np.asarray(waypoints, dtype=float).reshape(-1, 3)
+        traj, excess = self.trajectory(wp)
+        return self.score(traj, wp, excess)
+
+    def score(self, traj: Trajectory, waypoints=None, excess: float = 1.0) -> Candidate:
+        """Score a given trajectory (starting at the current state): images at
+        the camera's times, ML gain, utility = gain / duration - penalties."""
+        t_img = self.image_times(traj.duration)
+        p = self._samples(traj)[0].reshape(-1, 3)  # excursion outside the box, at the samples
+        out = np.maximum(self.lower - p, 0.0).sum() + np.maximum(p - self.upper, 0.0).sum()
+        penalty = PENALTY_PER_METRE * float(out) + PENALTY_PER_RATIO * max(excess - 1.0, 0.0)
+        gain = self.sim.gain(np.clip(traj(t_img), self.lower, self.upper)) if t_img.size else 0.0
+        utility = gain / max(traj.duration, self.period_s) - penalty
+        wp = traj.waypoints[1:] if waypoints is None else waypoints
+        return Candidate(wp, traj, utility, gain, penalty, t_img)
+
+    def cost(self, x) -> float:
+        """CMA-ES fitness: ``-utility`` of the flat vector ``x`` ((3H,), m)."""
+        return -self.evaluate(np.asarray(x, float).reshape(-1, 3)).utility

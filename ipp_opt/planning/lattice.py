@@ -1,0 +1,71 @@
+"""The multiresolution lattice of candidate viewpoints (seed Fig. 2a)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ipp_opt.field import FieldSpec
+from ipp_opt.sensor import Camera
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """Levels of regular grids of viewpoints, from low to high altitude.
+
+    Level ``i`` holds ``counts[i]`` points (a perfect square, ``k x k``) at
+    ``altitudes[i]`` metres, spread evenly over the field inset by half the
+    footprint at that altitude (the centre only where the footprint is wider
+    than the field).  Most points sit low, where images are sharp; one sits on
+    top, where one image sees much of the field.
+
+    The default altitudes bracket where one image brings most information on a
+    fresh map (about 18-20 m with the default classifier, docs/sensor_model.md)
+    and stay below the altitude where the classifier stops discriminating
+    (about 34.5 m).
+    """
+
+    altitudes: tuple[float, ...] = (8.0, 14.0, 20.0, 26.0)
+    counts: tuple[int, ...] = (16, 9, 4, 1)
+
+    def __post_init__(self):
+        alts = tuple(float(a) for a in self.altitudes)
+        counts = tuple(self.counts)
+        if len(alts) == 0 or len(alts) != len(counts):
+            raise ValueError(
+                f"lattice.altitudes and lattice.counts must be non-empty and of equal length, "
+                f"got {len(alts)} and {len(counts)}"
+            )
+        for i, a in enumerate(alts):
+            if not math.isfinite(a) or a <= 0:
+                raise ValueError(f"lattice.altitudes[{i}] must be a positive number, got {a!r}")
+        if any(b <= a for a, b in zip(alts, alts[1:], strict=False)):
+            raise ValueError(f"lattice.altitudes must increase, got {alts}")
+        for i, n in enumerate(counts):
+            k = math.isqrt(int(n)) if isinstance(n, int | np.integer) and n > 0 else -1
+            if k < 1 or k * k != n:
+                raise ValueError(f"lattice.counts[{i}] must be a perfect square >= 1, got {n!r}")
+        object.__setattr__(self, "altitudes", alts)
+        object.__setattr__(self, "counts", tuple(int(n) for n in counts))
+
+    def points(self, field: FieldSpec, camera: Camera) -> np.ndarray:
+        """(M, 3) array of viewpoints, metres (x, y, altitude), level by level."""
+        out = []
+        for h, n in zip(self.altitudes, self.counts, strict=True):
+            k = math.isqrt(n)
+            hx, hy = (float(v) for v in camera.half_extent(h))
+            xs = _spread(k, hx, field.size_x - hx)
+            ys = _spread(k, hy, field.size_y - hy)
+            gx, gy = np.meshgrid(xs, ys)
+            out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(n, h)]))
+        return np.concatenate(out)
+
+
+def _spread(k: int, lo: float, hi: float) -> np.ndarray:
+    """``k`` evenly spread values in ``[lo, hi]``; the middle when ``k == 1`` or
+    the interval is empty (footprint wider than the field)."""
+    if k == 1 or hi <= lo:
+        return np.full(k, 0.5 * (lo + hi))
+    return np.linspace(lo, hi, k)

@@ -1,0 +1,224 @@
+"""Missions: alternate replanning and execution until the budget is spent.
+
+One seed fixes everything: ``SeedSequence(seed)`` is split into independent
+generators for the ground truth, the sensor noise and the planner, so every
+formulation run with the same seed maps the *same* field with the same noise
+stream — comparisons between formulations are paired.
+
+Execution: the camera fires every ``1 / frequency`` seconds of mission time
+(from t = 0); each image updates the belief with a noisy measurement drawn from
+the ground truth.  Each plan is flown for its ``execute_s`` (or to the budget),
+and the next plan starts from the position, velocity and acceleration reached,
+so the flown path is smooth.  Every flown piece passes the exact dynamics check.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ipp_opt.belief import OccupancyGrid
+from ipp_opt.metrics import MapMetrics, map_metrics
+from ipp_opt.trajectory import BoundaryState, Trajectory, check_dynamics
+
+TIME_EPS = 1e-9  # seconds: two times closer than this are the same instant
+
+
+@dataclass(frozen=True, eq=False)
+class ReplanRecord:
+    """What one replan did: mission time ``t`` (s), ``wall_s``, ``evaluations``,
+    ``objective``, ``objective_before``/``objective_after`` (utility of the greedy
+    and of the flown path), ``executed_s`` (seconds flown of it), ``status``."""
+
+    t: float
+    wall_s: float
+    evaluations: int
+    objective: str
+    objective_before: float
+    objective_after: float
+    executed_s: float
+    status: dict
+
+    def as_dict(self) -> dict:
+        return {
+            "t": self.t,
+            "wall_s": self.wall_s,
+            "evaluations": self.evaluations,
+            "objective": self.objective,
+            "objective_before": _json_float(self.objective_before),
+            "objective_after": _json_float(self.objective_after),
+            "executed_s": self.executed_s,
+            "status": {k: _json_value(v) for k, v in self.status.items()},
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class MissionResult:
+    """A finished mission.
+
+    ``trajectory``: the flown path (starts at t = 0); ``metrics``: one row
+    after each image (the camera fires at t = 0, 1/f, 2/f, ...), and a last one
+    at the end of the flight if no image fell there; ``distance_m``: (len(metrics),) distance
+    flown at each row's time; ``images``: (K, 4) ``[t, x, y, z]`` of every
+    image; ``replans``: one record per replan; ``truth``: (ny, nx) bool;
+    ``logodds``: (ny, nx) final belief; ``wall_s``: total wall time.
+    """
+
+    formulation: str
+    seed: int
+    budget_s: float
+    trajectory: Trajectory
+    metrics: tuple[MapMetrics, ...]
+    distance_m: np.ndarray
+    images: np.ndarray
+    replans: tuple[ReplanRecord, ...]
+    truth: np.ndarray
+    logodds: np.ndarray
+    wall_s: float
+
+    @property
+    def final(self) -> MapMetrics:
+        return self.metrics[-1]
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The metrics as columns: ``t, entropy_bits, classification_rate,
+        precision, recall, f1, f2, distance_m``."""
+        cols = {
+            k: np.array([getattr(m, k) for m in self.metrics])
+            for k in ("t", "entropy_bits", "classification_rate", "precision", "recall", "f1", "f2")
+        }
+        cols["distance_m"] = np.asarray(self.distance_m)
+        return cols
+
+
+def run_mission(
+    scenario,
+    formulation,
+    seed: int = 0,
+    truth: np.ndarray | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> MissionResult:
+    """Fly one mission of ``formulation`` on ``scenario``.
+
+    Parameters
+    ----------
+    seed : int — the mission's only source of randomness.
+    truth : (ny, nx) bool, optional — a given ground truth instead of one drawn
+        from ``scenario.weeds``.
+    progress : called with the mission time (s) after each executed piece.
+    """
+    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    wall0 = time.perf_counter()
+    truth_rng, noise_rng, plan_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(3)
+    )
+    if truth is None:
+        truth = scenario.sample_truth(truth_rng)
+    truth = np.asarray(truth, dtype=bool)
+    if truth.shape != scenario.field.shape:
+        raise ValueError(
+            f"truth shape {truth.shape} does not match the field {scenario.field.shape}"
+        )
+    budget = scenario.budget_s
+    period = scenario.camera.period_s
+    sensor = scenario.sensor
+    th = scenario.thresholds
+    grid = OccupancyGrid(scenario.field.shape, prior=scenario.prior)
+    start = scenario.start
+    state = BoundaryState(start.position, start.velocity, start.acceleration)
+
+    def row(t):
+        return map_metrics(grid, truth, t, th.non_weed, th.weed)
+
+    metrics = []
+    distance = []
+    images = []
+
+    def shoot(t, pose, dist):
+        grid.apply(sensor.observe(truth, pose, noise_rng))
+        images.append((t, *pose))
+        metrics.append(row(t))
+        distance.append(dist)
+
+    shoot(0.0, state.position, 0.0)
+    t, flown, records, n_img, dist = 0.0, [], [], 1, 0.0
+    while budget - t > TIME_EPS:
+        next_image = n_img * period
+        plan = formulation.plan(scenario, grid, state, t, next_image - t, plan_rng)
+        run_s = min(plan.execute_s, budget - t)
+        piece = (
+            plan.trajectory.truncate(run_s)
+            if run_s < plan.trajectory.duration
+            else (plan.trajectory)
+        )
+        report = check_dynamics(piece, scenario.limits)
+        if not report.ok:
+            raise RuntimeError(
+                f"{formulation.name}: plan at t = {t:.2f} s breaks the limits: {report}"
+            )
+        # images in (t, t + run_s], and distance along the piece
+        ts, ps, _, _ = piece.sample(50.0)
+        seg = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ps, axis=0), axis=1))])
+        while (
+            n_img * period <= t + piece.duration + TIME_EPS and n_img * period <= budget + TIME_EPS
+        ):
+            ti = n_img * period
+            local = min(max(ti - t, 0.0), piece.duration)
+            shoot(ti, piece(np.array([local]))[0], dist + float(np.interp(local, ts, seg)))
+            n_img += 1
+        dist += float(seg[-1])
+        flown.append(piece)
+        records.append(
+            ReplanRecord(
+                t=t,
+                wall_s=plan.wall_s,
+                evaluations=plan.evaluations,
+                objective=plan.objective,
+                objective_before=plan.objective_before,
+                objective_after=plan.objective_after,
+                executed_s=piece.duration,
+                status=dict(plan.status),
+            )
+        )
+        t += piece.duration
+        p, v, a = piece.state(piece.duration)
+        state = BoundaryState(p, v, a)
+        if progress is not None:
+            progress(t)
+        if plan.final:
+            break
+    if not metrics or metrics[-1].t < t - TIME_EPS:
+        metrics.append(row(t))
+        distance.append(dist)
+    return MissionResult(
+        formulation=formulation.name,
+        seed=int(seed),
+        budget_s=budget,
+        trajectory=Trajectory.concatenate(flown),
+        metrics=tuple(metrics),
+        distance_m=np.array(distance),
+        images=np.array(images, dtype=float).reshape(-1, 4),
+        replans=tuple(records),
+        truth=truth,
+        logodds=grid.logodds.copy(),
+        wall_s=time.perf_counter() - wall0,
+    )
+
+
+def _json_float(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def _json_value(v):
+    if isinstance(v, bool | str) or v is None:
+        return v
+    if isinstance(v, int | np.integer):
+        return int(v)
+    if isinstance(v, float | np.floating):
+        return _json_float(v)
+    return str(v)

@@ -1,0 +1,311 @@
+"""The adaptive planner: one replan of seed Alg. 1, as a swappable formulation.
+
+:class:`Formulation` is a frozen dataclass of parts — objective, optimiser
+(``None`` for greedy only), trajectory generator, retimer, lattice, horizon —
+and :meth:`Formulation.plan` turns the mission's current state into a
+:class:`PlanResult`.  Swap a part with ``dataclasses.replace``.
+
+The plan handed to execution is always dynamically feasible: the chosen
+viewpoints are re-solved with the exact limit check and time scaling
+(:func:`ipp_opt.trajectory.scale_to_limits`), checked with
+:func:`ipp_opt.trajectory.check_dynamics`, and kept inside the field and the
+altitude range on dense sampling; if the optimised path fails any of these, the
+greedy path is used, and if that fails too the call raises
+:class:`PlanningError`.  TOPP-RA reports how far the plan is from time-optimal
+and whether its time-optimal traversal fits the remaining budget.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ipp_opt.planning.cmaes import CMAES
+from ipp_opt.planning.evaluation import PathEvaluator, path_points
+from ipp_opt.planning.lattice import Lattice
+from ipp_opt.planning.objectives import TimeVarying
+from ipp_opt.planning.viewpoints import select_viewpoints
+from ipp_opt.simulate import MLSimulation
+from ipp_opt.trajectory import (
+    BoundaryState,
+    ClosedFormMinSnap,
+    DynamicLimits,
+    TimeOptimal,
+    Trajectory,
+    check_dynamics,
+    scale_to_limits,
+    velocity_ramp_times,
+)
+
+PLAN_MARGIN = 0.95  # flown plans aim at this fraction of the speed / acceleration limits
+BOX_TOL_M = 1e-6  # how far a flown plan may stray outside the field / altitude box
+DENSE_RATE_HZ = 20.0  # sampling rate of the box check on the flown plan
+
+
+class PlanningError(RuntimeError):
+    """No dynamically feasible plan could be made from this state."""
+
+
+@dataclass(frozen=True)
+class ToppraCheck:
+    """The retimer part of a formulation: TOPP-RA under the scenario's limits
+    with ``gridpoints`` gridpoints (report only; the polynomial plan is flown)."""
+
+    gridpoints: int = 100
+
+    def retime(self, trajectory: Trajectory, limits):
+        return TimeOptimal(limits, gridpoints=self.gridpoints).retime(trajectory)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """One replan's outcome (returned, never stored on the planner).
+
+    Attributes
+    ----------
+    trajectory : Trajectory — from the current state through ``waypoints``;
+        passes the dynamics check.
+    execute_s : seconds of it to fly before the next replan.
+    waypoints : (H, 3) m; is_global : (H,) bool.
+    objective : name of the objective the optimiser scored with.
+    objective_before, objective_after : utility (gain per second) of the greedy
+        path and of the returned path, on the same evaluator.
+    evaluations : candidate evaluations (greedy + optimiser).
+    wall_s : wall-clock seconds of the replan.
+    status : solver statuses, e.g. ``{"optimiser": ..., "dynamics": "ok",
+        "toppra": 0, "toppra_gap": 1.3, "fits_budget": True, "path": "optimised"}``.
+    final : True when the planner has nothing more to plan (lawnmower's end).
+    """
+
+    trajectory: Trajectory
+    execute_s: float
+    waypoints: np.ndarray
+    is_global: np.ndarray
+    objective: str
+    objective_before: float
+    objective_after: float
+    evaluations: int
+    wall_s: float
+    status: dict
+    final: bool = False
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """An adaptive IPP formulation (seed Alg. 1), built from parts.
+
+    Parameters
+    ----------
+    name : registry name, e.g. ``"time-varying-global"``.
+    objective : Information, Classification, TimeVarying, or your own.
+    optimiser : CMAES, or None for the greedy path only.
+    generator : trajectory generator (``solve(waypoints, times, start)``).
+    retimer : TimeOptimal (TOPP-RA report), or None to skip it.
+    lattice : candidate viewpoints.
+    horizon : viewpoints per plan (seed: 7).
+    n_intermediate : intermediate points before each global one (default 1).
+    expected_gain : score each simulated image by its *expected* drop of the
+        objective's value under the sensor model (for entropy, the mutual
+        information), while the belief copy is still advanced with the ML
+        observation as in the seed.  ``False`` scores the ML drop itself, as the
+        seed does; ML overrates repeated weak (high-altitude) images, which an
+        optimiser then exploits (docs/planning.md).
+    replan_after : viewpoints flown before replanning (``None``: the whole plan,
+        the seed's alternation of execution and replanning).
+    """
+
+    name: str = "time-varying-global"
+    objective: object = field(default_factory=TimeVarying)
+    optimiser: CMAES | None = field(default_factory=CMAES)
+    generator: object = field(default_factory=ClosedFormMinSnap)
+    retimer: object = field(default_factory=lambda: ToppraCheck())
+    lattice: Lattice = field(default_factory=Lattice)
+    horizon: int = 7
+    n_intermediate: int = 1
+    expected_gain: bool = True
+    replan_after: int | None = None
+
+    def __post_init__(self):
+        if self.replan_after is not None and (
+            isinstance(self.replan_after, bool)
+            or int(self.replan_after) != self.replan_after
+            or self.replan_after < 1
+        ):
+            raise ValueError(
+                f"replan_after must be None or an integer >= 1, got {self.replan_after!r}"
+            )
+        for name in ("horizon", "n_intermediate"):
+            v = getattr(self, name)
+            lo = 1 if name == "horizon" else 0
+            if isinstance(v, bool) or int(v) != v or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+
+    def plan(
+        self,
+        scenario,
+        grid,
+        state: BoundaryState,
+        t: float,
+        first_image_s: float,
+        rng: np.random.Generator,
+    ) -> PlanResult:
+        """Plan from ``state`` at mission time ``t`` (s) with the belief ``grid``.
+
+        ``first_image_s``: seconds until the camera's next image.  ``rng``: the
+        mission's planning generator (objective draws, CMA-ES samples).
+        """
+        wall0 = time.perf_counter()
+        vps = select_viewpoints(
+            scenario,
+            grid,
+            self.lattice.points(scenario.field, scenario.camera),
+            self.objective,
+            state.position,
+            t,
+            rng,
+            self.horizon,
+            self.n_intermediate,
+            self.expected_gain,
+        )
+        scoring = self.objective.at(t, scenario.budget_s, rng)
+        sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.expected_gain)
+        ev = PathEvaluator(scenario, sim, self.generator, state, first_image_s)
+        greedy = ev.evaluate(vps.waypoints)
+        status: dict = {}
+        best = greedy
+        if self.optimiser is not None:
+            res = self.optimiser.minimise(
+                ev.cost,
+                vps.waypoints,
+                self.optimiser.free_mask(vps.is_global),
+                ev.lower,
+                ev.upper,
+                rng,
+            )
+            status["optimiser"] = res.status
+            if res.improved:
+                best = ev.evaluate(res.x)
+        else:
+            status["optimiser"] = "none"
+        # the flown plan: exact time scaling and checks, then keep the better of the
+        # optimised and greedy paths by the utility of what would really be flown
+        flown = {}
+        for label, cand in (("greedy", greedy), ("optimised", best)):
+            if label == "optimised" and cand is greedy:
+                continue
+            traj, why = _flyable(scenario, self.generator, state, cand.waypoints)
+            if traj is None:
+                status[f"rejected_{label}"] = why
+            else:
+                flown[label] = ev.score(traj, cand.waypoints)
+        if not flown:
+            raise PlanningError(
+                f"no feasible plan from {np.round(state.position, 3).tolist()}: "
+                + "; ".join(f"{k}: {v}" for k, v in status.items() if k.startswith("rejected"))
+            )
+        path = max(flown, key=lambda k: flown[k].utility)
+        final = flown[path]
+        traj = final.trajectory
+        status["path"] = path
+        status["dynamics"] = "ok"
+        wp = final.waypoints
+        before = flown["greedy"].utility if "greedy" in flown else greedy.utility
+        remaining = scenario.budget_s - t
+        if self.retimer is not None:
+            timing = self.retimer.retime(traj, scenario.limits)
+            status["toppra"] = timing.return_code
+            status["toppra_min_duration_s"] = timing.min_duration
+            status["toppra_gap"] = timing.gap
+            status["fits_budget"] = bool(timing.min_duration <= remaining)
+        knots = traj.knot_times
+        n_fly = (
+            len(knots) - 1 if self.replan_after is None else min(self.replan_after, len(knots) - 1)
+        )
+        execute = knots[n_fly]
+        if execute < scenario.camera.period_s:  # fly at least one camera period
+            later = knots[knots >= scenario.camera.period_s]
+            execute = later[0] if later.size else knots[-1]
+        return PlanResult(
+            trajectory=traj,
+            execute_s=float(execute),
+            waypoints=wp,
+            is_global=vps.is_global.copy(),
+            objective=scoring.name,
+            objective_before=before,
+            objective_after=final.utility,
+            evaluations=ev.evaluations,
+            wall_s=time.perf_counter() - wall0,
+            status=status,
+        )
+
+
+STRETCH_MAX_ITER = 60  # per-segment stretching rounds before giving up
+STRETCH_STEP = 1.02  # each round stretches a bad segment by its excess ratio times this
+STRETCH_MAX_FACTOR = 20.0  # no segment is stretched beyond this multiple of the longest
+
+
+def stretch_segments(generator, waypoints, segment_times, limits, start=None):
+    """Stretch only the segments whose exact maxima break the limits.
+
+    Each round re-solves and multiplies the time of every violating segment by
+    ``max(v / v_max, sqrt(a / a_max)) * STRETCH_STEP``.  Returns the first
+    solution within the limits (``check_dynamics`` tolerance); raises
+    ``ValueError`` after ``STRETCH_MAX_ITER`` rounds.
+    """
+    times = np.array(segment_times, dtype=float)
+    vmax, amax = limits.max_speed, limits.max_accel
+    for _ in range(STRETCH_MAX_ITER):
+        sol = generator.solve(waypoints, times, start)
+        tr = sol.trajectory
+        ratio = np.maximum(tr.max_speed() / vmax, np.sqrt(tr.max_accel() / amax))
+        if check_dynamics(tr, limits).ok:
+            return sol
+        bad = ratio > 1.0
+        times[bad] *= ratio[bad] * STRETCH_STEP
+        if times.max() > STRETCH_MAX_FACTOR * float(np.max(segment_times)):
+            break  # from a moving start, stretching can feed the excess instead
+    raise ValueError(
+        f"per-segment stretching did not meet the limits in {STRETCH_MAX_ITER} rounds "
+        f"(worst ratio {ratio.max():.4g})"
+    )
+
+
+def _flyable(scenario, generator, state: BoundaryState, waypoints):
+    """Exact-limits trajectory through ``waypoints`` from ``state``, or
+    ``(None, reason)`` if it breaks the limits or leaves the box."""
+    lim = scenario.limits
+    pts = path_points(state.position, waypoints, lim.max_altitude)
+    times = velocity_ramp_times(pts, lim)
+    sol, errors = None, []
+    # Aim a little inside the limits, so the next replan starts with headroom, and
+    # fall back to the limits themselves.  Uniform scaling first; from a moving
+    # start it can fail at every factor (a long first segment lets the initial
+    # acceleration build speed), so then stretch only the segments that break them.
+    for margin in (PLAN_MARGIN, 1.0):
+        target = DynamicLimits(lim.max_speed * margin, lim.max_accel * margin)
+        for allocate in (scale_to_limits, stretch_segments):
+            try:
+                sol = allocate(generator, pts, times, target, start=state)
+                break
+            except ValueError as exc:
+                errors.append(f"{allocate.__name__} at {margin:g} x limits: {exc}")
+        if sol is not None:
+            break
+    if sol is None:
+        return None, "time scaling failed: " + "; ".join(errors)
+    traj = sol.trajectory
+    report = check_dynamics(traj, lim)
+    if not report.ok:
+        return None, (
+            f"dynamics: speed {report.max_speed:.4g} m/s, accel {report.max_accel:.4g} m/s^2"
+        )
+    _, p, _, _ = traj.sample(DENSE_RATE_HZ)
+    f = scenario.field
+    lo = np.array([0.0, 0.0, lim.min_altitude]) - BOX_TOL_M
+    hi = np.array([f.size_x, f.size_y, lim.max_altitude]) + BOX_TOL_M
+    if np.any(p < lo) or np.any(p > hi):
+        i = int(np.argmax(np.any((p < lo) | (p > hi), axis=1)))
+        return None, f"leaves the field/altitude box at {p[i].round(3).tolist()}"
+    return traj, None

@@ -1,0 +1,102 @@
+"""Greedy global viewpoint selection on the lattice (seed Alg. 1, lines 2-9)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ipp_opt.belief import OccupancyGrid
+from ipp_opt.simulate import MLSimulation
+from ipp_opt.trajectory import velocity_ramp_times
+
+MIN_HOP_M = 0.5  # a lattice point this close to the previous viewpoint is not a move
+
+
+@dataclass(frozen=True, eq=False)
+class Viewpoints:
+    """The greedy horizon: ``waypoints`` (H, 3) m in flight order, ``is_global``
+    (H,) bool (False for interpolated intermediate points), ``objectives`` the
+    name of the objective that chose each global point, ``rates`` their scores."""
+
+    waypoints: np.ndarray
+    is_global: np.ndarray
+    objectives: tuple[str, ...]
+    rates: tuple[float, ...]
+
+
+def select_viewpoints(
+    scenario,
+    grid: OccupancyGrid,
+    candidates: np.ndarray,
+    objective,
+    position,
+    t: float,
+    rng: np.random.Generator,
+    horizon: int = 7,
+    n_intermediate: int = 1,
+    expected_gain: bool = False,
+) -> Viewpoints:
+    """Fill a horizon of ``horizon`` viewpoints greedily.
+
+    Each step picks the candidate with the best rate (gain of one simulated ML
+    image there ÷ travel time from the previous viewpoint, the time being the
+    velocity-ramp segment time and at least one camera period), simulates that
+    image on a copy of the belief, and appends ``n_intermediate`` points evenly
+    spaced on the segment before it, followed by the point.  When fewer slots
+    are left than a point and its intermediates need, the point goes in alone.
+
+    Parameters
+    ----------
+    candidates : (M, 3) array, metres — the lattice.
+    objective : has ``at(t, budget_s, rng)`` returning an objective with
+        ``cell_value(scenario)``; a time-varying objective draws once per step
+        at the planned time ``t + time so far``.
+    position : (3,) metres — where the horizon starts.
+    t : seconds of mission time at the replan.
+    expected_gain : score images by their expected gain (see ``MLSimulation``).
+    """
+    if horizon < 1:
+        raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+    if n_intermediate < 0:
+        raise ValueError(f"n_intermediate must be >= 0, got {n_intermediate!r}")
+    candidates = np.asarray(candidates, dtype=float).reshape(-1, 3)
+    sensor = scenario.sensor
+    limits = scenario.limits
+    period = scenario.camera.period_s
+    prev = np.asarray(position, dtype=float)
+    logodds = grid.logodds
+    t_plan = float(t)
+    points: list[np.ndarray] = []
+    flags: list[bool] = []
+    names: list[str] = []
+    rates: list[float] = []
+    while len(points) < horizon:
+        chosen = objective.at(t_plan, scenario.budget_s, rng)
+        sim = MLSimulation(
+            sensor,
+            OccupancyGrid(logodds.shape, clamp=grid.clamp, logodds=logodds),
+            chosen.cell_value(scenario),
+            expected_gain,
+        )
+        movable = np.linalg.norm(candidates - prev, axis=1) >= MIN_HOP_M
+        scores = np.full(len(candidates), -np.inf)
+        times = np.full(len(candidates), np.inf)
+        for i in np.flatnonzero(movable):
+            times[i] = velocity_ramp_times(np.vstack([prev, candidates[i]]), limits)[0]
+            scores[i] = sim.gain(candidates[i][None]) / max(times[i], period)
+        best = int(np.argmax(scores))
+        x = candidates[best]
+        room = horizon - len(points)
+        k = n_intermediate if room > n_intermediate else 0
+        for j in range(1, k + 1):
+            points.append(prev + (x - prev) * j / (k + 1))
+            flags.append(False)
+        points.append(x.copy())
+        flags.append(True)
+        names.append(chosen.name)
+        rates.append(float(scores[best]))
+        logodds = sim.run(x[None])[1]
+        t_plan += max(float(times[best]), period)
+        prev = x
+    return Viewpoints(np.array(points), np.array(flags), tuple(names), tuple(rates))

@@ -1,0 +1,27 @@
+"""The worked example in docs/formulations.md runs as written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+
+def python_blocks(path):
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def test_formulations_guide_examples_run():
+    blocks = python_blocks(DOCS / "formulations.md")
+    assert len(blocks) >= 3
+    env = {"BUDGET_S": 25.0}
+    for block in blocks:
+        exec(compile(block, "docs/formulations.md", "exec"), env)
+    result = env["result"]
+    assert result.formulation == "weed-weighted-local"
+    assert result.trajectory.duration <= 25.0 + 1e-9
+    assert result.final.entropy_bits < result.metrics[0].entropy_bits
+    import formulations
+
+    assert "weed-weighted-local" in formulations.names()

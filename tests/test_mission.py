@@ -1,0 +1,111 @@
+"""Missions: budget, dynamics of everything flown, determinism, coverage, every formulation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import formulations
+from ipp_opt import Scenario
+from ipp_opt.planning.cmaes import CMAES
+from ipp_opt.planning.mission import run_mission
+from ipp_opt.trajectory import check_dynamics
+
+LIMIT_TOL = 1e-6  # relative slack on the limits on dense samples
+TIME_TOL = 1e-9  # seconds
+SHORT = dataclasses.replace(Scenario(), budget_s=60.0)
+
+
+def fast(name):
+    """The named formulation with a small CMA-ES, to keep the suite quick."""
+    f = formulations.get(name)
+    if getattr(f, "optimiser", None) is not None:
+        f = dataclasses.replace(
+            f, optimiser=dataclasses.replace(f.optimiser, popsize=6, iterations=4)
+        )
+    return f
+
+
+def assert_flyable(result, scenario):
+    traj = result.trajectory
+    assert traj.duration <= scenario.budget_s + TIME_TOL
+    t = np.linspace(0.0, traj.duration, int(traj.duration * 200) + 2)
+    v = np.linalg.norm(traj(t, 1), axis=1)
+    a = np.linalg.norm(traj(t, 2), axis=1)
+    assert v.max() <= scenario.limits.max_speed * (1 + LIMIT_TOL), v.max()
+    assert a.max() <= scenario.limits.max_accel * (1 + LIMIT_TOL), a.max()
+    assert check_dynamics(traj, scenario.limits).ok
+    # smooth across replans: position, velocity, acceleration continuous at every knot
+    k = traj.knot_times[1:-1]
+    for order in (0, 1, 2):
+        left = traj(k - 1e-7, order)
+        right = traj(k + 1e-7, order)
+        assert np.abs(left - right).max() < 1e-4 * (10**order)
+    p = traj(t)
+    assert p[:, 2].min() >= scenario.limits.min_altitude - 1e-6
+    assert p[:, :2].min() >= -1e-6 and p[:, 0].max() <= scenario.field.size_x + 1e-6
+
+
+@pytest.mark.parametrize("name", formulations.names())
+def test_short_mission_of_every_formulation(name):
+    result = run_mission(SHORT, fast(name), seed=1)
+    assert result.formulation == name
+    assert_flyable(result, SHORT)
+    assert result.trajectory.duration == pytest.approx(SHORT.budget_s, abs=SHORT.camera.period_s)
+    s = result.series()
+    assert s["t"][0] == 0.0 and np.all(np.diff(s["t"]) >= 0)
+    assert s["entropy_bits"][-1] < s["entropy_bits"][0]  # it learned something
+    assert np.all(np.diff(s["distance_m"]) >= -1e-12)
+    assert len(result.images) == int(SHORT.budget_s / SHORT.camera.period_s) + 1
+    for r in result.replans:
+        assert r.status["dynamics"] == "ok"
+        if name != "lawnmower":
+            assert r.objective_after >= r.objective_before - 1e-9
+
+
+def test_same_seed_same_mission_and_paired_truth():
+    f = fast("time-varying-global")
+    a = run_mission(SHORT, f, seed=4)
+    b = run_mission(SHORT, f, seed=4)
+    assert np.array_equal(a.trajectory.coeffs, b.trajectory.coeffs)
+    assert np.array_equal(a.logodds, b.logodds)
+    assert [m.entropy_bits for m in a.metrics] == [m.entropy_bits for m in b.metrics]
+    c = run_mission(SHORT, fast("lawnmower"), seed=4)
+    assert np.array_equal(a.truth, c.truth)  # formulations compared on the same field
+    d = run_mission(SHORT, f, seed=5)
+    assert not np.array_equal(a.truth, d.truth)
+
+
+def test_lawnmower_covers_every_cell_within_the_budget():
+    scen = Scenario()
+    result = run_mission(scen, formulations.get("lawnmower"), seed=0)
+    assert_flyable(result, scen)
+    assert result.replans[0].status["complete_within_budget"]
+    seen = np.zeros(scen.field.shape, bool)
+    for pose in result.images[:, 1:]:
+        iy0, iy1, ix0, ix1 = scen.camera.windows(scen.field, pose[None])[0]
+        seen[iy0:iy1, ix0:ix1] = True
+    assert seen.all(), f"{(~seen).sum()} cells never seen"
+    # after the descent every image is taken at the lawnmower's altitude
+    low = result.images[result.images[:, 3] < 9.0]
+    assert len(low) > 40 and np.allclose(low[:, 3], 8.66, atol=1e-6)
+
+
+def test_budget_is_never_exceeded_for_odd_budgets():
+    for budget in (7.3, 23.0):
+        scen = dataclasses.replace(Scenario(), budget_s=budget)
+        f = dataclasses.replace(
+            formulations.get("information-local"),
+            optimiser=CMAES(scope="local", popsize=4, iterations=2),
+        )
+        result = run_mission(scen, f, seed=2)
+        assert result.trajectory.duration <= budget + TIME_TOL
+        assert result.metrics[-1].t <= budget + TIME_TOL
+        assert_flyable(result, scen)
+
+
+def test_mission_rejects_bad_seed():
+    with pytest.raises(ValueError, match="seed"):
+        run_mission(SHORT, fast("lawnmower"), seed=-1)
