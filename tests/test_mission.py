@@ -109,3 +109,45 @@ def test_budget_is_never_exceeded_for_odd_budgets():
 def test_mission_rejects_bad_seed():
     with pytest.raises(ValueError, match="seed"):
         run_mission(SHORT, fast("lawnmower"), seed=-1)
+
+
+class FailsOnSecondReplan:
+    """Wraps a formulation; its second replan finds no flyable plan."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name = inner.name
+        self.calls = 0
+
+    def plan(self, *args):
+        from ipp_opt.planning.planner import PlanningError
+
+        self.calls += 1
+        if self.calls == 2:
+            raise PlanningError("no feasible plan (test)")
+        return self.inner.plan(*args)
+
+
+def test_a_failed_replan_continues_the_previous_plan_to_rest():
+    inner = dataclasses.replace(fast("information-none"), replan_after=2)
+    result = run_mission(SHORT, FailsOnSecondReplan(inner), seed=3)
+    assert_flyable(result, SHORT)
+    fallback = result.replans[1]
+    assert "fallback" in fallback.status and fallback.evaluations == 0
+    # the UAV came to rest at the end of the first plan before the third replan
+    t_rest = result.replans[2].t
+    _, v, a = result.trajectory.state(t_rest)
+    assert np.linalg.norm(v) < 1e-6 and np.linalg.norm(a) < 1e-6
+
+
+def test_a_failed_first_replan_raises():
+    from ipp_opt.planning.planner import PlanningError
+
+    class Never:
+        name = "never"
+
+        def plan(self, *args):
+            raise PlanningError("no feasible plan (test)")
+
+    with pytest.raises(PlanningError):
+        run_mission(SHORT, Never(), seed=0)

@@ -10,10 +10,14 @@ Execution: the camera fires every ``1 / frequency`` seconds of mission time
 the ground truth.  Each plan is flown for its ``execute_s`` (or to the budget),
 and the next plan starts from the position, velocity and acceleration reached,
 so the flown path is smooth.  Every flown piece passes the exact dynamics check.
+If a replan raises :class:`PlanningError` (no flyable plan from a moving state),
+the mission keeps flying what is left of the previous plan, which was checked
+and ends at rest, and replans there; the replan record says so.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,6 +26,7 @@ import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
 from ipp_opt.metrics import MapMetrics, map_metrics
+from ipp_opt.planning.planner import PlanningError
 from ipp_opt.trajectory import BoundaryState, Trajectory, check_dynamics
 
 TIME_EPS = 1e-9  # seconds: two times closer than this are the same instant
@@ -146,15 +151,33 @@ def run_mission(
 
     shoot(0.0, state.position, 0.0)
     t, flown, records, n_img, dist = 0.0, [], [], 1, 0.0
+    previous, remainder = None, None  # the last plan and what is left of it
     while budget - t > TIME_EPS:
         next_image = n_img * period
-        plan = formulation.plan(scenario, grid, state, t, next_image - t, plan_rng)
+        wall = time.perf_counter()
+        try:
+            plan = formulation.plan(scenario, grid, state, t, next_image - t, plan_rng)
+            rest = plan.trajectory
+        except PlanningError as exc:
+            # keep flying the last plan, already checked and ending at rest; replan there
+            if remainder is None:
+                raise
+            plan = dataclasses.replace(
+                previous,
+                wall_s=time.perf_counter() - wall,
+                evaluations=0,
+                execute_s=remainder.duration,
+                status={"fallback": f"continued the previous plan: {exc}", "dynamics": "ok"},
+            )
+            rest = remainder
         run_s = min(plan.execute_s, budget - t)
-        piece = (
-            plan.trajectory.truncate(run_s)
-            if run_s < plan.trajectory.duration
-            else (plan.trajectory)
+        piece = rest.truncate(run_s) if run_s < rest.duration - TIME_EPS else rest
+        remainder = (
+            rest.between(piece.duration, rest.duration)
+            if (rest.duration - piece.duration > TIME_EPS)
+            else None
         )
+        previous = plan
         report = check_dynamics(piece, scenario.limits)
         if not report.ok:
             raise RuntimeError(

@@ -32,14 +32,17 @@ from ipp_opt.trajectory import (
     BoundaryState,
     ClosedFormMinSnap,
     DynamicLimits,
+    QPMinSnap,
     TimeOptimal,
     Trajectory,
     check_dynamics,
     scale_to_limits,
+    stretch_until_feasible,
     velocity_ramp_times,
 )
 
-PLAN_MARGIN = 0.95  # flown plans aim at this fraction of the speed / acceleration limits
+PLAN_MARGIN = 0.9  # time scaling aims at this fraction of the speed / acceleration limits:
+# the next replan then starts inside the QP's inner polyhedral limits (>= 92 % of the ball)
 BOX_TOL_M = 1e-6  # how far a flown plan may stray outside the field / altitude box
 DENSE_RATE_HZ = 20.0  # sampling rate of the box check on the flown plan
 
@@ -195,23 +198,24 @@ class Formulation:
         for label, cand in (("greedy", greedy), ("optimised", best)):
             if label == "optimised" and cand is greedy:
                 continue
-            traj, why = _flyable(scenario, self.generator, state, cand.waypoints)
+            traj, method, why = _flyable(scenario, self.generator, state, cand.waypoints)
             if traj is None:
                 status[f"rejected_{label}"] = why
             else:
-                flown[label] = ev.score(traj, cand.waypoints)
+                flown[label] = (ev.score(traj, cand.waypoints), method)
         if not flown:
             raise PlanningError(
                 f"no feasible plan from {np.round(state.position, 3).tolist()}: "
                 + "; ".join(f"{k}: {v}" for k, v in status.items() if k.startswith("rejected"))
             )
-        path = max(flown, key=lambda k: flown[k].utility)
-        final = flown[path]
+        path = max(flown, key=lambda k: flown[k][0].utility)
+        final, timing_method = flown[path]
         traj = final.trajectory
         status["path"] = path
         status["dynamics"] = "ok"
         wp = final.waypoints
-        before = flown["greedy"].utility if "greedy" in flown else greedy.utility
+        before = flown["greedy"][0].utility if "greedy" in flown else greedy.utility
+        status["timing"] = timing_method
         remaining = scenario.budget_s - t
         if self.retimer is not None:
             timing = self.retimer.retime(traj, scenario.limits)
@@ -273,39 +277,53 @@ def stretch_segments(generator, waypoints, segment_times, limits, start=None):
 
 
 def _flyable(scenario, generator, state: BoundaryState, waypoints):
-    """Exact-limits trajectory through ``waypoints`` from ``state``, or
-    ``(None, reason)`` if it breaks the limits or leaves the box."""
+    """Exact-limits trajectory through ``waypoints`` from ``state``.
+
+    Returns ``(trajectory, method, None)``, or ``(None, None, reason)`` if no
+    method meets the limits or the path leaves the field/altitude box.  Methods,
+    in order: uniform time scaling and then per-segment stretching of the
+    ``generator``'s solution, both aiming at ``PLAN_MARGIN`` x the limits (so
+    the next replan starts with headroom); then the OSQP minimum-snap QP, which
+    enforces the limits themselves as constraints.  From a moving start, time
+    scaling can fail at every factor (a long first segment lets the initial
+    acceleration build speed); the QP then shapes the polynomial instead.
+    """
     lim = scenario.limits
     pts = path_points(state.position, waypoints, lim.max_altitude)
     times = velocity_ramp_times(pts, lim)
-    sol, errors = None, []
-    # Aim a little inside the limits, so the next replan starts with headroom, and
-    # fall back to the limits themselves.  Uniform scaling first; from a moving
-    # start it can fail at every factor (a long first segment lets the initial
-    # acceleration build speed), so then stretch only the segments that break them.
-    for margin in (PLAN_MARGIN, 1.0):
-        target = DynamicLimits(lim.max_speed * margin, lim.max_accel * margin)
-        for allocate in (scale_to_limits, stretch_segments):
-            try:
-                sol = allocate(generator, pts, times, target, start=state)
-                break
-            except ValueError as exc:
-                errors.append(f"{allocate.__name__} at {margin:g} x limits: {exc}")
-        if sol is not None:
-            break
-    if sol is None:
-        return None, "time scaling failed: " + "; ".join(errors)
-    traj = sol.trajectory
-    report = check_dynamics(traj, lim)
-    if not report.ok:
-        return None, (
-            f"dynamics: speed {report.max_speed:.4g} m/s, accel {report.max_accel:.4g} m/s^2"
-        )
-    _, p, _, _ = traj.sample(DENSE_RATE_HZ)
-    f = scenario.field
-    lo = np.array([0.0, 0.0, lim.min_altitude]) - BOX_TOL_M
-    hi = np.array([f.size_x, f.size_y, lim.max_altitude]) + BOX_TOL_M
-    if np.any(p < lo) or np.any(p > hi):
-        i = int(np.argmax(np.any((p < lo) | (p > hi), axis=1)))
-        return None, f"leaves the field/altitude box at {p[i].round(3).tolist()}"
-    return traj, None
+    errors = []
+    target = DynamicLimits(lim.max_speed * PLAN_MARGIN, lim.max_accel * PLAN_MARGIN)
+    attempts = (
+        ("scale", lambda: scale_to_limits(generator, pts, times, target, start=state)),
+        ("stretch", lambda: stretch_segments(generator, pts, times, target, start=state)),
+        ("qp", lambda: stretch_until_feasible(_qp_like(generator, lim), pts, times, state)),
+    )
+    for method, attempt in attempts:
+        try:
+            traj = attempt().trajectory
+        except ValueError as exc:
+            errors.append(f"{method}: {exc}")
+            continue
+        report = check_dynamics(traj, lim)
+        if not report.ok:
+            errors.append(
+                f"{method}: speed {report.max_speed:.4g} m/s, accel {report.max_accel:.4g} m/s^2"
+            )
+            continue
+        _, p, _, _ = traj.sample(DENSE_RATE_HZ)
+        f = scenario.field
+        lo = np.array([0.0, 0.0, lim.min_altitude]) - BOX_TOL_M
+        hi = np.array([f.size_x, f.size_y, lim.max_altitude]) + BOX_TOL_M
+        if np.any(p < lo) or np.any(p > hi):
+            i = int(np.argmax(np.any((p < lo) | (p > hi), axis=1)))
+            return None, None, f"leaves the field/altitude box at {p[i].round(3).tolist()}"
+        return traj, method, None
+    return None, None, "; ".join(errors)
+
+
+def _qp_like(generator, limits) -> QPMinSnap:
+    """The OSQP generator with the same cost and structure as ``generator``."""
+    kw = {
+        k: getattr(generator, k) for k in ("derivative", "n_coeffs", "end") if hasattr(generator, k)
+    }
+    return QPMinSnap(limits, **kw)
