@@ -1,0 +1,49 @@
+"""Dynamically feasible trajectories: minimum-snap polynomials (closed form and OSQP with
+CasADi-derived limit rows), time allocation, TOPP-RA retiming and feasibility checks.
+
+See ``docs/trajectories.md`` for the formulation.
+"""
+
+from ipp_opt.trajectory.feasibility import (
+    DYNAMICS_TOL,
+    DynamicsReport,
+    TrajectoryInfeasible,
+    check_dynamics,
+)
+from ipp_opt.trajectory.io import read_waypoints_csv, write_trajectory_csv
+from ipp_opt.trajectory.limits import BasisRows, DynamicLimits, NormPolytope, limit_values
+from ipp_opt.trajectory.minsnap import BoundaryState, ClosedFormMinSnap, QPMinSnap, Solution
+from ipp_opt.trajectory.polynomial import Trajectory, concatenate
+from ipp_opt.trajectory.timing import (
+    TimeOptimal,
+    TimingResult,
+    scale_to_limits,
+    stretch_until_feasible,
+    trapezoid_times,
+    velocity_ramp_times,
+)
+
+__all__ = [
+    "DYNAMICS_TOL",
+    "BasisRows",
+    "BoundaryState",
+    "ClosedFormMinSnap",
+    "DynamicLimits",
+    "DynamicsReport",
+    "NormPolytope",
+    "QPMinSnap",
+    "Solution",
+    "TimeOptimal",
+    "TimingResult",
+    "Trajectory",
+    "TrajectoryInfeasible",
+    "check_dynamics",
+    "concatenate",
+    "limit_values",
+    "read_waypoints_csv",
+    "scale_to_limits",
+    "stretch_until_feasible",
+    "trapezoid_times",
+    "velocity_ramp_times",
+    "write_trajectory_csv",
+]

@@ -1,0 +1,252 @@
+"""Dynamic limits, the inner polyhedral approximation of a norm ball, and the
+CasADi-generated polynomial basis rows used as linear constraint rows.
+
+Everything here is either pure data (:class:`DynamicLimits`) or an object that
+builds its tables once in ``__init__`` and caches them on itself
+(:class:`BasisRows`, :class:`NormPolytope`); there is no module-level state.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "BasisRows",
+    "DynamicLimits",
+    "NormPolytope",
+    "icosphere_directions",
+    "limit_values",
+    "sphere_directions",
+]
+
+
+def _positive_finite(name: str, value) -> float:
+    """Return ``value`` as a float, or raise ``ValueError`` naming ``name``."""
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}") from None
+    if not math.isfinite(out) or out <= 0.0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class DynamicLimits:
+    """Euclidean speed and acceleration limits of the vehicle.
+
+    Parameters
+    ----------
+    max_speed : float
+        Bound on the speed norm ``|v|``, m/s, positive and finite.
+    max_accel : float
+        Bound on the acceleration norm ``|a|``, m/s², positive and finite.
+
+    Notes
+    -----
+    Every function of :mod:`ipp_opt.trajectory` that takes ``limits`` reads only the
+    attributes ``max_speed`` and ``max_accel`` (through :func:`limit_values`), so any
+    object with those two attributes (e.g. the scenario's UAV limits) works too.
+    """
+
+    max_speed: float
+    max_accel: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "max_speed", _positive_finite("max_speed", self.max_speed))
+        object.__setattr__(self, "max_accel", _positive_finite("max_accel", self.max_accel))
+
+
+def limit_values(limits) -> tuple[float, float]:
+    """Read and validate ``(max_speed, max_accel)`` from any limits-like object.
+
+    Parameters
+    ----------
+    limits : object
+        Anything with attributes ``max_speed`` (m/s) and ``max_accel`` (m/s²).
+
+    Returns
+    -------
+    (float, float)
+        Speed limit in m/s and acceleration limit in m/s².
+
+    Raises
+    ------
+    ValueError
+        If an attribute is missing, non-finite or not positive.
+    """
+    try:
+        vmax, amax = limits.max_speed, limits.max_accel
+    except AttributeError:
+        raise ValueError(
+            f"limits must have attributes max_speed and max_accel, got {type(limits).__name__}"
+        ) from None
+    return _positive_finite("max_speed", vmax), _positive_finite("max_accel", amax)
+
+
+# --------------------------------------------------------------------------- directions
+
+
+def icosphere_directions() -> np.ndarray:
+    """The 32 unit directions of the icosahedron's 12 vertices and 20 face centres.
+
+    Returns
+    -------
+    (32, 3) array
+        Unit vectors. Their polytope ``{v : u·v <= 1}`` has its farthest vertex at
+        radius ≈ 1.084, so the inner approximation of a ball loses at most ≈ 7.7 %.
+    """
+    phi = (1.0 + math.sqrt(5.0)) / 2.0
+    verts = []
+    for a, b in itertools.product((-1.0, 1.0), repeat=2):
+        verts += [(0.0, a, b * phi), (a, b * phi, 0.0), (b * phi, 0.0, a)]
+    verts = np.array(verts)
+    verts /= np.linalg.norm(verts, axis=1, keepdims=True)
+    from scipy.spatial import ConvexHull
+
+    faces = verts[ConvexHull(verts).simplices].mean(axis=1)
+    dirs = np.vstack([verts, faces])
+    return dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+
+
+def sphere_directions(n: int) -> np.ndarray:
+    """``n`` nearly uniform unit directions (Fibonacci lattice), deterministic.
+
+    Parameters
+    ----------
+    n : int
+        Number of directions, at least 6.
+
+    Returns
+    -------
+    (n, 3) array
+        Unit vectors.
+    """
+    if not isinstance(n, (int, np.integer)) or n < 6:
+        raise ValueError(f"n must be an integer >= 6, got {n!r}")
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    th = math.pi * (1.0 + math.sqrt(5.0)) * i
+    return np.column_stack([r * np.cos(th), r * np.sin(th), z])
+
+
+class NormPolytope:
+    """Inner polyhedral approximation of the Euclidean ball of radius 1 in 3-D.
+
+    The polytope is ``P = {w : u_j · w <= scale for all j}`` with unit directions
+    ``u_j``. ``scale`` is chosen exactly (from the convex hull of the directions,
+    whose facets are dual to the vertices of ``P``) so that the farthest vertex of
+    ``P`` lies on the unit sphere: ``P`` is inside the ball, and it touches the ball.
+    A limit ``|w| <= L`` is then imposed as ``u_j · w <= scale * L`` for all ``j``.
+
+    Parameters
+    ----------
+    directions : (m, 3) array, optional
+        Directions (normalised here); they must surround the origin. Default:
+        :func:`icosphere_directions` (32 directions, ``scale`` ≈ 0.923).
+    """
+
+    def __init__(self, directions=None) -> None:
+        dirs = icosphere_directions() if directions is None else np.array(directions, float)
+        if dirs.ndim != 2 or dirs.shape[1] != 3 or dirs.shape[0] < 4:
+            raise ValueError(f"directions must have shape (m, 3) with m >= 4, got {dirs.shape}")
+        norms = np.linalg.norm(dirs, axis=1)
+        if not np.all(np.isfinite(norms)) or np.any(norms == 0.0):
+            raise ValueError("directions must be finite and non-zero")
+        dirs = dirs / norms[:, None]
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            hull = ConvexHull(dirs)
+        except QhullError:
+            raise ValueError("directions must span 3-D space") from None
+        offsets = -hull.equations[:, 3]  # facet planes n·x = b with unit n
+        if offsets.min() <= 1e-9:
+            raise ValueError("directions must surround the origin (origin not inside hull)")
+        self.directions: np.ndarray = dirs
+        self.scale: float = float(offsets.min())
+        self.directions.setflags(write=False)
+
+    @property
+    def n_directions(self) -> int:
+        """Number of half-spaces per limited vector."""
+        return int(self.directions.shape[0])
+
+
+# --------------------------------------------------------------------------- CasADi rows
+
+
+class BasisRows:
+    """Constraint rows of a normalised-time polynomial, generated with CasADi.
+
+    For ``p(τ) = Σ_k c_k τ^k`` (``n_coeffs`` coefficients) the ``order``-th
+    τ-derivative at a sample ``τ`` is a linear function of the coefficients,
+    ``p^(order)(τ) = row(τ) · c``. The row is the Jacobian of the symbolic
+    derivative with respect to ``c``; it is built symbolically once per order in
+    ``__init__`` (a ``casadi.Function`` of ``τ``), and the numeric rows for a tuple
+    of sample times are cached on this instance.
+
+    Parameters
+    ----------
+    n_coeffs : int
+        Coefficients per segment (degree + 1), at least 1.
+    max_order : int
+        Highest derivative order for which rows are needed (default 2: acceleration).
+    """
+
+    def __init__(self, n_coeffs: int, max_order: int = 2) -> None:
+        import casadi as ca
+
+        if not isinstance(n_coeffs, (int, np.integer)) or n_coeffs < 1:
+            raise ValueError(f"n_coeffs must be a positive integer, got {n_coeffs!r}")
+        if not isinstance(max_order, (int, np.integer)) or max_order < 0:
+            raise ValueError(f"max_order must be a non-negative integer, got {max_order!r}")
+        self.n_coeffs = int(n_coeffs)
+        self.max_order = int(max_order)
+        c = ca.SX.sym("c", self.n_coeffs)
+        tau = ca.SX.sym("tau")
+        expr = sum(c[k] * tau**k for k in range(self.n_coeffs))
+        self._functions = []
+        for order in range(self.max_order + 1):
+            row = ca.jacobian(expr, c)  # 1 x n_coeffs, depends on tau only
+            self._functions.append(ca.Function(f"basis_d{order}", [tau], [row]))
+            expr = ca.jacobian(expr, tau)
+        self._cache: dict[tuple[int, bytes], np.ndarray] = {}
+
+    def rows(self, order: int, taus, cache: bool = True) -> np.ndarray:
+        """Rows ``R`` with ``p^(order)(taus[i]) = R[i] @ c``.
+
+        Parameters
+        ----------
+        order : int
+            Derivative order with respect to normalised time τ, ``0 <= order <= max_order``.
+        taus : (n,) array
+            Normalised sample times in [0, 1].
+        cache : bool
+            Keep the result on this instance (use for fixed sample structures).
+
+        Returns
+        -------
+        (n, n_coeffs) array, read-only when cached
+        """
+        if not 0 <= order <= self.max_order:
+            raise ValueError(f"order must be in [0, {self.max_order}], got {order!r}")
+        taus = np.ascontiguousarray(taus, dtype=float).ravel()
+        key = (int(order), taus.tobytes())
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        if taus.size == 0:
+            out = np.zeros((0, self.n_coeffs))
+        else:
+            fn = self._functions[order].map(taus.size)
+            out = np.array(fn(taus.reshape(1, -1))).reshape(taus.size, self.n_coeffs)
+        if cache:
+            out.setflags(write=False)
+            self._cache[key] = out
+        return out
