@@ -3,6 +3,11 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
+# numpy and scipy each bring an OpenBLAS thread pool; on small machines they fight
+# over the cores and tiny solves slow down 100x.  Our arrays are small: one thread.
+export OPENBLAS_NUM_THREADS ?= 1
+export MPLBACKEND ?= Agg
+
 .PHONY: demo test lint bench clean
 
 $(BIN)/python:

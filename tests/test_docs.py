@@ -5,7 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
 
 
 def python_blocks(path):
@@ -25,3 +26,12 @@ def test_formulations_guide_examples_run():
     import formulations
 
     assert "weed-weighted-local" in formulations.names()
+
+
+def test_readme_python_example_runs():
+    (block,) = python_blocks(ROOT / "README.md")
+    env: dict = {}
+    exec(compile(block.replace("budget_s=120.0", "budget_s=30.0"), "README.md", "exec"), env)
+    result = env["result"]
+    assert result.formulation == "information-global"
+    assert result.trajectory.duration <= 30.0 + 1e-9

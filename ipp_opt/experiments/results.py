@@ -10,12 +10,21 @@ complete, and files already written stay valid if a later step fails.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
-TRAJECTORY_HEADER = "t,x,y,z,vx,vy,vz,ax,ay,az"
+from ipp_opt._files import atomic_write_text
+from ipp_opt.trajectory.io import write_trajectory_csv
+
+__all__ = [
+    "METRICS_COLUMNS",
+    "summary",
+    "write_metrics_csv",
+    "write_summary_json",
+    "write_trajectory_csv",
+]
+
 METRICS_COLUMNS = (
     "t",
     "entropy_bits",
@@ -28,34 +37,11 @@ METRICS_COLUMNS = (
 )
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def trajectory_table(trajectory, rate_hz: float) -> np.ndarray:
-    """(N, 10) array ``t, x, y, z, vx, vy, vz, ax, ay, az`` sampled at ``rate_hz``."""
-    if not np.isfinite(rate_hz) or rate_hz <= 0:
-        raise ValueError(f"rate must be a positive number of Hz, got {rate_hz!r}")
-    t, p, v, a = trajectory.sample(rate_hz)
-    return np.column_stack([t, p, v, a])
-
-
-def write_trajectory_csv(path, trajectory, rate_hz: float = 50.0) -> Path:
-    """Write ``trajectory`` sampled at ``rate_hz`` as ``t,x,y,z,vx,vy,vz,ax,ay,az``."""
-    table = trajectory_table(trajectory, rate_hz)
-    lines = [TRAJECTORY_HEADER] + [",".join(f"{v:.9g}" for v in row) for row in table]
-    _atomic_write(Path(path), "\n".join(lines) + "\n")
-    return Path(path)
-
-
 def write_metrics_csv(path, result) -> Path:
     cols = result.series()
     table = np.column_stack([cols[c] for c in METRICS_COLUMNS])
     lines = [",".join(METRICS_COLUMNS)] + [",".join(f"{v:.9g}" for v in row) for row in table]
-    _atomic_write(Path(path), "\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
     return Path(path)
 
 
@@ -81,5 +67,5 @@ def summary(result, reference=None) -> dict:
 
 
 def write_summary_json(path, result, reference=None) -> Path:
-    _atomic_write(Path(path), json.dumps(summary(result, reference), indent=2) + "\n")
+    atomic_write_text(path, json.dumps(summary(result, reference), indent=2) + "\n")
     return Path(path)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ipp_opt._files import atomic_write_text
 from ipp_opt.trajectory.polynomial import Trajectory
 
 __all__ = ["TRAJECTORY_COLUMNS", "read_waypoints_csv", "write_trajectory_csv"]
@@ -77,9 +79,11 @@ def write_trajectory_csv(path, trajectory: Trajectory, rate_hz: float = 50.0) ->
     int
         Number of rows written (excluding the header).
     """
+    if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate must be a positive number of Hz, got {rate_hz!r}")
     t, pos, vel, acc = trajectory.sample(rate_hz)
-    data = np.column_stack([t, pos, vel, acc])
-    with Path(path).open("w", newline="") as fh:
-        fh.write(",".join(TRAJECTORY_COLUMNS) + "\n")
-        np.savetxt(fh, data, delimiter=",", fmt="%.9g")
+    buf = io.StringIO()
+    buf.write(",".join(TRAJECTORY_COLUMNS) + "\n")
+    np.savetxt(buf, np.column_stack([t, pos, vel, acc]), delimiter=",", fmt="%.9g")
+    atomic_write_text(path, buf.getvalue())  # an existing file is always complete
     return int(t.size)
