@@ -134,16 +134,22 @@ def validate_derivative(derivative, n_coeffs, end) -> tuple[int, int, str]:
     return int(derivative), int(n_coeffs), end
 
 
-def validate_inputs(
-    waypoints, segment_times, start
-) -> tuple[np.ndarray, np.ndarray, BoundaryState]:
-    """Check shapes and values of a solve's inputs; returns float arrays and the start."""
+def validate_waypoints(waypoints) -> np.ndarray:
+    """``(N, 3)`` finite float array with ``N >= 2``, or ``ValueError`` naming the row."""
     w = np.asarray(waypoints, dtype=float)
     if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2:
         raise ValueError(f"waypoints must have shape (N, 3) with N >= 2, got {np.shape(waypoints)}")
     if not np.all(np.isfinite(w)):
         row = int(np.argmax(~np.all(np.isfinite(w), axis=1)))
         raise ValueError(f"waypoints[{row}] = {w[row].tolist()} is not finite")
+    return w
+
+
+def validate_inputs(
+    waypoints, segment_times, start
+) -> tuple[np.ndarray, np.ndarray, BoundaryState]:
+    """Check shapes and values of a solve's inputs; returns float arrays and the start."""
+    w = validate_waypoints(waypoints)
     t = np.asarray(segment_times, dtype=float)
     if t.shape != (w.shape[0] - 1,):
         raise ValueError(

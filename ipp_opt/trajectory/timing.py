@@ -19,7 +19,12 @@ from ipp_opt.trajectory.feasibility import DYNAMICS_TOL, TrajectoryInfeasible
 from ipp_opt.trajectory.limits import limit_values
 from ipp_opt.trajectory.minsnap import ClosedFormMinSnap
 from ipp_opt.trajectory.polynomial import Trajectory
-from ipp_opt.trajectory.problem import BoundaryState, Solution, validate_inputs
+from ipp_opt.trajectory.problem import (
+    BoundaryState,
+    Solution,
+    validate_inputs,
+    validate_waypoints,
+)
 from ipp_opt.trajectory.retime import TimeOptimal, TimingResult
 
 __all__ = [
@@ -71,12 +76,7 @@ def _minimise_ratio(measure, lo: float, hi: float):
 
 
 def _distances(waypoints) -> np.ndarray:
-    w = np.asarray(waypoints, dtype=float)
-    if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2:
-        raise ValueError(f"waypoints must have shape (N, 3) with N >= 2, got {np.shape(waypoints)}")
-    if not np.all(np.isfinite(w)):
-        row = int(np.argmax(~np.all(np.isfinite(w), axis=1)))
-        raise ValueError(f"waypoints[{row}] = {w[row].tolist()} is not finite")
+    w = validate_waypoints(waypoints)
     d = np.linalg.norm(np.diff(w, axis=0), axis=1)
     if np.any(d < MIN_WAYPOINT_DISTANCE):
         i = int(np.argmax(d < MIN_WAYPOINT_DISTANCE))
