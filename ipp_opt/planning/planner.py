@@ -5,14 +5,14 @@
 and :meth:`Formulation.plan` turns the mission's current state into a
 :class:`PlanResult`.  Swap a part with ``dataclasses.replace``.
 
-The plan handed to execution is always dynamically feasible: the chosen
-viewpoints are re-solved with the exact limit check and time scaling
-(:func:`ipp_opt.trajectory.scale_to_limits`), checked with
-:func:`ipp_opt.trajectory.check_dynamics`, and kept inside the field and the
-altitude range on dense sampling; if the optimised path fails any of these, the
-greedy path is used, and if that fails too the call raises
-:class:`PlanningError`.  TOPP-RA reports how far the plan is from time-optimal
-and whether its time-optimal traversal fits the remaining budget.
+The plan handed to execution is always dynamically feasible: the optimised and
+the greedy viewpoints are both re-timed exactly (:func:`_flyable`: uniform time
+scaling, per-segment stretching, then the OSQP QP with the limits as
+constraints), checked with :func:`ipp_opt.trajectory.check_dynamics` and kept
+inside the field and the altitude range on dense sampling, and the one whose
+flown utility is higher is returned; if neither can be made flyable the call
+raises :class:`PlanningError`.  TOPP-RA reports how far the plan is from
+time-optimal and whether its time-optimal traversal fits the remaining budget.
 """
 
 from __future__ import annotations
@@ -77,8 +77,11 @@ class PlanResult:
         path and of the returned path, on the same evaluator.
     evaluations : candidate evaluations (greedy + optimiser).
     wall_s : wall-clock seconds of the replan.
-    status : solver statuses, e.g. ``{"optimiser": ..., "dynamics": "ok",
-        "toppra": 0, "toppra_gap": 1.3, "fits_budget": True, "path": "optimised"}``.
+    status : solver statuses: ``optimiser`` (pycma's stop reasons or "none"),
+        ``path`` ("optimised" or "greedy"), ``timing`` ("scale", "stretch" or
+        "qp"), ``dynamics`` ("ok"), ``toppra`` (toppra's return code),
+        ``toppra_min_duration_s``, ``toppra_gap``, ``fits_budget``, and
+        ``rejected_<path>`` with the reason when a path could not be flown.
     final : True when the planner has nothing more to plan (lawnmower's end).
     """
 
@@ -105,7 +108,7 @@ class Formulation:
     objective : Information, Classification, TimeVarying, or your own.
     optimiser : CMAES, or None for the greedy path only.
     generator : trajectory generator (``solve(waypoints, times, start)``).
-    retimer : TimeOptimal (TOPP-RA report), or None to skip it.
+    retimer : ToppraCheck (TOPP-RA report: optimality gap, budget fit), or None.
     lattice : candidate viewpoints.
     horizon : viewpoints per plan (seed: 7).
     n_intermediate : intermediate points before each global one (default 1).

@@ -1,0 +1,79 @@
+"""Property: from any state within the limits, the planner hands out a plan that is
+flyable on dense sampling, or says clearly that it cannot (PlanningError)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import formulations
+from ipp_opt import OccupancyGrid, Scenario
+from ipp_opt.planning.planner import PlanningError, _flyable
+from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap
+
+SCEN = Scenario()
+LIMIT_TOL = 1e-6  # relative slack on the limits on dense samples
+BOX_TOL_M = 1e-6
+DENSE_HZ = 100.0
+GEN = ClosedFormMinSnap()
+
+
+def vec(norm_max):
+    return st.tuples(
+        st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(0.0, norm_max)
+    ).map(lambda t: np.array(t[:3]) / max(np.linalg.norm(t[:3]), 1e-9) * t[3])
+
+
+states = st.builds(
+    lambda p, v, a: BoundaryState(np.array(p), v, a),
+    st.tuples(st.floats(3, 47), st.floats(3, 47), st.floats(4, 40)),
+    vec(0.9 * SCEN.limits.max_speed),
+    vec(0.9 * SCEN.limits.max_accel),
+)
+points = st.lists(
+    st.tuples(st.floats(0, 50), st.floats(0, 50), st.floats(1, 45)), min_size=1, max_size=7
+)
+
+
+def assert_flyable(traj, state):
+    t = np.linspace(0, traj.duration, max(int(traj.duration * DENSE_HZ), 500))
+    v = np.linalg.norm(traj(t, 1), axis=1).max()
+    a = np.linalg.norm(traj(t, 2), axis=1).max()
+    assert v <= SCEN.limits.max_speed * (1 + LIMIT_TOL), v
+    assert a <= SCEN.limits.max_accel * (1 + LIMIT_TOL), a
+    p = traj(t)
+    assert p[:, 2].min() >= SCEN.limits.min_altitude - BOX_TOL_M
+    assert p[:, 2].max() <= SCEN.limits.max_altitude + BOX_TOL_M
+    assert p[:, :2].min() >= -BOX_TOL_M and p[:, :2].max() <= 50 + BOX_TOL_M
+    p0, v0, a0 = traj.state(0.0)
+    assert np.allclose(p0, state.position) and np.allclose(v0, state.velocity, atol=1e-9)
+    assert np.allclose(a0, state.acceleration, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(state=states, waypoints=points)
+def test_flyable_paths_meet_the_limits_or_say_why(state, waypoints):
+    traj, method, why = _flyable(SCEN, GEN, state, np.array(waypoints))
+    if traj is None:
+        assert isinstance(why, str) and why
+    else:
+        assert method in ("scale", "stretch", "qp")
+        assert_flyable(traj, state)
+
+
+@settings(max_examples=12, deadline=None)
+@given(state=states, seed=st.integers(0, 2**31 - 1))
+def test_plans_from_moving_states_are_flyable_or_raise(state, seed):
+    rng = np.random.default_rng(seed)
+    grid = OccupancyGrid(SCEN.field.shape)
+    truth = SCEN.sample_truth(rng)
+    for _ in range(5):
+        grid.apply(SCEN.sensor.observe(truth, [*rng.uniform(5, 45, 2), rng.uniform(5, 25)], rng))
+    f = formulations.get("information-none")
+    try:
+        plan = f.plan(SCEN, grid, state, 30.0, 2.0, rng)
+    except PlanningError as exc:
+        assert "no feasible plan" in str(exc)
+        return
+    assert_flyable(plan.trajectory, state)
