@@ -6,10 +6,10 @@ score is built in four steps, thousands of times per replan:
 1. a minimum-snap trajectory from the current state (position, velocity,
    acceleration) through the viewpoints, with velocity-ramp segment times
    (closed form: the fast path);
-2. a cheap limit check on a fixed grid of samples per segment; if the limits
-   are exceeded, all segment times are stretched by the excess and the
-   trajectory is solved again (the exact check and time scaling happen once, on
-   the plan that is flown: :mod:`ipp_opt.planning.planner`);
+2. one time scaling from a cheap limit check on a fixed grid of samples per
+   segment, so the candidate is timed like the plan that would be flown (at
+   ``PLAN_MARGIN`` x the limits); the exact check and time scaling happen once,
+   on the plan that is flown (:mod:`ipp_opt.planning.planner`);
 3. camera poses along it at the mission's image times (0.2 Hz by default);
 4. ML images simulated on a copy of the belief; utility = gain / duration.
 
@@ -26,12 +26,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.simulate import MLSimulation
-from ipp_opt.trajectory import BoundaryState, Trajectory, velocity_ramp_times
+from ipp_opt.trajectory import BoundaryState, DynamicLimits, Trajectory, velocity_ramp_times
 
 PENALTY_PER_METRE = 50.0  # utility units lost per metre of excursion outside the box
 PENALTY_PER_RATIO = 50.0  # utility units lost per unit of limit excess after stretching
 SAMPLES_PER_SEGMENT = 12  # inner-loop limit check; the flown plan is checked exactly
-STRETCH_MARGIN = 1.02  # stretch a little beyond the sampled excess: samples miss peaks
+PLAN_MARGIN = 0.9  # flown plans are timed to this fraction of the speed / acceleration limits:
+# the next replan then starts inside the QP's inner polyhedral limits (>= 92 % of the ball)
+RETIME_TOL = 0.02  # sampled maxima within 2 % of the planning target need no re-timing
 MIN_SEGMENT_M = 1e-3  # viewpoints closer than this to the previous one are nudged apart
 
 
@@ -97,23 +99,39 @@ class PathEvaluator:
         self.lower = np.array([0.0, 0.0, lim.min_altitude])
         self.upper = np.array([f.size_x, f.size_y, lim.max_altitude])
         self.evaluations = 0
+        self.target = DynamicLimits(lim.max_speed * PLAN_MARGIN, lim.max_accel * PLAN_MARGIN)
+        # time scaling is exact only when no start derivative is fixed away from zero
+        self._from_rest = not (
+            np.any(start.velocity)
+            or np.any(start.acceleration)
+            or np.any(getattr(start, "jerk", 0.0))
+        )
         self._tau = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
         self._basis_cache = None
 
     def trajectory(self, waypoints) -> tuple[Trajectory, float]:
         """Minimum-snap trajectory through ``waypoints`` ((H, 3), m) from the
-        start, and the remaining sampled limit excess ratio (1 = at the limit)."""
+        start, timed like the plan that would be flown, and its remaining sampled
+        excess over the planning target (1 = at ``PLAN_MARGIN`` x the limits).
+
+        The velocity-ramp times are scaled by one factor so that the sampled
+        maxima reach the target, as :func:`ipp_opt.trajectory.scale_to_limits`
+        does exactly for the flown plan; the image positions scored here are
+        then those the UAV would really fly over.  From rest the scaled curve is
+        the same polynomial in normalised time (no new solve); from a moving
+        start it is solved again.
+        """
         pts = path_points(self.start.position, waypoints, self.upper[2])
-        lim = self.scenario.limits
-        times = velocity_ramp_times(pts, lim)
+        times = velocity_ramp_times(pts, self.scenario.limits)
         traj = self.generator.solve(pts, times, self.start).trajectory
-        excess = self._sampled_excess(traj)
-        if excess > 1.0:
-            traj = self.generator.solve(
-                pts, times * (excess * STRETCH_MARGIN), self.start
-            ).trajectory
-            excess = self._sampled_excess(traj)
-        return traj, excess
+        ratio = self._sampled_excess(traj)
+        if abs(ratio - 1.0) > RETIME_TOL:
+            if self._from_rest:
+                traj = Trajectory(traj.coeffs, traj.segment_times * ratio)
+            else:
+                traj = self.generator.solve(pts, times * ratio, self.start).trajectory
+            ratio = self._sampled_excess(traj)
+        return traj, ratio
 
     def _basis(self, n_coeffs: int) -> np.ndarray:
         """(3M, C): tau^k and its first two derivatives at the M check taus, stacked."""
@@ -136,7 +154,7 @@ class PathEvaluator:
         return out[:, :m], out[:, m : 2 * m] * inv_t, out[:, 2 * m :] * (inv_t * inv_t)
 
     def _sampled_excess(self, traj: Trajectory) -> float:
-        lim = self.scenario.limits
+        lim = self.target
         _, v, a = self._samples(traj)
         v2 = (v * v).sum(axis=2).max()
         a2 = (a * a).sum(axis=2).max()
@@ -164,7 +182,9 @@ class PathEvaluator:
         t_img = self.image_times(traj.duration)
         p = self._samples(traj)[0].reshape(-1, 3)  # excursion outside the box, at the samples
         out = np.maximum(self.lower - p, 0.0).sum() + np.maximum(p - self.upper, 0.0).sum()
-        penalty = PENALTY_PER_METRE * float(out) + PENALTY_PER_RATIO * max(excess - 1.0, 0.0)
+        penalty = PENALTY_PER_METRE * float(out) + PENALTY_PER_RATIO * max(
+            excess - 1.0 - RETIME_TOL, 0.0
+        )
         gain = self.sim.gain(np.clip(traj(t_img), self.lower, self.upper)) if t_img.size else 0.0
         utility = gain / max(traj.duration, self.period_s) - penalty
         wp = traj.waypoints[1:] if waypoints is None else waypoints

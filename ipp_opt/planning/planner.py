@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ipp_opt.planning.cmaes import CMAES
-from ipp_opt.planning.evaluation import PathEvaluator, path_points
+from ipp_opt.planning.evaluation import PLAN_MARGIN, PathEvaluator, path_points
 from ipp_opt.planning.lattice import Lattice
 from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.viewpoints import select_viewpoints
@@ -41,8 +41,6 @@ from ipp_opt.trajectory import (
     velocity_ramp_times,
 )
 
-PLAN_MARGIN = 0.9  # time scaling aims at this fraction of the speed / acceleration limits:
-# the next replan then starts inside the QP's inner polyhedral limits (>= 92 % of the ball)
 BOX_TOL_M = 1e-6  # how far a flown plan may stray outside the field / altitude box
 DENSE_RATE_HZ = 20.0  # sampling rate of the box check on the flown plan
 
