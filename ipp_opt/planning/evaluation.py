@@ -109,10 +109,11 @@ class PathEvaluator:
         self._tau = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
         self._basis_cache = None
 
-    def trajectory(self, waypoints) -> tuple[Trajectory, float]:
+    def trajectory(self, waypoints) -> tuple[Trajectory, tuple[float, float]]:
         """Minimum-snap trajectory through ``waypoints`` ((H, 3), m) from the
-        start, timed like the plan that would be flown, and its remaining sampled
-        excess over the planning target (1 = at ``PLAN_MARGIN`` x the limits).
+        start, timed like the plan that would be flown, and its check
+        ``(ratio, out)``: the sampled maxima over the planning target (1 = at
+        ``PLAN_MARGIN`` x the limits) and the excursion outside the box (m).
 
         The velocity-ramp times are scaled by one factor so that the sampled
         maxima reach the target, as :func:`ipp_opt.trajectory.scale_to_limits`
@@ -124,14 +125,14 @@ class PathEvaluator:
         pts = path_points(self.start.position, waypoints, self.upper[2])
         times = velocity_ramp_times(pts, self.scenario.limits)
         traj = self.generator.solve(pts, times, self.start).trajectory
-        ratio = self._sampled_excess(traj)
+        ratio, out = self._check(traj)
         if abs(ratio - 1.0) > RETIME_TOL:
             if self._from_rest:
                 traj = Trajectory(traj.coeffs, traj.segment_times * ratio)
             else:
                 traj = self.generator.solve(pts, times * ratio, self.start).trajectory
-            ratio = self._sampled_excess(traj)
-        return traj, ratio
+            ratio, out = self._check(traj)
+        return traj, (ratio, out)
 
     def _basis(self, n_coeffs: int) -> np.ndarray:
         """(3M, C): tau^k and its first two derivatives at the M check taus, stacked."""
@@ -153,13 +154,16 @@ class PathEvaluator:
         inv_t = (1.0 / traj.segment_times)[:, None, None]
         return out[:, :m], out[:, m : 2 * m] * inv_t, out[:, 2 * m :] * (inv_t * inv_t)
 
-    def _sampled_excess(self, traj: Trajectory) -> float:
-        lim = self.target
-        _, v, a = self._samples(traj)
+    def _check(self, traj: Trajectory) -> tuple[float, float]:
+        """Sampled limit ratio over the planning target (speed scales with
+        1/stretch, acceleration with 1/stretch^2, so this is the stretch that
+        reaches the target) and the summed excursion (m) outside the box."""
+        p, v, a = self._samples(traj)
         v2 = (v * v).sum(axis=2).max()
         a2 = (a * a).sum(axis=2).max()
-        # speed scales with 1/stretch, acceleration with 1/stretch^2
-        return float(max(np.sqrt(v2) / lim.max_speed, (a2**0.25) / np.sqrt(lim.max_accel)))
+        ratio = max(np.sqrt(v2) / self.target.max_speed, a2**0.25 / np.sqrt(self.target.max_accel))
+        out = np.maximum(self.lower - p, 0.0).sum() + np.maximum(p - self.upper, 0.0).sum()
+        return float(ratio), float(out)
 
     def image_times(self, duration: float) -> np.ndarray:
         """(K,) seconds after the plan starts at which the camera fires."""
@@ -173,18 +177,20 @@ class PathEvaluator:
         """Score one candidate ((H, 3) viewpoints, m)."""
         self.evaluations += 1
         wp = np.asarray(waypoints, dtype=float).reshape(-1, 3)
-        traj, excess = self.trajectory(wp)
-        return self.score(traj, wp, excess)
+        traj, check = self.trajectory(wp)
+        return self.score(traj, wp, check)
 
-    def score(self, traj: Trajectory, waypoints=None, excess: float = 1.0) -> Candidate:
-        """Score a given trajectory (starting at the current state): images at
-        the camera's times, ML gain, utility = gain / duration - penalties."""
+    def score(self, traj: Trajectory, waypoints=None, check=None) -> Candidate:
+        """Score a trajectory that starts at the current state: images at the
+        camera's times, simulated gain, utility = gain / duration - penalties.
+
+        ``check``: ``(ratio, out)`` from :meth:`trajectory`, penalising sampled
+        maxima still over the target and excursions outside the box; ``None``
+        (a plan already checked exactly) penalises box excursions only.
+        """
         t_img = self.image_times(traj.duration)
-        p = self._samples(traj)[0].reshape(-1, 3)  # excursion outside the box, at the samples
-        out = np.maximum(self.lower - p, 0.0).sum() + np.maximum(p - self.upper, 0.0).sum()
-        penalty = PENALTY_PER_METRE * float(out) + PENALTY_PER_RATIO * max(
-            excess - 1.0 - RETIME_TOL, 0.0
-        )
+        ratio, out = check if check is not None else (1.0, self._check(traj)[1])
+        penalty = PENALTY_PER_METRE * out + PENALTY_PER_RATIO * max(ratio - 1.0 - RETIME_TOL, 0.0)
         gain = self.sim.gain(np.clip(traj(t_img), self.lower, self.upper)) if t_img.size else 0.0
         utility = gain / max(traj.duration, self.period_s) - penalty
         wp = traj.waypoints[1:] if waypoints is None else waypoints
