@@ -9,18 +9,22 @@ base belief and its per-cell values are computed once per replan
 (:class:`MLSimulation`), and each candidate works on private copies, so
 candidates never see each other's simulated images.
 
-Two gain models, one belief propagation.  The belief copy always advances with
-the ML observation (the seed's "simulate using ML").  What an image is *worth*:
+Three gain models (``gain``), for what a not-yet-taken image is worth:
 
-- ``expected_gain=False`` (the seed): the drop of the value caused by the ML
-  observation itself;
-- ``expected_gain=True``: the drop expected under the sensor model,
+- ``"ml"`` (the seed): the belief copy advances with the most likely
+  observation, and the image is worth the drop of the value that causes;
+- ``"expected"``: the copy still advances with the ML observation, but the
+  image is worth its expected drop under the sensor model,
   ``v(l) - [P(z=w) v(l + l_hit) + P(z=nw) v(l + l_miss)]`` with
-  ``P(z=w) = tp p + fp (1 - p)``; for entropy this is the mutual information
-  between the cell and the image.  ML assumes every image agrees with the
-  belief, so it overrates repeated weak (high-altitude) images; an optimiser
-  exploits that (docs/planning.md shows the measurements).
-
+  ``P(z=w) = tp p + fp (1 - p)`` (for entropy: the mutual information between
+  the cell and the image).  ML assumes every image agrees with the belief, so
+  it overrates repeated weak (high-altitude) images, and an optimiser exploits
+  that (docs/planning.md has the measurements);
+- ``"sampled"``: every cell's observation is *drawn* from ``P(z=w)``, with one
+  uniform field per image index drawn once per simulation from the planner's
+  generator (common random numbers: all candidates of a replan see the same
+  draws), and the image is worth the drop it causes.  An unbiased estimate of
+  the realised gain of a whole sequence, at the price of sampling noise.
 The simulation runs in float32: candidates' gains differ by far more than
 float32's rounding (tests compare with the float64 public API), and it halves
 the memory traffic.  The mission's own belief stays float64.
@@ -41,8 +45,11 @@ CellValue = Callable[[np.ndarray], np.ndarray]
 _DTYPE = np.float32
 
 
+GAIN_MODELS = ("ml", "expected", "sampled")
+
+
 class MLSimulation:
-    """Simulated ML images from a fixed base belief.
+    """Simulated images from a fixed base belief.
 
     Parameters
     ----------
@@ -51,11 +58,13 @@ class MLSimulation:
     grid : OccupancyGrid
         The belief to simulate from (not modified; its log-odds are copied).
     cell_value : callable
-        Per-cell value of a log-odds array; the gain of a sequence of images is
-        the drop of the total value.
-    expected_gain : bool
-        Score each image by its expected value drop instead of its ML drop
-        (module docstring).
+        Per-cell value of a log-odds array; an image's gain is the drop of the
+        total value.
+    gain : "ml" | "expected" | "sampled"
+        How an image is valued (module docstring).
+    rng : numpy.random.Generator
+        Needed by ``gain="sampled"`` only: the uniform fields are drawn from it,
+        a block at a time as longer image sequences ask for them.
     """
 
     def __init__(
@@ -63,16 +72,23 @@ class MLSimulation:
         sensor: Sensor,
         grid: OccupancyGrid,
         cell_value: CellValue,
-        expected_gain: bool = False,
+        gain: str = "ml",
+        rng: np.random.Generator | None = None,
     ):
+        if gain not in GAIN_MODELS:
+            raise ValueError(f"gain must be one of {GAIN_MODELS}, got {gain!r}")
+        if gain == "sampled" and rng is None:
+            raise ValueError("gain='sampled' needs rng, a numpy.random.Generator")
         self.sensor = sensor
         self.cell_value = cell_value
-        self.expected_gain = bool(expected_gain)
+        self.gain_model = gain
+        self.rng = rng
         self.clamp = float(grid.clamp)
         self.logodds = grid.logodds.astype(_DTYPE)
         self.values = np.asarray(cell_value(self.logodds), dtype=_DTYPE)
         self.total = float(self.values.sum(dtype=np.float64))
         self.max_abs = float(np.abs(self.logodds).max())
+        self._uniforms = np.empty((0, *self.logodds.shape), dtype=_DTYPE)
 
     def gain(self, poses) -> float:
         """Gain of images from ``poses`` ((K, 3) m: x, y, altitude, in order)."""
@@ -82,7 +98,7 @@ class MLSimulation:
         """Simulate images from ``poses`` ((K, 3), m) in order.
 
         Returns ``(gain, logodds)``: the gain and the (ny, nx) float32 log-odds
-        after the ML images (a fresh array).
+        after the simulated images (a fresh array).
         """
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         windows = self.sensor.camera.windows(self.sensor.field, poses)
@@ -96,14 +112,17 @@ class MLSimulation:
         L = self.logodds.copy()
         if not keep.any():
             return 0.0, L
+        index = np.flatnonzero(keep)
         hit, miss, thr = hit[keep], miss[keep], thr[keep]
         # clamping can only matter if the largest reachable |log-odds| exceeds the clamp
         must_clip = self.max_abs + float(np.maximum(np.abs(hit), np.abs(miss)).sum()) > self.clamp
         rows = zip(windows[keep].tolist(), hit.tolist(), miss.tolist(), thr.tolist(), strict=True)
-        if self.expected_gain:
-            tp, fp = clf.likelihoods(poses[keep, 2])
+        if self.gain_model == "ml":
+            return self._ml(L, rows, must_clip), L
+        tp, fp = clf.likelihoods(poses[keep, 2])
+        if self.gain_model == "expected":
             return self._expected(L, rows, tp.tolist(), fp.tolist(), must_clip), L
-        return self._ml(L, rows, must_clip), L
+        return self._sampled(L, rows, tp.tolist(), fp.tolist(), index, must_clip), L
 
     def _ml(self, L, rows, must_clip) -> float:
         V = self.values.copy()
@@ -137,3 +156,29 @@ class MLSimulation:
             V[iy0:iy1, ix0:ix1] = np.where(ml, v_up, v_down)
             L[iy0:iy1, ix0:ix1] = np.where(ml, up, down)
         return gain
+
+    def _sampled(self, L, rows, tps, fps, index, must_clip) -> float:
+        U = self.uniforms(int(index[-1]) + 1)
+        V = self.values.copy()
+        clamp, value = self.clamp, self.cell_value
+        for ((iy0, iy1, ix0, ix1), h, m, _), tp, fp, k in zip(
+            rows, tps, fps, index.tolist(), strict=True
+        ):
+            block = L[iy0:iy1, ix0:ix1]
+            p_weed = _DTYPE(fp) + _DTYPE(tp - fp) / (1 + np.exp(-block))  # P(z = weed)
+            block += np.where(U[k, iy0:iy1, ix0:ix1] < p_weed, _DTYPE(h), _DTYPE(m))
+            if must_clip:
+                np.minimum(block, clamp, out=block)
+                np.maximum(block, -clamp, out=block)
+            V[iy0:iy1, ix0:ix1] = value(block)
+        return self.total - float(V.sum(dtype=np.float64))
+
+    def uniforms(self, n_images: int) -> np.ndarray:
+        """(>= n_images, ny, nx) float32 uniforms of the sampled model, drawn
+        from ``rng`` in blocks of 8 images as needed (the same for every call)."""
+        have = self._uniforms.shape[0]
+        if n_images > have:
+            more = -(-(n_images - have) // 8) * 8
+            block = self.rng.random((more, *self.logodds.shape), dtype=_DTYPE)
+            self._uniforms = np.concatenate([self._uniforms, block])
+        return self._uniforms

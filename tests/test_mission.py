@@ -39,7 +39,7 @@ def assert_flyable(result, scenario):
     assert check_dynamics(traj, scenario.limits).ok
     # smooth across replans: position, velocity, acceleration continuous at every knot
     k = traj.knot_times[1:-1]
-    for order in (0, 1, 2):
+    for order in (0, 1, 2) if k.size else ():
         left = traj(k - 1e-7, order)
         right = traj(k + 1e-7, order)
         assert np.abs(left - right).max() < 1e-4 * (10**order)

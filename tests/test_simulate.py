@@ -188,7 +188,7 @@ def test_expected_gain_equals_an_independent_loop(seed, n_images, poses):
     assume(margin > TIE_MARGIN)
     for value in (entropy_bits, unclassified_value):
         want, want_l = slow_expected(grid, poses, value)
-        sim = MLSimulation(SENSOR, grid, value, expected_gain=True)
+        sim = MLSimulation(SENSOR, grid, value, gain="expected")
         gain, l_after = sim.run(poses)
         np.testing.assert_allclose(l_after, want_l, rtol=0, atol=LOGODDS_TOL)
         assert abs(gain - want) <= GAIN_TOL_BITS + 1e-6 * abs(want), (gain, want)
@@ -201,7 +201,7 @@ def test_expected_entropy_gain_is_the_mutual_information_of_one_image():
     tp, fp = (float(v) for v in SCENARIO.classifier.likelihoods(h))
     pz = 0.5 * (tp + fp)
     mi = binary_entropy_bits(pz) - 0.5 * (binary_entropy_bits(tp) + binary_entropy_bits(fp))
-    sim = MLSimulation(SENSOR, OccupancyGrid(SCENARIO.field.shape), entropy_bits, True)
+    sim = MLSimulation(SENSOR, OccupancyGrid(SCENARIO.field.shape), entropy_bits, "expected")
     pose = np.array([[25.0, 25.0, h]])
     iy0, iy1, ix0, ix1 = SCENARIO.camera.windows(SCENARIO.field, pose)[0]
     cells = (iy1 - iy0) * (ix1 - ix0)
@@ -212,3 +212,69 @@ def test_expected_entropy_gain_is_the_mutual_information_of_one_image():
     twice = np.vstack([pose, pose])
     assert ml.gain(twice) - ml.gain(pose) > ml.gain(pose)
     assert sim.gain(twice) - sim.gain(pose) < sim.gain(pose)
+
+
+# ---------------------------------------------------------------- sampled gain
+def slow_sampled(grid, poses, value, uniforms):
+    """Independent float64 loop with the same uniforms: image k's cell draws
+    "weed" when its uniform is below P(z=w) = tp p + fp (1 - p)."""
+    g = grid.copy()
+    before = float(np.sum(value(g.logodds), dtype=np.float64))
+    for k, pose in enumerate(poses):
+        tp, fp = (float(v) for v in SCENARIO.classifier.likelihoods(pose[2]))
+        if tp == fp:
+            continue
+        m = SENSOR.observe_ml(g.logodds, pose)  # only for its window
+        block = g.logodds[m.cells]
+        p = 1.0 / (1.0 + np.exp(-block))
+        weed = uniforms[k][m.cells] < tp * p + fp * (1.0 - p)
+        g.update(m.cells, np.where(weed, math.log(tp / fp), math.log((1 - tp) / (1 - fp))))
+    return before - float(np.sum(value(g.logodds), dtype=np.float64)), g.logodds
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_images=st.integers(0, 20),
+    poses=st.lists(pose_strategy, min_size=1, max_size=10),
+)
+def test_sampled_gain_equals_an_independent_loop(seed, n_images, poses):
+    grid = noisy_belief(seed, n_images)
+    poses = np.array(poses)
+    for value in (entropy_bits, unclassified_value):
+        sim = MLSimulation(SENSOR, grid, value, gain="sampled", rng=np.random.default_rng(seed))
+        gain, l_after = sim.run(poses)
+        U = sim.uniforms(len(poses)).astype(float)
+        want, want_l = slow_sampled(grid, poses, value, U)
+        # a cell whose uniform sits within float32 rounding of P(z=w) may draw differently
+        np.testing.assert_allclose(l_after, want_l, rtol=0, atol=LOGODDS_TOL)
+        if value is unclassified_value:
+            assert gain == want
+        else:
+            assert abs(gain - want) <= GAIN_TOL_BITS, (gain, want)
+        assert sim.gain(poses) == gain  # the draws are fixed: common random numbers
+
+
+def test_sampled_gain_is_unbiased_for_one_image():
+    """E[sampled gain of one image] = the expected gain (the mutual information)."""
+    grid = noisy_belief(7, 20)
+    pose = np.array([[22.0, 27.0, 18.0]])
+    want = MLSimulation(SENSOR, grid, entropy_bits, gain="expected").gain(pose)
+    draws = np.array(
+        [
+            MLSimulation(
+                SENSOR, grid, entropy_bits, gain="sampled", rng=np.random.default_rng(s)
+            ).gain(pose)
+            for s in range(400)
+        ]
+    )
+    se = draws.std(ddof=1) / np.sqrt(len(draws))
+    assert abs(draws.mean() - want) < 5 * se, (draws.mean(), want, se)
+
+
+def test_gain_model_errors_name_the_problem():
+    grid = OccupancyGrid(SCENARIO.field.shape)
+    with pytest.raises(ValueError, match="gain must be one of"):
+        MLSimulation(SENSOR, grid, entropy_bits, gain="mean")
+    with pytest.raises(ValueError, match="needs rng"):
+        MLSimulation(SENSOR, grid, entropy_bits, gain="sampled")

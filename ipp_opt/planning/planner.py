@@ -27,7 +27,7 @@ from ipp_opt.planning.evaluation import PLAN_MARGIN, PathEvaluator, path_points
 from ipp_opt.planning.lattice import Lattice
 from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.viewpoints import select_viewpoints
-from ipp_opt.simulate import MLSimulation
+from ipp_opt.simulate import GAIN_MODELS, MLSimulation
 from ipp_opt.trajectory import (
     BoundaryState,
     ClosedFormMinSnap,
@@ -110,12 +110,14 @@ class Formulation:
     lattice : candidate viewpoints.
     horizon : viewpoints per plan (seed: 7).
     n_intermediate : intermediate points before each global one (default 1).
-    expected_gain : score each simulated image by its *expected* drop of the
-        objective's value under the sensor model (for entropy, the mutual
-        information), while the belief copy is still advanced with the ML
-        observation as in the seed.  ``False`` scores the ML drop itself, as the
-        seed does; ML overrates repeated weak (high-altitude) images, which an
-        optimiser then exploits (docs/planning.md).
+    gain : how a simulated image is valued when scoring paths: ``"sampled"``
+        (default: observations drawn from the sensor model, common random
+        numbers per replan — an unbiased estimate of what the path would
+        realise), ``"expected"`` (the expected drop per image, with the seed's
+        ML belief propagation) or ``"ml"`` (the seed: the drop its ML
+        observation causes).  The greedy step values its single images with
+        ``"expected"`` when ``"sampled"`` is chosen (exact for one image, and
+        noise-free).  See :mod:`ipp_opt.simulate` and docs/planning.md.
     replan_after : viewpoints flown before replanning (``None``: the whole plan,
         the seed's alternation of execution and replanning).
     """
@@ -128,10 +130,12 @@ class Formulation:
     lattice: Lattice = field(default_factory=Lattice)
     horizon: int = 7
     n_intermediate: int = 1
-    expected_gain: bool = True
+    gain: str = "sampled"
     replan_after: int | None = None
 
     def __post_init__(self):
+        if self.gain not in GAIN_MODELS:
+            raise ValueError(f"gain must be one of {GAIN_MODELS}, got {self.gain!r}")
         if self.replan_after is not None and (
             isinstance(self.replan_after, bool)
             or int(self.replan_after) != self.replan_after
@@ -171,10 +175,10 @@ class Formulation:
             rng,
             self.horizon,
             self.n_intermediate,
-            self.expected_gain,
+            "expected" if self.gain == "sampled" else self.gain,
         )
         scoring = self.objective.at(t, scenario.budget_s, rng)
-        sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.expected_gain)
+        sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.gain, rng)
         ev = PathEvaluator(scenario, sim, self.generator, state, first_image_s)
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}

@@ -35,7 +35,7 @@ def select_viewpoints(
     rng: np.random.Generator,
     horizon: int = 7,
     n_intermediate: int = 1,
-    expected_gain: bool = False,
+    gain: str = "ml",
 ) -> Viewpoints:
     """Fill a horizon of ``horizon`` viewpoints greedily.
 
@@ -54,7 +54,8 @@ def select_viewpoints(
         at the planned time ``t + time so far``.
     position : (3,) metres — where the horizon starts.
     t : seconds of mission time at the replan.
-    expected_gain : score images by their expected gain (see ``MLSimulation``).
+    gain : how a simulated image is valued, ``"ml"`` or ``"expected"`` (see
+        :class:`ipp_opt.simulate.MLSimulation`).
     """
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon!r}")
@@ -77,7 +78,7 @@ def select_viewpoints(
             sensor,
             OccupancyGrid(logodds.shape, clamp=grid.clamp, logodds=logodds),
             chosen.cell_value(scenario),
-            expected_gain,
+            gain,
         )
         movable = np.linalg.norm(candidates - prev, axis=1) >= MIN_HOP_M
         scores = np.full(len(candidates), -np.inf)
