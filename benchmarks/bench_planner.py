@@ -25,6 +25,7 @@ from ipp_opt.planning.evaluation import PathEvaluator  # noqa: E402
 from ipp_opt.planning.lattice import Lattice  # noqa: E402
 from ipp_opt.planning.mission import run_mission  # noqa: E402
 from ipp_opt.planning.objectives import Information  # noqa: E402
+from ipp_opt.planning.planner import Formulation  # noqa: E402
 from ipp_opt.planning.viewpoints import select_viewpoints  # noqa: E402
 from ipp_opt.simulate import MLSimulation  # noqa: E402
 from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap  # noqa: E402
@@ -66,27 +67,43 @@ def main() -> None:
     scen = Scenario()
     rng = np.random.default_rng(0)
     grid = midmission_belief(scen, rng)
-    state = BoundaryState(np.array([20.0, 30.0, 15.0]), np.array([1.0, -0.5, -0.3]))
+    position = np.array([20.0, 30.0, 15.0])
     pts = Lattice().points(scen.field, scen.camera)
-    vps = select_viewpoints(scen, grid, pts, Information(), state.position, 60.0, rng)
-    sim = MLSimulation(scen.sensor, grid, Information().cell_value(scen))
-    ev = PathEvaluator(scen, sim, ClosedFormMinSnap(), state, 2.0)
+    vps = select_viewpoints(scen, grid, pts, Information(), position, 60.0, rng)
+    gain = Formulation().gain  # the planner's default gain model
     x = vps.waypoints
     jitter = [x + rng.normal(0, 2.0, x.shape) for _ in range(200)]
-    for j in jitter[:20]:
-        ev.evaluate(np.clip(j, ev.lower, ev.upper))
-    times = []
-    for j in jitter * (1 if args.quick else 3):
-        j = np.clip(j, ev.lower, ev.upper)
-        t0 = time.perf_counter()
-        ev.evaluate(j)
-        times.append(time.perf_counter() - t0)
-    cand = ev.evaluate(x)
-    print(
-        f"candidate path: {len(x)} viewpoints, {cand.trajectory.duration:.1f} s, "
-        f"{cand.image_times.size} images"
+    # The default mission flies whole plans, which end at rest, so replans start at
+    # rest (one closed-form solve per candidate); with replan_after the start moves
+    # and each candidate is solved twice (timing from a moving start is not a scaling).
+    starts = (
+        ("from rest (default missions)", BoundaryState(position), 1.0),
+        ("from a moving start", BoundaryState(position, np.array([1.0, -0.5, -0.3])), None),
     )
-    line("one candidate evaluation (median)", 1e3 * statistics.median(times), "ms", 1.0)
+    for label, start, target in starts:
+        sim = MLSimulation(
+            scen.sensor, grid, Information().cell_value(scen), gain, np.random.default_rng(1)
+        )
+        ev = PathEvaluator(scen, sim, ClosedFormMinSnap(), start, 2.0)
+        for j in jitter[:20]:
+            ev.evaluate(np.clip(j, ev.lower, ev.upper))
+        times = []
+        for j in jitter * (1 if args.quick else 3):
+            j = np.clip(j, ev.lower, ev.upper)
+            t0 = time.perf_counter()
+            ev.evaluate(j)
+            times.append(time.perf_counter() - t0)
+        cand = ev.evaluate(x)
+        print(
+            f"candidate path {label}: {len(x)} viewpoints, {cand.trajectory.duration:.1f} s, "
+            f"{cand.image_times.size} images, gain model {gain!r}"
+        )
+        ms = 1e3 * statistics.median(times)
+        if target is None:
+            print(f"  {'one candidate evaluation (median)':<44} {ms:10.3f} ms")
+        else:
+            line("one candidate evaluation (median)", ms, "ms", target)
+    state = starts[1][1]
 
     f = formulations.get("time-varying-global")
     walls, evals = [], []

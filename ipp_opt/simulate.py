@@ -48,6 +48,11 @@ _DTYPE = np.float32
 GAIN_MODELS = ("ml", "expected", "sampled")
 
 
+def _p_weed(logodds: np.ndarray, tp: float, fp: float) -> np.ndarray:
+    """P(z = weed) = tp p + fp (1 - p) with p = sigmoid(l) = (1 + tanh(l/2)) / 2."""
+    return _DTYPE(0.5 * (tp + fp)) + _DTYPE(0.5 * (tp - fp)) * np.tanh(logodds * _DTYPE(0.5))
+
+
 class MLSimulation:
     """Simulated images from a fixed base belief.
 
@@ -129,7 +134,7 @@ class MLSimulation:
         clamp, value = self.clamp, self.cell_value
         for (iy0, iy1, ix0, ix1), h, m, t in rows:
             block = L[iy0:iy1, ix0:ix1]
-            block += np.where(block > t, _DTYPE(h), _DTYPE(m))
+            block += (block > t) * _DTYPE(h - m) + _DTYPE(m)  # hit where "weed" is likelier
             if must_clip:
                 np.minimum(block, clamp, out=block)
                 np.maximum(block, -clamp, out=block)
@@ -149,7 +154,7 @@ class MLSimulation:
                 np.minimum(up, clamp, out=up)
                 np.maximum(down, -clamp, out=down)
             v_up, v_down = value(up), value(down)
-            p_weed = _DTYPE(fp) + _DTYPE(tp - fp) / (1 + np.exp(-block))  # P(z = weed)
+            p_weed = _p_weed(block, tp, fp)
             old = V[iy0:iy1, ix0:ix1]
             gain += float(old.sum() - (v_down + p_weed * (v_up - v_down)).sum())
             ml = block > t
@@ -165,8 +170,8 @@ class MLSimulation:
             rows, tps, fps, index.tolist(), strict=True
         ):
             block = L[iy0:iy1, ix0:ix1]
-            p_weed = _DTYPE(fp) + _DTYPE(tp - fp) / (1 + np.exp(-block))  # P(z = weed)
-            block += np.where(U[k, iy0:iy1, ix0:ix1] < p_weed, _DTYPE(h), _DTYPE(m))
+            weed = U[k, iy0:iy1, ix0:ix1] < _p_weed(block, tp, fp)
+            block += weed * _DTYPE(h - m) + _DTYPE(m)
             if must_clip:
                 np.minimum(block, clamp, out=block)
                 np.maximum(block, -clamp, out=block)
