@@ -288,14 +288,24 @@ class Sensor:
         pose = np.asarray(pose, dtype=float)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"pose must be a finite (3,) array (x, y, altitude), got {pose!r}")
+        if pose[2] <= 0:
+            raise ValueError(f"pose altitude must be > 0 m (above the ground), got {pose[2]!r}")
         return tuple(int(v) for v in self.camera.windows(self.field, pose[None])[0]), float(pose[2])
+
+    def _grid(self, name: str, array) -> np.ndarray:
+        a = np.asarray(array)
+        if a.shape != self.field.shape:
+            raise ValueError(
+                f"{name} must have the field's shape {self.field.shape}, got {a.shape}"
+            )
+        return a
 
     def observe(self, truth: np.ndarray, pose, rng: np.random.Generator) -> Measurement:
         """A noisy image: each seen cell reports weed with probability ``tp(h)``
         if it is weed in ``truth`` ((ny, nx) bool) and ``fp(h)`` otherwise."""
         window, h = self._window(pose)
         cells = window_slices(window)
-        t = np.asarray(truth, dtype=bool)[cells]
+        t = self._grid("truth", truth).astype(bool, copy=False)[cells]
         tp, fp = self.classifier.likelihoods(h)
         z = rng.random(t.shape) < np.where(t, tp, fp)
         hit, miss = self.classifier.increments(h)
@@ -307,5 +317,5 @@ class Sensor:
         window, h = self._window(pose)
         cells = window_slices(window)
         hit, miss = self.classifier.increments(h)
-        z = np.asarray(logodds)[cells] > self.classifier.ml_threshold(h)
+        z = self._grid("logodds", logodds)[cells] > self.classifier.ml_threshold(h)
         return Measurement(window, np.where(z, hit, miss), h)

@@ -15,6 +15,7 @@ from ipp_opt import (
     FieldSpec,
     OccupancyGrid,
     QuadraticCurve,
+    Scenario,
     Sensor,
     TableCurve,
 )
@@ -384,3 +385,15 @@ def test_sensor_rejects_bad_poses(pose):
         sensor.observe_ml(np.zeros((100, 100)), pose)
     with pytest.raises(ValueError, match="pose"):
         sensor.observe(np.zeros((100, 100), bool), pose, np.random.default_rng(0))
+
+
+def test_sensor_rejects_poses_below_ground_and_wrong_grids():
+    scen = Scenario()
+    sensor = scen.sensor
+    truth = np.zeros(scen.field.shape, bool)
+    with pytest.raises(ValueError, match="altitude must be > 0 m.*-1.0"):
+        sensor.observe(truth, (10.0, 10.0, -1.0), np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"truth must have the field's shape \(100, 100\)"):
+        sensor.observe(np.zeros((50, 50), bool), (10.0, 10.0, 5.0), np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"logodds must have the field's shape"):
+        sensor.observe_ml(np.zeros((100, 99)), (10.0, 10.0, 5.0))
