@@ -24,6 +24,7 @@ from ipp_opt._validate import finite, positive
 from ipp_opt.field import FieldSpec
 
 UNINFORMATIVE = 0.5  # the classifier's output where it no longer discriminates
+_COEF_TOL = 1e-12  # a fitted term smaller than this (probability units) over the heights is 0
 
 
 @dataclass(frozen=True)
@@ -51,8 +52,13 @@ class QuadraticCurve:
         object.__setattr__(self, "heights", h)
         object.__setattr__(self, "values", p)
         coef = np.polyfit(h, p, 2)
+        # rounding leaves ~1e-17 where a coefficient is really zero (e.g. constant
+        # values), which would put a phantom 0.5 crossing at ~1e7 m: snap those to 0
+        span = max(abs(v) for v in h)
+        coef[0] = 0.0 if abs(coef[0]) * span**2 < _COEF_TOL else coef[0]
+        coef[1] = 0.0 if abs(coef[1]) * span < _COEF_TOL else coef[1]
         c = coef - np.array([0.0, 0.0, UNINFORMATIVE])
-        roots = np.roots(c) if abs(c[0]) > 0 else np.roots(c[1:])
+        roots = np.roots(np.trim_zeros(c, "f")) if np.any(c[:2]) else np.array([])
         real = [r.real for r in roots if abs(r.imag) < 1e-12 and r.real > min(h)]
         # derived once here: the curve is evaluated thousands of times per replan
         object.__setattr__(self, "_coef", tuple(coef.tolist()))

@@ -397,3 +397,10 @@ def test_sensor_rejects_poses_below_ground_and_wrong_grids():
         sensor.observe(np.zeros((50, 50), bool), (10.0, 10.0, 5.0), np.random.default_rng(0))
     with pytest.raises(ValueError, match=r"logodds must have the field's shape"):
         sensor.observe_ml(np.zeros((100, 99)), (10.0, 10.0, 5.0))
+
+
+def test_constant_and_linear_curves_have_no_phantom_saturation():
+    assert QuadraticCurve(values=(0.9, 0.9, 0.9)).saturation_height == math.inf
+    lin = QuadraticCurve(heights=(0.0, 10.0, 20.0), values=(0.9, 0.7, 0.5))  # a line
+    assert lin.saturation_height == pytest.approx(20.0)
+    assert float(lin(30.0)) == 0.5 and float(lin(10.0)) == pytest.approx(0.7)
