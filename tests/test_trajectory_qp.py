@@ -15,6 +15,7 @@ from ipp_opt.trajectory import (
     QPMinSnap,
     TrajectoryInfeasible,
     check_dynamics,
+    stretch_until_feasible,
     velocity_ramp_times,
 )
 from ipp_opt.trajectory.limits import sphere_directions
@@ -156,3 +157,24 @@ def test_qp_bad_inputs():
         gen.solve([[0, 0, 0], [np.nan, 0, 0]], [1.0])
     with pytest.raises(ValueError, match=r"segment_times\[0\]"):
         gen.solve([[0, 0, 0], [1, 0, 0]], [-1.0])
+
+
+def test_a_start_beyond_the_inner_polytope_but_within_the_limits_is_solved():
+    """The start's acceleration is given: at 95 % of the limit along a polytope facet
+    normal it lies outside the 92 % inner polytope, yet the QP must still solve."""
+    qp = QPMinSnap(LIMITS)
+    u = qp.polytope.directions[0]
+    assert 0.95 > qp.polytope.scale
+    start = BoundaryState(np.array([10.0, 10.0, 10.0]), np.zeros(3), 0.95 * LIMITS.max_accel * u)
+    wp = np.array([[10.0, 10.0, 10.0], [30.0, 20.0, 15.0], [40.0, 40.0, 10.0]])
+    sol = stretch_until_feasible(qp, wp, velocity_ramp_times(wp, LIMITS) * 1.5, start)
+    assert check_dynamics(sol.trajectory, LIMITS).ok
+    assert np.allclose(sol.trajectory.state(0.0)[2], start.acceleration, atol=1e-9)
+
+
+def test_a_start_over_the_limits_still_fails_loudly():
+    qp = QPMinSnap(LIMITS)
+    start = BoundaryState(np.array([10.0, 10.0, 10.0]), np.zeros(3), np.array([1.6, 0.0, 0.0]))
+    wp = np.array([[10.0, 10.0, 10.0], [30.0, 20.0, 15.0]])
+    with pytest.raises(TrajectoryInfeasible):
+        qp.solve(wp, velocity_ramp_times(wp, LIMITS) * 2, start)

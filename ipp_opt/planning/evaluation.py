@@ -8,7 +8,7 @@ score is built in four steps, thousands of times per replan:
    (closed form: the fast path);
 2. one time scaling from a cheap limit check on a fixed grid of samples per
    segment, so the candidate is timed like the plan that would be flown (at
-   ``PLAN_MARGIN`` x the limits); the exact check and time scaling happen once,
+   ``limit_fraction`` x the limits); the exact check and time scaling happen once,
    on the plan that is flown (:mod:`ipp_opt.planning.planner`);
 3. camera poses along it at the mission's image times (0.2 Hz by default);
 4. ML images simulated on a copy of the belief; utility = gain / duration.
@@ -31,8 +31,8 @@ from ipp_opt.trajectory import BoundaryState, DynamicLimits, Trajectory, velocit
 PENALTY_PER_METRE = 50.0  # utility units lost per metre of excursion outside the box
 PENALTY_PER_RATIO = 50.0  # utility units lost per unit of limit excess after stretching
 SAMPLES_PER_SEGMENT = 12  # inner-loop limit check; the flown plan is checked exactly
-PLAN_MARGIN = 0.9  # flown plans are timed to this fraction of the speed / acceleration limits:
-# the next replan then starts inside the QP's inner polyhedral limits (>= 92 % of the ball)
+HEADROOM = 0.9  # fraction of the limits plans aim at when the next replan starts moving:
+# from a start at a limit, every time scaling can fail; below it there is room to turn
 RETIME_TOL = 0.02  # sampled maxima within 2 % of the planning target need no re-timing
 MIN_SEGMENT_M = 1e-3  # viewpoints closer than this to the previous one are nudged apart
 
@@ -84,10 +84,19 @@ class PathEvaluator:
         The UAV's current position, velocity and acceleration.
     first_image_s : float, seconds
         Time from now to the next image of the camera's schedule.
+    limit_fraction : float in (0, 1]
+        Plans are timed to this fraction of the speed and acceleration limits
+        (1 when the next replan starts at rest; :data:`HEADROOM` otherwise).
     """
 
     def __init__(
-        self, scenario, sim: MLSimulation, generator, start: BoundaryState, first_image_s: float
+        self,
+        scenario,
+        sim: MLSimulation,
+        generator,
+        start: BoundaryState,
+        first_image_s: float,
+        limit_fraction: float = 1.0,
     ):
         self.scenario = scenario
         self.sim = sim
@@ -99,7 +108,7 @@ class PathEvaluator:
         self.lower = np.array([0.0, 0.0, lim.min_altitude])
         self.upper = np.array([f.size_x, f.size_y, lim.max_altitude])
         self.evaluations = 0
-        self.target = DynamicLimits(lim.max_speed * PLAN_MARGIN, lim.max_accel * PLAN_MARGIN)
+        self.target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
         # time scaling is exact only when no start derivative is fixed away from zero
         self._from_rest = not (
             np.any(start.velocity)
@@ -113,7 +122,7 @@ class PathEvaluator:
         """Minimum-snap trajectory through ``waypoints`` ((H, 3), m) from the
         start, timed like the plan that would be flown, and its check
         ``(ratio, out)``: the sampled maxima over the planning target (1 = at
-        ``PLAN_MARGIN`` x the limits) and the excursion outside the box (m).
+        ``limit_fraction`` x the limits) and the excursion outside the box (m).
 
         The velocity-ramp times are scaled by one factor so that the sampled
         maxima reach the target, as :func:`ipp_opt.trajectory.scale_to_limits`

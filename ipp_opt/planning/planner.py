@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ipp_opt.planning.cmaes import CMAES
-from ipp_opt.planning.evaluation import PLAN_MARGIN, PathEvaluator, path_points
+from ipp_opt.planning.evaluation import HEADROOM, PathEvaluator, path_points
 from ipp_opt.planning.lattice import Lattice
 from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.viewpoints import select_viewpoints
@@ -179,7 +179,10 @@ class Formulation:
         )
         scoring = self.objective.at(t, scenario.budget_s, rng)
         sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.gain, rng)
-        ev = PathEvaluator(scenario, sim, self.generator, state, first_image_s)
+        # whole plans end at rest, so the next replan starts at rest and plans may use
+        # the full limits; a plan cut short hands a moving state on: leave headroom
+        fraction = 1.0 if self.replan_after is None else HEADROOM
+        ev = PathEvaluator(scenario, sim, self.generator, state, first_image_s, fraction)
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}
         best = greedy
@@ -203,7 +206,7 @@ class Formulation:
         for label, cand in (("greedy", greedy), ("optimised", best)):
             if label == "optimised" and cand is greedy:
                 continue
-            traj, method, why = _flyable(scenario, self.generator, state, cand.waypoints)
+            traj, method, why = _flyable(scenario, self.generator, state, cand.waypoints, fraction)
             if traj is None:
                 status[f"rejected_{label}"] = why
             else:
@@ -281,15 +284,16 @@ def stretch_segments(generator, waypoints, segment_times, limits, start=None):
     )
 
 
-def _flyable(scenario, generator, state: BoundaryState, waypoints):
+def _flyable(scenario, generator, state: BoundaryState, waypoints, limit_fraction: float = 1.0):
     """Exact-limits trajectory through ``waypoints`` from ``state``.
 
     Returns ``(trajectory, method, None)``, or ``(None, None, reason)`` if no
     method meets the limits or the path leaves the field/altitude box.  Methods,
     in order: uniform time scaling and then per-segment stretching of the
-    ``generator``'s solution, both aiming at ``PLAN_MARGIN`` x the limits (so
-    the next replan starts with headroom); then the OSQP minimum-snap QP, which
-    enforces the limits themselves as constraints.  From a moving start, time
+    ``generator``'s solution, both aiming at ``limit_fraction`` x the limits
+    (below 1 when the next replan starts moving, so it starts with headroom);
+    then the OSQP minimum-snap QP, which enforces the limits themselves as
+    constraints.  From a moving start, time
     scaling can fail at every factor (a long first segment lets the initial
     acceleration build speed); the QP then shapes the polynomial instead.
     """
@@ -297,7 +301,7 @@ def _flyable(scenario, generator, state: BoundaryState, waypoints):
     pts = path_points(state.position, waypoints, lim.max_altitude)
     times = velocity_ramp_times(pts, lim)
     errors = []
-    target = DynamicLimits(lim.max_speed * PLAN_MARGIN, lim.max_accel * PLAN_MARGIN)
+    target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
     attempts = (
         ("scale", lambda: scale_to_limits(generator, pts, times, target, start=state)),
         ("stretch", lambda: stretch_segments(generator, pts, times, target, start=state)),

@@ -63,6 +63,10 @@ SAMPLE_MERGE_TOL = 1e-9
 """A new sample within this (normalised time) of an existing one of the same segment
 and order means the QP is not converging on that violation: fail loudly, don't loop."""
 
+START_TAU = 1e-9
+"""Samples of the first segment at ``τ <= START_TAU`` sit on the fixed start state and
+are not constrained (see :meth:`QPMinSnap.solve`)."""
+
 WORKSPACE_CACHE_SIZE = 32
 """Most OSQP workspaces kept per generator (oldest dropped first)."""
 
@@ -272,6 +276,11 @@ class QPMinSnap:
         floors = ((vmax * (1 + DYNAMICS_TOL)) ** 2, (amax * (1 + DYNAMICS_TOL)) ** 2)
         free_traj, _ = trajectory_of(-g)
         samples = _merge(self._peaks(free_traj), self._uniform(s_count))[0]
+        # the start's velocity and acceleration are given, not chosen: constraining them
+        # to the inner polytope would make a start beyond its 92 % radius infeasible.
+        # They are checked exactly like every other point (a start over a limit still
+        # fails loudly, through the violation check).
+        samples = samples[~((samples[:, 0] == 0) & (samples[:, 1] <= START_TAU))]
         z_start = -g if self.warm_start else np.zeros_like(g)
         for it in range(1, self.max_refinements + 2):
             ws = self._workspace(s_count, nf, samples.shape[0])
