@@ -9,7 +9,22 @@ from ipp_opt.sensor import Camera, Classifier, Measurement, QuadraticCurve, Sens
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "Classifier", "FieldSpec", "MapMetrics", "MaskField", "Measurement",
-    "OccupancyGrid", "PoissonWeeds", "QuadraticCurve", "Scenario", "Sensor", "StartState",
-    "TableCurve", "ThomasClusters", "Thresholds", "UAVLimits", "entropy_bits", "map_metrics",
+    "Camera",
+    "Classifier",
+    "FieldSpec",
+    "MapMetrics",
+    "MaskField",
+    "Measurement",
+    "OccupancyGrid",
+    "PoissonWeeds",
+    "QuadraticCurve",
+    "Scenario",
+    "Sensor",
+    "StartState",
+    "TableCurve",
+    "ThomasClusters",
+    "Thresholds",
+    "UAVLimits",
+    "entropy_bits",
+    "map_metrics",
 ]

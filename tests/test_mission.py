@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 import formulations
-from ipp_opt import Scenario
+from ipp_opt import Scenario, StartState
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.mission import run_mission
 from ipp_opt.trajectory import check_dynamics
 
 LIMIT_TOL = 1e-6  # relative slack on the limits on dense samples
 TIME_TOL = 1e-9  # seconds
+BOX_TOL = 1e-6  # metres outside the field / altitude range
 SHORT = dataclasses.replace(Scenario(), budget_s=60.0)
 
 
@@ -37,15 +38,20 @@ def assert_flyable(result, scenario):
     assert v.max() <= scenario.limits.max_speed * (1 + LIMIT_TOL), v.max()
     assert a.max() <= scenario.limits.max_accel * (1 + LIMIT_TOL), a.max()
     assert check_dynamics(traj, scenario.limits).ok
-    # smooth across replans: position, velocity, acceleration continuous at every knot
+    # smooth across replans: position to jerk continuous at every knot
     k = traj.knot_times[1:-1]
-    for order in (0, 1, 2) if k.size else ():
+    for order in (0, 1, 2, 3) if k.size else ():
         left = traj(k - 1e-7, order)
         right = traj(k + 1e-7, order)
-        assert np.abs(left - right).max() < 1e-4 * (10**order)
+        assert np.abs(left - right).max() < 1e-4 * (10**order), order
+    # inside the field and the altitude range: exact extrema, and dense samples
+    lo, hi = traj.extent()
+    f, lim = scenario.field, scenario.limits
+    assert lo[0] >= -BOX_TOL and lo[1] >= -BOX_TOL and lo[2] >= lim.min_altitude - BOX_TOL
+    assert hi[0] <= f.size_x + BOX_TOL and hi[1] <= f.size_y + BOX_TOL
+    assert hi[2] <= lim.max_altitude + BOX_TOL
     p = traj(t)
-    assert p[:, 2].min() >= scenario.limits.min_altitude - 1e-6
-    assert p[:, :2].min() >= -1e-6 and p[:, 0].max() <= scenario.field.size_x + 1e-6
+    assert np.all(p >= lo - 1e-12) and np.all(p <= hi + 1e-12)  # extent really bounds it
 
 
 @pytest.mark.parametrize("name", formulations.names())
@@ -104,6 +110,10 @@ def test_budget_is_never_exceeded_for_odd_budgets():
         assert result.trajectory.duration <= budget + TIME_TOL
         assert result.metrics[-1].t <= budget + TIME_TOL
         assert_flyable(result, scen)
+        period = scen.camera.period_s
+        n = int(budget // period) + 1  # images at 0, 5, 10, ... <= budget
+        assert np.allclose(result.images[:, 0], period * np.arange(n))
+        assert np.allclose(result.images[:, 1:], result.trajectory(result.images[:, 0]))
 
 
 def test_mission_rejects_bad_seed():
@@ -151,3 +161,19 @@ def test_a_failed_first_replan_raises():
 
     with pytest.raises(PlanningError):
         run_mission(SHORT, Never(), seed=0)
+
+
+def test_a_whole_mission_leaves_the_global_rng_alone():
+    np.random.seed(7)  # noqa: NPY002 - the point is to watch the legacy global RNG
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    run_mission(SHORT, fast("time-varying-global"), seed=0)
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
+
+
+def test_lawnmower_from_a_state_it_cannot_recover_says_so():
+    """Climbing at 2.5 m/s 1 m below the ceiling: no leg stays in the box."""
+    scen = dataclasses.replace(
+        Scenario(), start=StartState(np.array([25.0, 25.0, 44.0]), np.array([0.0, 0.0, 2.5]))
+    )
+    with pytest.raises(ValueError, match="field/altitude box"):
+        run_mission(scen, formulations.get("lawnmower"), seed=0)

@@ -4,7 +4,7 @@ flyable on dense sampling, or says clearly that it cannot (PlanningError)."""
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import formulations
@@ -62,7 +62,14 @@ def test_flyable_paths_meet_the_limits_or_say_why(state, waypoints):
         assert_flyable(traj, state)
 
 
+# found in review: TOPP-RA (a report only) failed here and used to abort the plan
+TOPPRA_FAILS = BoundaryState(
+    np.array([3.0, 3.0, 4.0]), np.array([0.0, 0.0, 0.375]), np.array([0.0, 0.0, -1.0])
+)
+
+
 @settings(max_examples=12, deadline=None)
+@example(state=TOPPRA_FAILS, seed=0)
 @given(state=states, seed=st.integers(0, 2**31 - 1))
 def test_plans_from_moving_states_are_flyable_or_raise(state, seed):
     rng = np.random.default_rng(seed)

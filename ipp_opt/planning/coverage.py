@@ -22,10 +22,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ipp_opt.planning.planner import PlanResult
-from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap, Trajectory, check_dynamics
+from ipp_opt.planning.planner import BOX_TOL_M, PlanResult, flight_box
+from ipp_opt.trajectory import (
+    BoundaryState,
+    ClosedFormMinSnap,
+    Trajectory,
+    box_excursion,
+    check_dynamics,
+)
 
-MAX_PERIODS = 10_000  # per leg; a leg that needs more is a configuration error
+MAX_PERIODS = 1_000  # per leg; a leg that needs more is a configuration error
 COVER_TOL_M = 1e-9  # slack when comparing image spacing with the footprint side
 
 
@@ -79,6 +85,7 @@ class Lawnmower:
         lim = scenario.limits
         period = scenario.camera.period_s
         side_x = 2 * float(scenario.camera.half_extent(self.altitude)[0])
+        box = flight_box(scenario)
         legs = []  # (a, b, lead, n_periods, is_lane)
         for k in range(len(pts) - 1):
             a, b = pts[k], pts[k + 1]
@@ -90,7 +97,7 @@ class Lawnmower:
                     b,
                     lead,
                     self._min_periods(
-                        a, b, lead, period, lim, side_x, is_lane, state if k == 0 else None
+                        a, b, lead, period, lim, side_x, is_lane, state if k == 0 else None, box
                     ),
                     is_lane,
                 ]
@@ -136,13 +143,13 @@ class Lawnmower:
         start = start if start is not None else BoundaryState(np.asarray(a, float))
         return self.generator.solve(np.vstack([a, b]), np.array([duration]), start).trajectory
 
-    def _min_periods(self, a, b, lead, period, lim, side_x, is_lane, start) -> int:
+    def _min_periods(self, a, b, lead, period, lim, side_x, is_lane, start, box) -> int:
         for n in range(0 if lead > 0 else 1, MAX_PERIODS):
             duration = lead + n * period
             if duration <= 0:
                 continue
             traj = self._leg(a, b, duration, start)
-            if not check_dynamics(traj, lim).ok:
+            if not check_dynamics(traj, lim).ok or box_excursion(traj, *box) > BOX_TOL_M:
                 continue
             if is_lane:
                 xs = traj(np.arange(n + 1) * period + lead)[:, 0]
@@ -151,5 +158,6 @@ class Lawnmower:
             return n
         raise ValueError(
             f"lawnmower leg {np.round(a, 2).tolist()} -> {np.round(b, 2).tolist()} "
-            f"needs more than {MAX_PERIODS} camera periods"
+            f"cannot be flown within the limits and the field/altitude box in up to "
+            f"{MAX_PERIODS} camera periods"
         )

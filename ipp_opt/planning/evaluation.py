@@ -87,6 +87,9 @@ class PathEvaluator:
     limit_fraction : float in (0, 1]
         Plans are timed to this fraction of the speed and acceleration limits
         (1 when the next replan starts at rest; :data:`HEADROOM` otherwise).
+    remaining_s : float, seconds
+        Budget left: a plan is cut there, so only the images and the time before
+        it count.
     """
 
     def __init__(
@@ -97,12 +100,14 @@ class PathEvaluator:
         start: BoundaryState,
         first_image_s: float,
         limit_fraction: float = 1.0,
+        remaining_s: float = np.inf,
     ):
         self.scenario = scenario
         self.sim = sim
         self.generator = generator
         self.start = start
         self.first_image_s = float(first_image_s)
+        self.remaining_s = float(remaining_s)
         self.period_s = scenario.camera.period_s
         f, lim = scenario.field, scenario.limits
         self.lower = np.array([0.0, 0.0, lim.min_altitude])
@@ -197,11 +202,12 @@ class PathEvaluator:
         maxima still over the target and excursions outside the box; ``None``
         (a plan already checked exactly) penalises box excursions only.
         """
-        t_img = self.image_times(traj.duration)
+        flown_s = min(traj.duration, self.remaining_s)  # the budget cuts the plan
+        t_img = self.image_times(flown_s)
         ratio, out = check if check is not None else (1.0, self._check(traj)[1])
         penalty = PENALTY_PER_METRE * out + PENALTY_PER_RATIO * max(ratio - 1.0 - RETIME_TOL, 0.0)
         gain = self.sim.gain(np.clip(traj(t_img), self.lower, self.upper)) if t_img.size else 0.0
-        utility = gain / max(traj.duration, self.period_s) - penalty
+        utility = gain / max(flown_s, self.period_s) - penalty
         wp = traj.waypoints[1:] if waypoints is None else waypoints
         return Candidate(wp, traj, utility, gain, penalty, t_img)
 

@@ -9,7 +9,9 @@ Execution: the camera fires every ``1 / frequency`` seconds of mission time
 (from t = 0); each image updates the belief with a noisy measurement drawn from
 the ground truth.  Each plan is flown for its ``execute_s`` (or to the budget),
 and the next plan starts from the position, velocity and acceleration reached,
-so the flown path is smooth.  Every flown piece passes the exact dynamics check.
+so the flown path is smooth (continuous through jerk).  Every flown piece passes
+the exact dynamics check and stays in the field and the altitude range (exact
+extrema); a piece that would not raises ``RuntimeError`` instead of being flown.
 If a replan raises :class:`PlanningError` (no flyable plan from a moving state),
 the mission keeps flying what is left of the previous plan, which was checked
 and ends at rest, and replans there; the replan record says so.
@@ -26,8 +28,8 @@ import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
 from ipp_opt.metrics import MapMetrics, map_metrics
-from ipp_opt.planning.planner import PlanningError
-from ipp_opt.trajectory import BoundaryState, Trajectory, check_dynamics
+from ipp_opt.planning.planner import BOX_TOL_M, PlanningError, flight_box
+from ipp_opt.trajectory import BoundaryState, Trajectory, box_excursion, check_dynamics
 
 TIME_EPS = 1e-9  # seconds: two times closer than this are the same instant
 
@@ -135,6 +137,7 @@ def run_mission(
     grid = OccupancyGrid(scenario.field.shape, prior=scenario.prior)
     start = scenario.start
     state = BoundaryState(start.position, start.velocity, start.acceleration)
+    box = flight_box(scenario)
 
     def row(t):
         return map_metrics(grid, truth, t, th.non_weed, th.weed)
@@ -183,6 +186,12 @@ def run_mission(
             raise RuntimeError(
                 f"{formulation.name}: plan at t = {t:.2f} s breaks the limits: {report}"
             )
+        out = box_excursion(piece, *box)
+        if out > BOX_TOL_M:
+            raise RuntimeError(
+                f"{formulation.name}: plan at t = {t:.2f} s leaves the field/altitude box "
+                f"by {out:.3g} m"
+            )
         # images in (t, t + run_s], and distance along the piece
         ts, ps, _, _ = piece.sample(50.0)
         seg = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ps, axis=0), axis=1))])
@@ -208,8 +217,7 @@ def run_mission(
             )
         )
         t += piece.duration
-        p, v, a = piece.state(piece.duration)
-        state = BoundaryState(p, v, a)
+        state = BoundaryState.from_trajectory(piece, piece.duration)  # jerk included
         if progress is not None:
             progress(t)
         if plan.final:

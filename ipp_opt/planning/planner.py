@@ -35,18 +35,29 @@ from ipp_opt.trajectory import (
     QPMinSnap,
     TimeOptimal,
     Trajectory,
+    TrajectoryInfeasible,
+    box_excursion,
     check_dynamics,
     scale_to_limits,
     stretch_until_feasible,
     velocity_ramp_times,
 )
 
-BOX_TOL_M = 1e-6  # how far a flown plan may stray outside the field / altitude box
-DENSE_RATE_HZ = 20.0  # sampling rate of the box check on the flown plan
+BOX_TOL_M = 1e-6  # how far a flown plan may stray outside the field / altitude box (exact)
 
 
 class PlanningError(RuntimeError):
     """No dynamically feasible plan could be made from this state."""
+
+
+def flight_box(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` (3,) corners of where the UAV may fly: the field and the
+    altitude range, metres."""
+    f, lim = scenario.field, scenario.limits
+    return (
+        np.array([0.0, 0.0, lim.min_altitude]),
+        np.array([f.size_x, f.size_y, lim.max_altitude]),
+    )
 
 
 @dataclass(frozen=True)
@@ -181,8 +192,11 @@ class Formulation:
         sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.gain, rng)
         # whole plans end at rest, so the next replan starts at rest and plans may use
         # the full limits; a plan cut short hands a moving state on: leave headroom
-        fraction = 1.0 if self.replan_after is None else HEADROOM
-        ev = PathEvaluator(scenario, sim, self.generator, state, first_image_s, fraction)
+        ends_at_rest = getattr(self.generator, "end", "rest") == "rest"
+        fraction = 1.0 if self.replan_after is None and ends_at_rest else HEADROOM
+        ev = PathEvaluator(
+            scenario, sim, self.generator, state, first_image_s, fraction, scenario.budget_s - t
+        )
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}
         best = greedy
@@ -226,11 +240,16 @@ class Formulation:
         status["timing"] = timing_method
         remaining = scenario.budget_s - t
         if self.retimer is not None:
-            timing = self.retimer.retime(traj, scenario.limits)
-            status["toppra"] = timing.return_code
-            status["toppra_min_duration_s"] = timing.min_duration
-            status["toppra_gap"] = timing.gap
-            status["fits_budget"] = bool(timing.min_duration <= remaining)
+            try:  # a report only: its failure must not lose a flyable plan
+                timing = self.retimer.retime(traj, scenario.limits)
+            except TrajectoryInfeasible as exc:
+                status["toppra"] = f"failed: {exc}"
+                status["fits_budget"] = None
+            else:
+                status["toppra"] = timing.return_code
+                status["toppra_min_duration_s"] = timing.min_duration
+                status["toppra_gap"] = timing.gap
+                status["fits_budget"] = bool(timing.min_duration <= remaining)
         knots = traj.knot_times
         n_fly = (
             len(knots) - 1 if self.replan_after is None else min(self.replan_after, len(knots) - 1)
@@ -305,8 +324,12 @@ def _flyable(scenario, generator, state: BoundaryState, waypoints, limit_fractio
     attempts = (
         ("scale", lambda: scale_to_limits(generator, pts, times, target, start=state)),
         ("stretch", lambda: stretch_segments(generator, pts, times, target, start=state)),
-        ("qp", lambda: stretch_until_feasible(_qp_like(generator, lim), pts, times, state)),
+        ("qp", lambda: stretch_until_feasible(_qp_like(generator, target), pts, times, state)),
     )
+    if limit_fraction < 1.0:  # the QP at the limits themselves, as a last resort
+        attempts += (
+            ("qp", lambda: stretch_until_feasible(_qp_like(generator, lim), pts, times, state)),
+        )
     for method, attempt in attempts:
         try:
             traj = attempt().trajectory
@@ -319,13 +342,9 @@ def _flyable(scenario, generator, state: BoundaryState, waypoints, limit_fractio
                 f"{method}: speed {report.max_speed:.4g} m/s, accel {report.max_accel:.4g} m/s^2"
             )
             continue
-        _, p, _, _ = traj.sample(DENSE_RATE_HZ)
-        f = scenario.field
-        lo = np.array([0.0, 0.0, lim.min_altitude]) - BOX_TOL_M
-        hi = np.array([f.size_x, f.size_y, lim.max_altitude]) + BOX_TOL_M
-        if np.any(p < lo) or np.any(p > hi):
-            i = int(np.argmax(np.any((p < lo) | (p > hi), axis=1)))
-            return None, None, f"leaves the field/altitude box at {p[i].round(3).tolist()}"
+        out = box_excursion(traj, *flight_box(scenario))
+        if out > BOX_TOL_M:
+            return None, None, f"{method}: leaves the field/altitude box by {out:.3g} m"
         return traj, method, None
     return None, None, "; ".join(errors)
 

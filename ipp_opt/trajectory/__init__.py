@@ -8,6 +8,7 @@ from ipp_opt.trajectory.feasibility import (
     DYNAMICS_TOL,
     DynamicsReport,
     TrajectoryInfeasible,
+    box_excursion,
     check_dynamics,
 )
 from ipp_opt.trajectory.io import read_waypoints_csv, write_trajectory_csv
@@ -37,6 +38,7 @@ __all__ = [
     "TimingResult",
     "Trajectory",
     "TrajectoryInfeasible",
+    "box_excursion",
     "check_dynamics",
     "concatenate",
     "limit_values",

@@ -113,3 +113,16 @@ def check_dynamics(trajectory: Trajectory, limits, tol: float = DYNAMICS_TOL) ->
         ok=ok,
         tol=tol,
     )
+
+
+def box_excursion(trajectory: Trajectory, lower, upper) -> float:
+    """Largest distance (m) by which ``trajectory`` leaves the axis-aligned box
+    ``[lower, upper]`` ((3,) each, metres) on any axis; 0 when it stays inside.
+
+    Exact: uses :meth:`Trajectory.extent` (segment extrema from the roots of
+    dp/dτ), not samples.
+    """
+    lo, hi = trajectory.extent()
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    return float(max(np.max(lower - lo), np.max(hi - upper), 0.0))

@@ -23,6 +23,7 @@ from ipp_opt.trajectory.polyops import (
     poly_dot,
     rows_max,
     stationary_candidates,
+    unit_poly_max,
 )
 
 __all__ = ["CONTINUITY_TOL", "MIN_SEGMENT_DURATION", "TIME_TOL", "Trajectory", "concatenate"]
@@ -260,6 +261,14 @@ class Trajectory:
     def accel_peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact per-segment maximum acceleration norm (m/s²) and its time (s), (S,) each."""
         return self._norm_peaks(2)
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ``(lowest (3,), highest (3,))`` position on each axis, metres: the
+        extrema of every segment's polynomial (ends and real roots of dp/dτ)."""
+        rows = self.coeffs.transpose(2, 0, 1).reshape(3 * self.n_segments, -1)
+        hi = unit_poly_max(rows)[0].reshape(3, -1).max(axis=1)
+        lo = -unit_poly_max(-rows)[0].reshape(3, -1).max(axis=1)
+        return lo, hi
 
     def max_speed(self) -> np.ndarray:
         """(S,) array, m/s: exact maximum speed per segment (see :meth:`speed_peaks`)."""
