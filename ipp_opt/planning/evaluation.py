@@ -11,7 +11,9 @@ score is built in four steps, thousands of times per replan:
    ``limit_fraction`` x the limits); the exact check and time scaling happen once,
    on the plan that is flown (:mod:`ipp_opt.planning.planner`);
 3. camera poses along it at the mission's image times (0.2 Hz by default);
-4. ML images simulated on a copy of the belief; utility = gain / duration.
+4. images simulated on a copy of the belief (the formulation's gain model:
+   sampled observations by default, see :mod:`ipp_opt.simulate`); utility =
+   gain / duration, both counted only up to the remaining budget.
 
 Candidates whose path leaves the field or the altitude range, or stays over the
 limits after stretching, keep their utility minus a *graded* penalty

@@ -14,7 +14,8 @@ the exact dynamics check and stays in the field and the altitude range (exact
 extrema); a piece that would not raises ``RuntimeError`` instead of being flown.
 If a replan raises :class:`PlanningError` (no flyable plan from a moving state),
 the mission keeps flying what is left of the previous plan, which was checked
-and ends at rest, and replans there; the replan record says so.
+(and ends at rest with an ``end="rest"`` generator), and replans at its end; the
+replan record says so.
 """
 
 from __future__ import annotations
@@ -162,7 +163,7 @@ def run_mission(
             plan = formulation.plan(scenario, grid, state, t, next_image - t, plan_rng)
             rest = plan.trajectory
         except PlanningError as exc:
-            # keep flying the last plan, already checked and ending at rest; replan there
+            # keep flying the last plan, already checked; replan at its end
             if remainder is None:
                 raise
             plan = dataclasses.replace(
