@@ -2,8 +2,9 @@
 
 One seed fixes everything: ``SeedSequence(seed)`` is split into independent
 generators for the ground truth, the sensor noise and the planner, so every
-formulation run with the same seed maps the *same* field with the same noise
-stream — comparisons between formulations are paired.
+formulation run with the same seed maps the *same* field, with noise from the
+same generator — comparisons between formulations are paired by field (which
+cell gets which noise draw depends on the path flown).
 
 Execution: the camera fires every ``1 / frequency`` seconds of mission time
 (from t = 0); each image updates the belief with a noisy measurement drawn from
