@@ -33,7 +33,8 @@ def mission_figure(result, scenario, path, reference=None) -> Path:
     wy, wx = np.nonzero(result.truth)
     extent = (0, f.size_x, 0, f.size_y)
 
-    fig = plt.figure(figsize=(16, 5.2), layout="constrained")
+    fig = plt.figure(figsize=(16.5, 5.2), layout="constrained")
+    fig.get_layout_engine().set(wspace=0.06)  # the 3-D axes' labels are not laid out
     gs = fig.add_gridspec(2, 3, width_ratios=(1.15, 1.0, 1.0))
     ax3 = fig.add_subplot(gs[:, 0], projection="3d")
     X, Y = np.meshgrid(xs, ys)
