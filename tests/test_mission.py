@@ -67,7 +67,7 @@ def test_short_mission_of_every_formulation(name):
     assert len(result.images) == int(SHORT.budget_s / SHORT.camera.period_s) + 1
     for r in result.replans:
         assert r.status["dynamics"] == "ok"
-        if name != "lawnmower":
+        if name != "lawnmower" and np.isfinite(r.objective_before):
             assert r.objective_after >= r.objective_before - 1e-9
 
 

@@ -83,7 +83,9 @@ class PlanResult:
     waypoints : (H, 3) m; is_global : (H,) bool.
     objective : name of the objective the optimiser scored with.
     objective_before, objective_after : utility (gain per second) of the greedy
-        path and of the returned path, on the same evaluator.
+        path and of the returned path as they would be flown, on the same
+        evaluator (``objective_before`` is NaN if the greedy path could not be
+        flown).
     evaluations : candidate evaluations (greedy + optimiser).
     wall_s : wall-clock seconds of the replan.
     status : solver statuses: ``optimiser`` (pycma's stop reasons or "none"),
@@ -236,7 +238,8 @@ class Formulation:
         status["path"] = path
         status["dynamics"] = "ok"
         wp = final.waypoints
-        before = flown["greedy"][0].utility if "greedy" in flown else greedy.utility
+        # NaN when the greedy path could not be flown: there is no flown value to compare
+        before = flown["greedy"][0].utility if "greedy" in flown else float("nan")
         status["timing"] = timing_method
         remaining = scenario.budget_s - t
         if self.retimer is not None:
