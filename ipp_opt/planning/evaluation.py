@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ipp_opt.planning.objectives import rate
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState, DynamicLimits, Trajectory, velocity_ramp_times
 
@@ -209,7 +210,7 @@ class PathEvaluator:
         ratio, out = check if check is not None else (1.0, self._check(traj)[1])
         penalty = PENALTY_PER_METRE * out + PENALTY_PER_RATIO * max(ratio - 1.0 - RETIME_TOL, 0.0)
         gain = self.sim.gain(np.clip(traj(t_img), self.lower, self.upper)) if t_img.size else 0.0
-        utility = gain / max(flown_s, self.period_s) - penalty
+        utility = rate(gain, flown_s, self.period_s) - penalty
         wp = traj.waypoints[1:] if waypoints is None else waypoints
         return Candidate(wp, traj, utility, gain, penalty, t_img)
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
+from ipp_opt.planning.objectives import rate
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import velocity_ramp_times
 
@@ -85,7 +86,7 @@ def select_viewpoints(
         times = np.full(len(candidates), np.inf)
         for i in np.flatnonzero(movable):
             times[i] = velocity_ramp_times(np.vstack([prev, candidates[i]]), limits)[0]
-            scores[i] = sim.gain(candidates[i][None]) / max(times[i], period)
+            scores[i] = rate(sim.gain(candidates[i][None]), times[i], period)
         best = int(np.argmax(scores))
         x = candidates[best]
         room = horizon - len(points)
