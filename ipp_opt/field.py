@@ -12,7 +12,6 @@ three ship here: :class:`PoissonWeeds` (the seed paper's), :class:`ThomasCluster
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -217,7 +216,3 @@ class MaskField:
             )
         return self.mask.copy()
 
-
-def weed_fraction(truth: np.ndarray) -> float:
-    """Fraction of weed cells in a ground-truth mask."""
-    return float(np.mean(truth)) if truth.size else math.nan

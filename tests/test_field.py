@@ -8,7 +8,6 @@ from scipy import stats
 from scipy.spatial import cKDTree
 
 from ipp_opt import FieldSpec, MaskField, PoissonWeeds, Scenario, ThomasClusters
-from ipp_opt.field import weed_fraction
 
 P_MIN = 1e-3  # smallest acceptable p-value of a goodness-of-fit test with a fixed seed
 
@@ -92,7 +91,6 @@ def test_poisson_positions_are_uniform():
 def test_poisson_empty_field():
     mask = PoissonWeeds(count=0).sample(FieldSpec(), np.random.default_rng(0))
     assert mask.shape == (100, 100) and not mask.any()
-    assert weed_fraction(mask) == 0.0
 
 
 # --------------------------------------------------------------------------- Thomas clusters

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ipp_opt._validate import positive
+
 __all__ = [
     "BasisRows",
     "DynamicLimits",
@@ -22,17 +24,6 @@ __all__ = [
     "limit_values",
     "sphere_directions",
 ]
-
-
-def _positive_finite(name: str, value) -> float:
-    """Return ``value`` as a float, or raise ``ValueError`` naming ``name``."""
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}") from None
-    if not math.isfinite(out) or out <= 0.0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return out
 
 
 @dataclass(frozen=True)
@@ -57,8 +48,8 @@ class DynamicLimits:
     max_accel: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "max_speed", _positive_finite("max_speed", self.max_speed))
-        object.__setattr__(self, "max_accel", _positive_finite("max_accel", self.max_accel))
+        object.__setattr__(self, "max_speed", positive("max_speed", self.max_speed))
+        object.__setattr__(self, "max_accel", positive("max_accel", self.max_accel))
 
 
 def limit_values(limits) -> tuple[float, float]:
@@ -85,7 +76,7 @@ def limit_values(limits) -> tuple[float, float]:
         raise ValueError(
             f"limits must have attributes max_speed and max_accel, got {type(limits).__name__}"
         ) from None
-    return _positive_finite("max_speed", vmax), _positive_finite("max_accel", amax)
+    return positive("max_speed", vmax), positive("max_accel", amax)
 
 
 # --------------------------------------------------------------------------- directions
