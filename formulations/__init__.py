@@ -8,8 +8,11 @@ classification, time-varying} and optimiser in {none, local, global}, the
 information and time-varying ones with local or global CMA-ES also with the rollout
 acceptance rule (``-rollout``; see :mod:`ipp_opt.planning.acceptance`; ``HoldOut`` is
 a part, not a name), ``<objective>-global-refined`` (CMA-ES then
-gradient refinement on a smooth surrogate, :mod:`ipp_opt.planning.refine`), plus
-``lawnmower``.  Register your own with :func:`register`.
+gradient refinement on a smooth surrogate, :mod:`ipp_opt.planning.refine`),
+``<name>-nlp`` for the greedy, global and global-rollout information and time-varying
+names (the flown plans and the evaluator timed by the segment-timing NLP,
+:class:`~ipp_opt.planning.flyable.NLPTiming`), plus ``lawnmower``.  Register your own
+with :func:`register`.
 
 >>> import dataclasses, formulations
 >>> from ipp_opt.planning.objectives import Classification
@@ -24,6 +27,7 @@ from collections.abc import Callable
 from ipp_opt.planning.acceptance import ReplanDraws, Rollout
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower
+from ipp_opt.planning.flyable import NLPTiming
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying
 from ipp_opt.planning.planner import Formulation
 from ipp_opt.planning.refine import SurrogateRefinement
@@ -88,6 +92,21 @@ for _obj in ("information", "time-varying"):
         ),
         f"{OBJECTIVES[_obj][1]}; {OPTIMISERS['global'][1]}; then IPOPT on a smooth CasADi "
         "surrogate of the information gain (information replans only)",
+    )
+for _base in (
+    "information-none",
+    "information-global",
+    "information-global-rollout",
+    "time-varying-none",
+    "time-varying-global",
+    "time-varying-global-rollout",
+):
+    register(
+        f"{_base}-nlp",
+        lambda _base=_base: dataclasses.replace(
+            _REGISTRY[_base][0](), name=f"{_base}-nlp", timing=NLPTiming()
+        ),
+        f"{_REGISTRY[_base][1]}; segment times chosen by the timing NLP (IPOPT)",
     )
 register(
     "lawnmower",

@@ -198,11 +198,12 @@ def scenarios(draw):
 @given(scenario=scenarios(), seed=st.integers(0, 2**16))
 def test_random_valid_scenarios_finish_for_every_formulation(scenario, seed):
     # every seed formulation, and one of each added part (they share the rest)
-    names = [n for n in formulations.names() if not n.endswith(("-rollout", "-refined"))]
+    names = [n for n in formulations.names() if not n.endswith(("-rollout", "-refined", "-nlp"))]
     extra = [
         dataclasses.replace(formulations.get("information-global"), acceptance=HoldOut()),
         formulations.get("time-varying-local-rollout"),
         formulations.get("information-global-refined"),
+        formulations.get("time-varying-global-nlp"),
         dataclasses.replace(formulations.get("information-none"), terminal=NextImage),
     ]
     for f in [*(formulations.get(n) for n in names), *extra]:
