@@ -46,13 +46,21 @@ class OccupancyGrid:
         Log-odds are kept in ``[-clamp, clamp]``.
     logodds : (ny, nx) array, optional
         Initial log-odds (copied); overrides ``prior``.
+    inside : (ny, nx) bool array, optional
+        The cells that are part of the map (a polygon field's
+        :attr:`~ipp_opt.field.FieldSpec.inside`); ``None``: every cell.  Cells outside
+        hold log-odds ``-clamp`` (surely no weed) and never change: updates leave them
+        as they are, and they count neither in :meth:`entropy` (0 bits) nor in
+        :meth:`unclassified` (classified).
 
-    ``logodds`` is the only state; everything else derives from it.
+    ``logodds`` is the only state that changes; everything else derives from it.
     """
 
-    __slots__ = ("logodds", "clamp")
+    __slots__ = ("logodds", "clamp", "inside")
 
-    def __init__(self, shape, prior: float = 0.5, clamp: float = LOGODDS_CLAMP, logodds=None):
+    def __init__(
+        self, shape, prior: float = 0.5, clamp: float = LOGODDS_CLAMP, logodds=None, inside=None
+    ):
         self.clamp = positive("clamp", clamp)
         if logodds is not None:
             arr = np.array(logodds, dtype=float)
@@ -61,12 +69,26 @@ class OccupancyGrid:
             if not np.all(np.isfinite(arr)):
                 raise ValueError("logodds must be finite")
             self.logodds = np.clip(arr, -self.clamp, self.clamp)
-            return
-        shape = tuple(int(n) for n in shape)
-        if len(shape) != 2 or min(shape) < 1:
-            raise ValueError(f"shape must be (ny, nx) with both >= 1, got {shape}")
-        l0 = float(logit(probability("prior", prior)))
-        self.logodds = np.full(shape, np.clip(l0, -self.clamp, self.clamp))
+        else:
+            shape = tuple(int(n) for n in shape)
+            if len(shape) != 2 or min(shape) < 1:
+                raise ValueError(f"shape must be (ny, nx) with both >= 1, got {shape}")
+            l0 = float(logit(probability("prior", prior)))
+            self.logodds = np.full(shape, np.clip(l0, -self.clamp, self.clamp))
+        self.inside = None
+        if inside is not None:
+            mask = np.asarray(inside)
+            if mask.dtype != bool or mask.shape != self.logodds.shape:
+                raise ValueError(
+                    f"inside must be a bool array of the grid's shape {self.logodds.shape}, "
+                    f"got {mask.dtype} of shape {mask.shape}"
+                )
+            if not mask.all():
+                if mask.flags.writeable:
+                    mask = mask.copy()
+                    mask.setflags(write=False)
+                self.inside = mask
+                self.logodds[~mask] = -self.clamp
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -74,11 +96,20 @@ class OccupancyGrid:
 
     @property
     def n_cells(self) -> int:
+        """Cells of the grid, inside the map or not."""
         return self.logodds.size
 
+    @property
+    def n_map_cells(self) -> int:
+        """Cells that are part of the map (``n_cells`` without an ``inside`` mask)."""
+        return self.logodds.size if self.inside is None else int(np.count_nonzero(self.inside))
+
     def copy(self) -> OccupancyGrid:
-        """An independent copy (one array copy: cheap enough for planning)."""
-        return OccupancyGrid(self.shape, clamp=self.clamp, logodds=self.logodds)
+        """An independent copy (one array copy: cheap enough for planning); the
+        ``inside`` mask (read-only) is shared."""
+        grid = OccupancyGrid(self.shape, clamp=self.clamp, logodds=self.logodds)
+        grid.inside = self.inside
+        return grid
 
     def update(self, cells, logodds) -> None:
         """Seed Eq. 2: add the inverse sensor model's log-odds to the observed cells.
@@ -86,12 +117,15 @@ class OccupancyGrid:
         ``cells`` indexes the (ny, nx) grid (a ``(rows, cols)`` pair of slices, a
         boolean mask, or integer index arrays); ``logodds`` broadcasts to the
         selected cells.  With integer indices a repeated cell is updated once.
+        Cells outside the map (``inside``) are left as they are.
         """
         inc = np.asarray(logodds, dtype=float)
         if not np.all(np.isfinite(inc)):
             raise ValueError("logodds increments must be finite")
         view = self.logodds[cells] + inc
         np.clip(view, -self.clamp, self.clamp, out=view)
+        if self.inside is not None:
+            view = np.where(self.inside[cells], view, -self.clamp)
         self.logodds[cells] = view
 
     def apply(self, measurement) -> None:
@@ -103,14 +137,20 @@ class OccupancyGrid:
         return 0.5 * (1.0 + np.tanh(0.5 * self.logodds))
 
     def cell_entropy(self) -> np.ndarray:
-        """(ny, nx) per-cell entropy, bits."""
-        return entropy_bits(self.logodds)
+        """(ny, nx) per-cell entropy, bits (0 outside the map)."""
+        h = entropy_bits(self.logodds)
+        if self.inside is not None:
+            h[~self.inside] = 0.0
+        return h
 
     def entropy(self) -> float:
-        """Total map entropy, bits (``n_cells`` for a fresh 0.5-prior grid)."""
+        """Total map entropy, bits (``n_map_cells`` for a fresh 0.5-prior grid)."""
         return float(self.cell_entropy().sum())
 
     def unclassified(self, non_weed: float = 0.25, weed: float = 0.75) -> np.ndarray:
-        """(ny, nx) bool: the unclassified set U = {non_weed < p < weed}."""
+        """(ny, nx) bool: the unclassified set U = {non_weed < p < weed} (inside the map)."""
         lo, hi = logit(non_weed), logit(weed)
-        return (self.logodds > lo) & (self.logodds < hi)
+        u = (self.logodds > lo) & (self.logodds < hi)
+        if self.inside is not None:
+            u &= self.inside
+        return u

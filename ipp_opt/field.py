@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -32,21 +33,37 @@ MAX_WEEDS = 10_000_000
 many cells)."""
 
 
+_MASK_CHUNK = 1 << 20  # cell centres tested per call when building the inside mask
+
+
 @dataclass(frozen=True)
 class FieldSpec:
-    """A rectangular field discretised into square cells.
+    """A field discretised into square cells: the rectangle
+    ``[0, size_x] x [0, size_y]``, or a polygon inside it, with no-fly zones.
 
     Parameters
     ----------
     size_x, size_y : float, metres
-        Extent east and north (seed: 50 x 50 m).
+        Extent east and north (seed: 50 x 50 m): the grid's rectangle.
     cell_size : float, metres
         Side of a square cell (arXiv v1: 0.5 m); must divide both extents.
+    boundary : tuple of (x, y) points, metres, optional
+        The field's outline, a simple polygon (convex or not) with every vertex in the
+        rectangle; ``None`` (the default) is the rectangle itself.  Cells whose centre
+        lies outside it are not part of the map (:attr:`inside`); the UAV never leaves it.
+    no_fly : tuple of polygons, optional
+        No-fly zones, each a tuple of (x, y) points in the rectangle.  The UAV never
+        enters them, but the camera may see into them: their cells stay in the map.
+
+    Lists and arrays given for ``boundary`` and ``no_fly`` are stored as tuples of
+    ``(float, float)`` tuples, so a ``FieldSpec`` stays hashable and comparable.
     """
 
     size_x: float = 50.0
     size_y: float = 50.0
     cell_size: float = 0.5
+    boundary: tuple | None = None
+    no_fly: tuple = ()
 
     def __post_init__(self):
         for name in ("size_x", "size_y", "cell_size"):
@@ -71,6 +88,101 @@ class FieldSpec:
                     f"field.cell_size must divide field.{name}, got {size!r} / "
                     f"{self.cell_size!r} = {n!r} cells"
                 )
+        if self.boundary is not None:
+            object.__setattr__(self, "boundary", self._points("field.boundary", self.boundary))
+        zones = self.no_fly
+        if isinstance(zones, np.ndarray) and zones.ndim == 3:
+            zones = list(zones)
+        if not isinstance(zones, list | tuple):
+            raise ValueError(f"field.no_fly must be a sequence of polygons, got {zones!r}")
+        object.__setattr__(
+            self,
+            "no_fly",
+            tuple(self._points(f"field.no_fly[{i}]", z) for i, z in enumerate(zones)),
+        )
+        if not self.is_rectangle:  # build the polygons now: their errors name the key
+            self.region  # noqa: B018
+            self.zones  # noqa: B018
+
+    def _points(self, name: str, value) -> tuple:
+        """``value`` as a tuple of ``(x, y)`` float tuples inside the rectangle."""
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a sequence of (x, y) points, got {value!r}") from None
+        if isinstance(value, str | bytes) or arr.ndim != 2 or arr.shape[1] != 2:
+            raise ValueError(f"{name} must be a sequence of (x, y) points, got {value!r}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must hold finite numbers, got {arr.tolist()}")
+        out = (arr < 0) | (arr > (self.size_x, self.size_y))
+        if out.any():
+            bad = arr[np.flatnonzero(out.any(axis=1))[0]]
+            raise ValueError(
+                f"{name} must lie inside the field [0, {self.size_x}] x [0, {self.size_y}] m, "
+                f"got the point {bad.tolist()}"
+            )
+        return tuple((float(x), float(y)) for x, y in arr)
+
+    def __getstate__(self):  # the cached polygons and mask are rebuilt, not pickled
+        return {f: self.__dict__[f] for f in ("size_x", "size_y", "cell_size",
+                                              "boundary", "no_fly")}  # fmt: skip
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+    @property
+    def is_rectangle(self) -> bool:
+        """Whether the field is the plain rectangle: no boundary polygon, no zones."""
+        return self.boundary is None and not self.no_fly
+
+    @cached_property
+    def region(self):
+        """The field's outline as a :class:`ipp_opt.geometry.Polygon` (the rectangle
+        when ``boundary`` is None)."""
+        from ipp_opt import geometry
+
+        if self.boundary is None:
+            return geometry.rectangle(self.size_x, self.size_y, "field")
+        return geometry.Polygon(np.array(self.boundary), name="field.boundary")
+
+    @cached_property
+    def zones(self) -> tuple:
+        """The no-fly zones as :class:`ipp_opt.geometry.Polygon` s."""
+        if not self.no_fly:
+            return ()
+        from ipp_opt import geometry
+
+        return tuple(
+            geometry.Polygon(np.array(z), name=f"field.no_fly[{i}]")
+            for i, z in enumerate(self.no_fly)
+        )
+
+    @cached_property
+    def inside(self) -> np.ndarray | None:
+        """(ny, nx) read-only bool: the cells whose centre lies inside the boundary
+        (on it counts as inside); ``None`` when every cell does (the rectangle)."""
+        if self.boundary is None:
+            return None
+        xs, ys = self.cell_centres()
+        ny, nx = self.shape
+        mask = np.empty(ny * nx, dtype=bool)
+        rows = max(1, _MASK_CHUNK // nx)
+        for iy0 in range(0, ny, rows):
+            gx, gy = np.meshgrid(xs, ys[iy0 : iy0 + rows])
+            mask[iy0 * nx : iy0 * nx + gx.size] = self.region.contains(
+                np.column_stack([gx.ravel(), gy.ravel()])
+            )
+        if mask.all():
+            return None
+        mask = mask.reshape(ny, nx)
+        mask.setflags(write=False)
+        return mask
+
+    @property
+    def n_inside(self) -> int:
+        """How many cells are part of the map (inside the boundary)."""
+        inside = self.inside
+        return self.n_cells if inside is None else int(np.count_nonzero(inside))
 
     @property
     def shape(self) -> tuple[int, int]:

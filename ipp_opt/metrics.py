@@ -50,8 +50,8 @@ def precision_recall(predicted: np.ndarray, truth: np.ndarray) -> tuple[float, f
 
 
 def classification_rate(grid: OccupancyGrid, non_weed: float = 0.25, weed: float = 0.75) -> float:
-    """(cells - |U|) / cells."""
-    return 1.0 - float(np.count_nonzero(grid.unclassified(non_weed, weed))) / grid.n_cells
+    """(cells - |U|) / cells, over the map's cells (``grid.n_map_cells``)."""
+    return 1.0 - float(np.count_nonzero(grid.unclassified(non_weed, weed))) / grid.n_map_cells
 
 
 def map_metrics(
@@ -62,8 +62,14 @@ def map_metrics(
     weed: float = 0.75,
 ) -> MapMetrics:
     """All metrics of ``grid`` against ``truth`` ((ny, nx) bool); weed cells are
-    those with ``p >= weed``."""
+    those with ``p >= weed``.  Only the map's cells count (``grid.inside``): a polygon
+    field's cells outside its boundary are neither predicted nor true weeds."""
     predicted = grid.logodds >= logit(weed)
+    if grid.inside is not None:
+        truth = np.asarray(truth, dtype=bool)
+        if truth.shape == grid.shape:  # else precision_recall names the mismatch
+            truth = truth & grid.inside
+        predicted &= grid.inside
     p, r = precision_recall(predicted, truth)
     return MapMetrics(
         t=float(t),

@@ -11,6 +11,7 @@ from dataclasses import field as _field
 import numpy as np
 
 from ipp_opt._validate import finite, positive, probability, vector3
+from ipp_opt.belief import OccupancyGrid
 from ipp_opt.field import FieldSpec, PoissonWeeds
 from ipp_opt.sensor import MAX_IMAGES, Camera, Classifier, Sensor
 
@@ -123,6 +124,16 @@ class Scenario:
             raise ValueError(
                 f"start.position must lie over the field, got {self.start.position.tolist()}"
             )
+        if self.field.boundary is not None and not self.field.region.contains([[x, y]])[0]:
+            raise ValueError(
+                f"start.position must lie inside field.boundary, got {self.start.position.tolist()}"
+            )
+        for i, zone in enumerate(self.field.zones):
+            if zone.contains([[x, y]])[0]:
+                raise ValueError(
+                    f"start.position must lie outside every no-fly zone, got "
+                    f"{self.start.position.tolist()}, inside field.no_fly[{i}]"
+                )
         lo, hi = self.limits.min_altitude, self.limits.max_altitude
         if not lo <= z <= hi:
             raise ValueError(
@@ -148,10 +159,23 @@ class Scenario:
         return Sensor(self.field, self.camera, self.classifier)
 
     def sample_truth(self, rng: np.random.Generator) -> np.ndarray:
-        """(ny, nx) bool ground truth drawn from ``weeds`` with ``rng``."""
+        """(ny, nx) bool ground truth drawn from ``weeds`` with ``rng``.
+
+        On a polygon field the generator draws over the whole rectangle and the
+        weeds outside the boundary are dropped (``field.inside``): the weed density
+        is the rectangle's, and cells outside the map are never weed.
+        """
         truth = np.asarray(self.weeds.sample(self.field, rng), dtype=bool)
         if truth.shape != self.field.shape:
             raise ValueError(
                 f"weeds.sample returned shape {truth.shape}, expected {self.field.shape}"
             )
+        inside = self.field.inside
+        if inside is not None:
+            truth = truth & inside
         return truth
+
+    def belief(self) -> OccupancyGrid:
+        """The mission's initial belief: every map cell at ``prior``, the cells
+        outside a polygon field's boundary fixed (``field.inside``)."""
+        return OccupancyGrid(self.field.shape, prior=self.prior, inside=self.field.inside)
