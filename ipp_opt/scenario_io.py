@@ -9,6 +9,11 @@ The keys are the dataclass field names; every part is covered::
     size_x = 50.0
     size_y = 50.0
     cell_size = 0.5
+    boundary = [[0.0, 0.0], [50.0, 0.0], [50.0, 20.0], [20.0, 50.0], [0.0, 50.0]]
+                                    # optional: the field's outline, [x, y] vertices in
+                                    # [0, size_x] x [0, size_y] (omitted: the rectangle)
+    [[field.no_fly]]                # optional, any number: a no-fly zone
+    polygon = [[30.0, 5.0], [40.0, 5.0], [40.0, 12.0], [30.0, 12.0]]
 
     [weeds]                         # the ground-truth generator
     kind = "poisson"                # "poisson": count
@@ -47,8 +52,7 @@ from ipp_opt.sensor import Camera, Classifier, QuadraticCurve, TableCurve
 __all__ = ["MaskFile", "dumps", "load", "loads", "same"]
 
 # the flat parts: table name -> dataclass; their keys are the dataclass's fields
-_PARTS = {
-    "field": FieldSpec,
+_PARTS = {  # [field] has its own reader and writer (polygons)
     "limits": UAVLimits,
     "camera": Camera,
     "thresholds": Thresholds,
@@ -56,6 +60,7 @@ _PARTS = {
 _WEED_KINDS = {"poisson": PoissonWeeds, "thomas": ThomasClusters}
 _CURVE_KINDS = {"quadratic": QuadraticCurve, "table": TableCurve}
 _START_KEYS = ("position", "velocity", "acceleration")
+_FIELD_KEYS = ("size_x", "size_y", "cell_size", "boundary", "no_fly")
 _TOP_KEYS = ("budget_s", "prior", "field", "weeds", "limits", "camera", "classifier",
              "thresholds", "start")  # fmt: skip
 
@@ -180,6 +185,35 @@ def _flat(cls, table: dict, where: str):
     return cls(**kwargs)
 
 
+def _polygon(name: str, value) -> tuple:
+    """A TOML array of ``[x, y]`` points as a tuple of float pairs."""
+    if not isinstance(value, list) or not value:
+        raise ValueError(f"{name} must be an array of [x, y] points, got {_show(value)}")
+    return tuple(_numbers(f"{name}[{i}]", p, 2) for i, p in enumerate(value))
+
+
+def _field(table: dict) -> FieldSpec:
+    _check_keys(table, _FIELD_KEYS, "field")
+    kwargs = {k: _number(f"field.{k}", table[k]) for k in _FIELD_KEYS[:3] if k in table}
+    if "boundary" in table:
+        kwargs["boundary"] = _polygon("field.boundary", table["boundary"])
+    if "no_fly" in table:
+        zones = table["no_fly"]
+        if not isinstance(zones, list) or not all(isinstance(z, dict) for z in zones):
+            raise ValueError(
+                "field.no_fly must be an array of tables ([[field.no_fly]] with "
+                f"polygon = [[x, y], ...]), got {_show(zones)}"
+            )
+        polygons = []
+        for i, zone in enumerate(zones):
+            _check_keys(zone, ("polygon",), f"field.no_fly[{i}]")
+            if "polygon" not in zone:
+                raise ValueError(f"field.no_fly[{i}].polygon is required")
+            polygons.append(_polygon(f"field.no_fly[{i}].polygon", zone["polygon"]))
+        kwargs["no_fly"] = tuple(polygons)
+    return FieldSpec(**kwargs)
+
+
 def _weeds(table: dict, base_dir: Path):
     kind = _string("weeds.kind", table.get("kind", "poisson"))
     rest = {k: v for k, v in table.items() if k != "kind"}
@@ -253,6 +287,8 @@ def _scenario(data: dict, base_dir: Path) -> Scenario:
     for key in ("budget_s", "prior"):
         if key in data:
             kwargs[key] = _number(key, data[key])
+    if "field" in data:
+        kwargs["field"] = _field(_table(data, "field"))
     for key, cls in _PARTS.items():
         if key in data:
             kwargs[key] = _flat(cls, _table(data, key), key)
@@ -334,7 +370,11 @@ def dumps(scenario: Scenario, inline_mask: bool = False, relative_to=None) -> st
         raise ValueError(f"scenario must be a Scenario, got {scenario!r}")
     out = ["# ipp-opt scenario (keys: the Scenario dataclass fields; see docs/experiments.md)"]
     out += _lines({"budget_s": scenario.budget_s, "prior": scenario.prior})
-    for key in ("field", "weeds", "limits", "camera"):
+    f = scenario.field
+    out += ["", "[field]", *_lines({k: getattr(f, k) for k in _FIELD_KEYS[:4]})]
+    for zone in f.no_fly:
+        out += ["", "[[field.no_fly]]", *_lines({"polygon": zone})]
+    for key in ("weeds", "limits", "camera"):
         part = getattr(scenario, key)
         table = (
             _weeds_table(part, inline_mask, relative_to)

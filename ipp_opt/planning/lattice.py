@@ -10,6 +10,9 @@ import numpy as np
 from ipp_opt.field import FieldSpec
 from ipp_opt.sensor import Camera
 
+CLEARANCE_M = 0.5
+"""Least distance (m) of a polygon field's viewpoints from its boundary and its zones."""
+
 
 @dataclass(frozen=True)
 class Lattice:
@@ -20,6 +23,11 @@ class Lattice:
     footprint at that altitude (the centre only where the footprint is wider
     than the field).  Most points sit low, where images are sharp; one sits on
     top, where one image sees much of the field.
+
+    On a polygon field the levels spread over the boundary's bounding box, and
+    viewpoints whose (x, y) is not at least :data:`CLEARANCE_M` inside the boundary and
+    outside every no-fly zone are dropped (a level may lose every point; the lattice
+    may not).  The plain rectangle keeps every point.
 
     The default altitudes bracket where one image brings most information on a
     fresh map (about 18-20 m with the default classifier, docs/sensor_model.md)
@@ -52,15 +60,43 @@ class Lattice:
 
     def points(self, field: FieldSpec, camera: Camera) -> np.ndarray:
         """(M, 3) array of viewpoints, metres (x, y, altitude), level by level."""
+        if field.boundary is None:
+            x0, y0, x1, y1 = 0.0, 0.0, field.size_x, field.size_y
+        else:
+            x0, y0, x1, y1 = (float(v) for v in field.region.bounds)
         out = []
         for h, n in zip(self.altitudes, self.counts, strict=True):
             k = math.isqrt(n)
             hx, hy = (float(v) for v in camera.half_extent(h))
-            xs = _spread(k, hx, field.size_x - hx)
-            ys = _spread(k, hy, field.size_y - hy)
+            if field.boundary is None:  # the rectangle's arithmetic, exactly as it was
+                xs = _spread(k, hx, field.size_x - hx)
+                ys = _spread(k, hy, field.size_y - hy)
+            else:
+                xs = _spread(k, x0 + hx, x1 - hx)
+                ys = _spread(k, y0 + hy, y1 - hy)
             gx, gy = np.meshgrid(xs, ys)
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(n, h)]))
-        return np.concatenate(out)
+        points = np.concatenate(out)
+        if field.is_rectangle:
+            return points
+        keep = clear(field, points[:, :2], CLEARANCE_M)
+        if not keep.any():
+            raise ValueError(
+                f"no lattice viewpoint lies {CLEARANCE_M} m inside field.boundary and outside "
+                f"field.no_fly (altitudes {self.altitudes}, counts {self.counts}): use more "
+                f"points per level"
+            )
+        return points[keep]
+
+
+def clear(field: FieldSpec, xy, margin: float = CLEARANCE_M) -> np.ndarray:
+    """(N,) bool: whether the points ``xy`` ((N, 2), m) lie at least ``margin`` metres
+    inside the field's boundary and outside every no-fly zone."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    keep = np.asarray(field.region.signed_distance(xy)) <= -margin
+    for zone in field.zones:
+        keep &= np.asarray(zone.signed_distance(xy)) >= margin
+    return keep
 
 
 def _spread(k: int, lo: float, hi: float) -> np.ndarray:
