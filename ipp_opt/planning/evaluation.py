@@ -27,7 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ipp_opt.constraints import for_scenario, geometric
 from ipp_opt.planning.objectives import rate
+from ipp_opt.planning.routing import needs_routing, route_knots
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState, DynamicLimits, Trajectory, velocity_ramp_times
 
@@ -128,6 +130,8 @@ class PathEvaluator:
         f, lim = scenario.field, scenario.limits
         self.lower = np.array([0.0, 0.0, lim.min_altitude])
         self.upper = np.array([f.size_x, f.size_y, lim.max_altitude])
+        self.geometric = geometric(for_scenario(scenario))
+        self._route = needs_routing(self.geometric)
         self.evaluations = 0
         self.limit_fraction = float(limit_fraction)
         self.target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
@@ -154,6 +158,9 @@ class PathEvaluator:
         start it is solved again.
         """
         pts = path_points(self.start.position, waypoints, self.upper[2])
+        if self._route:  # around no-fly zones, as the flown plan will be
+            routed = route_knots(pts, self.geometric)
+            pts = pts if isinstance(routed, str) else routed[0]
         times = velocity_ramp_times(pts, self.scenario.limits)
         if self.time_shape is not None and self.time_shape.shape == times.shape:
             times = times * self.time_shape
@@ -190,12 +197,13 @@ class PathEvaluator:
     def _check(self, traj: Trajectory) -> tuple[float, float]:
         """Sampled limit ratio over the planning target (speed scales with
         1/stretch, acceleration with 1/stretch^2, so this is the stretch that
-        reaches the target) and the summed excursion (m) outside the box."""
+        reaches the target) and the summed geometric penalty (m: excursions out of
+        the boundary and altitude range, depth into no-fly zones)."""
         p, v, a = self._samples(traj)
         v2 = (v * v).sum(axis=2).max()
         a2 = (a * a).sum(axis=2).max()
         ratio = max(np.sqrt(v2) / self.target.max_speed, a2**0.25 / np.sqrt(self.target.max_accel))
-        out = np.maximum(self.lower - p, 0.0).sum() + np.maximum(p - self.upper, 0.0).sum()
+        out = sum(c.penalty(p, v, a) for c in self.geometric)
         return float(ratio), float(out)
 
     def image_times(self, duration: float) -> np.ndarray:

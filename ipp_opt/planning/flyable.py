@@ -1,17 +1,23 @@
 """Making a path flyable: exact timing, repairs, and the safe fallbacks.
 
 A planned path is a list of knots (the UAV's position, then viewpoints).  To be
-handed out it must meet the speed and acceleration limits *exactly* and stay in
-the field and the altitude range (exact extrema of the polynomial).  This module
+handed out it must meet every constraint of the mission *exactly*
+(:mod:`ipp_opt.constraints`: the speed and acceleration limits, the field boundary
+and altitude range, the no-fly zones; polynomial roots, not samples).  This module
 holds the steps that get there, tried in order:
 
+0. **route**: where the straight line between two knots crosses a no-fly zone or
+   leaves a non-convex boundary, the corners of the shortest clear detour are
+   inserted as knots (:mod:`ipp_opt.planning.routing`; nothing on the plain
+   rectangle);
 1. **timing** of the generator's solution through the knots: uniform time
    scaling (:func:`~ipp_opt.trajectory.scale_to_limits`), then per-segment
    stretching (:func:`stretch_segments`), both aiming at ``limit_fraction`` x
    the limits;
-2. **densify**: if the timed path overshoots the box (minimum snap swings wide
-   before a sharp reversal after a long segment), insert the midpoint of every
-   segment and time again, up to :data:`DENSIFY_ROUNDS` times.  The path then
+2. **densify**: if the timed path breaks a geometric constraint (minimum snap
+   swings wide before a sharp reversal after a long segment, or cuts a detour's
+   corner), insert the midpoint of every segment and time again, up to
+   :data:`DENSIFY_ROUNDS` times.  The path then
    passes through points on the straight lines between the viewpoints, which
    pins the swing;
 3. **qp**: the OSQP minimum-snap QP with the limits as constraints (the path
@@ -23,23 +29,25 @@ the segment-timing NLP when that is faster (and still passes the checks).
 
 When none of these gives a flyable path through the planned viewpoints, the
 planner falls back to a **safe** plan (:func:`safe_plan`): a single segment to
-the nearest viewpoint (straight from rest, so inside the convex box), a brake to
+the nearest admissible viewpoint (straight from rest, routed around zones), a brake to
 rest, or — at rest — a hover of one camera period, after which it replans.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ipp_opt.constraints import check, for_scenario, geometric
 from ipp_opt.planning.evaluation import path_points
+from ipp_opt.planning.routing import admissible, route_knots
 from ipp_opt.trajectory import (
     BoundaryState,
     DynamicLimits,
     Trajectory,
     TrajectoryInfeasible,
-    box_excursion,
     check_dynamics,
     scale_to_limits,
     stretch_until_feasible,
@@ -113,21 +121,29 @@ def flight_box(scenario) -> tuple[np.ndarray, np.ndarray]:
 @dataclass(frozen=True, eq=False)
 class Flyable:
     """A path made flyable: ``trajectory`` (passes the exact checks), ``timing``
-    (``"scale"``, ``"stretch"`` or ``"qp"``) and ``rounds`` of midpoint insertion
-    it needed (0: the planned knots as they were)."""
+    (``"scale"``, ``"stretch"``, ``"qp"`` or ``"nlp"``), ``rounds`` of midpoint
+    insertion it needed (0: the planned knots as they were), ``knot_of`` ((H + 1,)
+    index of the start and of each planned viewpoint among the trajectory's knots)
+    and ``detours`` (route corners inserted around zones or boundary corners)."""
 
     trajectory: Trajectory
     timing: str
     rounds: int = 0
+    knot_of: np.ndarray | None = None
+    detours: int = 0
 
     @property
     def repair(self) -> str:
-        """``"none"`` or ``"densify-<rounds>"``, for the replan record."""
-        return "none" if self.rounds == 0 else f"densify-{self.rounds}"
+        """``"none"``, ``"densify-<rounds>"`` and/or ``"route-<detours>"``, for the
+        replan record."""
+        parts = [f"route-{self.detours}"] if self.detours else []
+        parts += [f"densify-{self.rounds}"] if self.rounds else []
+        return "+".join(parts) or "none"
 
     @property
     def stride(self) -> int:
-        """Knots per planned viewpoint (``2 ** rounds`` after densifying)."""
+        """Knots per planned viewpoint (``2 ** rounds`` after densifying) when no
+        detour was inserted."""
         return 2**self.rounds
 
 
@@ -172,8 +188,9 @@ def make_flyable(
     waypoints,
     limit_fraction: float = 1.0,
     timing: NLPTiming | None = None,
+    constraints=None,
 ) -> tuple[Flyable | None, str | None]:
-    """An exact-limits, in-box trajectory from ``state`` through ``waypoints``.
+    """A trajectory from ``state`` through ``waypoints`` that meets every constraint.
 
     Parameters
     ----------
@@ -184,20 +201,29 @@ def make_flyable(
     timing : optional :class:`NLPTiming`: a path made flyable by time scaling or
         stretching is then re-timed by the segment-timing NLP when that is faster
         (``Flyable.timing == "nlp"``).
+    constraints : the mission's constraints (default
+        :func:`ipp_opt.constraints.for_scenario`); the geometric ones are checked
+        exactly, and the knots are first routed around zones and inside a non-convex
+        boundary (:func:`~ipp_opt.planning.routing.route_knots`).
 
     Returns
     -------
     ``(Flyable, None)``, or ``(None, reason)`` naming why every attempt failed.
     """
     lim = scenario.limits
-    box = flight_box(scenario)
+    geo = geometric(for_scenario(scenario) if constraints is None else constraints)
     target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
-    knots = [path_points(state.position, waypoints, lim.max_altitude)]
+    routed = route_knots(path_points(state.position, waypoints, lim.max_altitude), geo)
+    if isinstance(routed, str):
+        return None, f"route: {routed}"
+    knots, index = [routed[0]], routed[1]
     for _ in range(DENSIFY_ROUNDS):
         knots.append(densify(knots[-1]))
     errors: list[str] = []
+    geo_failed = False
 
     def attempt(label, rounds, pts, make):
+        nonlocal geo_failed
         repair = f"densify-{rounds}" if rounds else "planned knots"
         try:
             traj = make(pts, velocity_ramp_times(pts, lim)).trajectory
@@ -211,11 +237,12 @@ def make_flyable(
                 f"accel {report.max_accel:.4g} m/s^2"
             )
             return None
-        out = box_excursion(traj, *box)
-        if out > BOX_TOL_M:
-            errors.append(f"{label}/{repair}: leaves the field/altitude box by {out:.3g} m")
+        where = check(traj, geo)
+        if not where.ok:
+            geo_failed = True
+            errors.append(f"{label}/{repair}: {where.failures()}")
             return None
-        return Flyable(traj, label, rounds)
+        return Flyable(traj, label, rounds, index * 2**rounds, len(knots[0]) - len(index))
 
     timings = (
         ("scale", lambda p, t: scale_to_limits(generator, p, t, target, start=state)),
@@ -223,27 +250,28 @@ def make_flyable(
     )
     qp_limits = (target,) if limit_fraction >= 1.0 else (target, lim)
     qps = tuple(
-        ("qp", lambda p, t, q=q: stretch_until_feasible(generator.constrained(q), p, t, state))
+        (
+            "qp",
+            lambda p, t, q=q: stretch_until_feasible(generator.constrained(q, geo), p, t, state),
+        )
         for q in qp_limits
     )
-    box_failed = False
-    for i, pts in enumerate(knots):  # timing first, densifying only when the box needs it
+    for i, pts in enumerate(knots):  # timing first, densifying only when the geometry needs it
         for label, make in timings:
             if (got := attempt(label, i, pts, make)) is not None:
                 if timing is not None:
-                    got = _faster(timing.allocator(target), generator, pts, state, got, lim, box)
+                    got = _faster(timing.allocator(target), generator, pts, state, got, lim, geo)
                 return got, None
-        box_failed = box_failed or any("box" in e for e in errors)
-        if not box_failed:
-            break  # the limits, not the box, failed: more knots will not help
-    for i, pts in enumerate(knots if box_failed else knots[:1]):
+        if not geo_failed:
+            break  # the limits, not the geometry, failed: more knots will not help
+    for i, pts in enumerate(knots if geo_failed else knots[:1]):
         for label, make in qps:
             if (got := attempt(label, i, pts, make)) is not None:
                 return got, None
     return None, "; ".join(errors)
 
 
-def _faster(allocator, generator, pts, state, got: Flyable, lim, box) -> Flyable:
+def _faster(allocator, generator, pts, state, got: Flyable, lim, geo) -> Flyable:
     """``got`` re-timed by the NLP if that is faster and passes the exact checks."""
     try:
         traj = allocator.allocate(generator, pts, state).solution.trajectory
@@ -252,9 +280,9 @@ def _faster(allocator, generator, pts, state, got: Flyable, lim, box) -> Flyable
     if (
         traj.duration < got.trajectory.duration
         and check_dynamics(traj, lim).ok
-        and box_excursion(traj, *box) <= BOX_TOL_M
+        and check(traj, geo).ok
     ):
-        return Flyable(traj, "nlp", got.rounds)
+        return dataclasses.replace(got, trajectory=traj, timing="nlp")
     return got
 
 
@@ -276,6 +304,8 @@ def safe_plan(
     clip_lo, clip_hi = lo + inset, hi - inset
     pos = state.position
     targets = np.clip(np.asarray(targets, float).reshape(-1, 3), clip_lo, clip_hi)
+    geo = geometric(for_scenario(scenario))
+    targets = targets[admissible(targets, geo)]  # over the boundary, outside the zones
     targets = targets[np.argsort(np.linalg.norm(targets - pos, axis=1), kind="stable")]
     at_rest = all(np.linalg.norm(state.derivative(k)) <= REST_TOL for k in (1, 2, 3))
     tries = [("straight", p) for p in targets if np.linalg.norm(p - pos) > 10 * BOX_TOL_M]
@@ -284,7 +314,7 @@ def safe_plan(
         stop_m = speed**2 / scenario.limits.max_accel  # twice a bang-bang stop: room to spare
         ahead = pos + state.velocity / max(speed, REST_TOL) * stop_m
         tries.append(("brake", np.clip(ahead, clip_lo, clip_hi)))
-    for kind, p in tries:
+    for kind, p in tries:  # make_flyable routes, densifies and checks every constraint
         got, _ = make_flyable(scenario, generator, state, p[None, :], limit_fraction)
         if got is not None:
             return got.trajectory, kind

@@ -39,10 +39,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.belief import OccupancyGrid
+from ipp_opt.constraints import check, for_scenario
 from ipp_opt.metrics import MapMetrics, map_metrics
-from ipp_opt.planning.flyable import BOX_TOL_M, PlanningError, flight_box
-from ipp_opt.trajectory import BoundaryState, Trajectory, box_excursion, check_dynamics
+from ipp_opt.planning.flyable import PlanningError
+from ipp_opt.trajectory import BoundaryState, Trajectory
 
 TIME_EPS = 1e-9  # seconds: two times closer than this are the same instant
 BLAS_THREADS = 1  # the planner's matrices are small: more threads only add overhead
@@ -158,10 +158,10 @@ def _fly(scenario, formulation, seed: int, truth, progress) -> MissionResult:
     period = scenario.camera.period_s
     sensor = scenario.sensor
     th = scenario.thresholds
-    grid = OccupancyGrid(scenario.field.shape, prior=scenario.prior)
+    grid = scenario.belief()
     start = scenario.start
     state = BoundaryState(start.position, start.velocity, start.acceleration)
-    box = flight_box(scenario)
+    constraints = for_scenario(scenario)
 
     def row(t):
         return map_metrics(grid, truth, t, th.non_weed, th.weed)
@@ -212,16 +212,11 @@ def _fly(scenario, formulation, seed: int, truth, progress) -> MissionResult:
             else None
         )
         previous = plan
-        report = check_dynamics(piece, scenario.limits)
-        if not report.ok:
+        report = check(piece, constraints)
+        if not report.ok:  # cannot happen: every plan was checked; say so loudly if it does
             raise RuntimeError(
-                f"{formulation.name}: plan at t = {t:.2f} s breaks the limits: {report}"
-            )
-        out = box_excursion(piece, *box)
-        if out > BOX_TOL_M:
-            raise RuntimeError(
-                f"{formulation.name}: plan at t = {t:.2f} s leaves the field/altitude box "
-                f"by {out:.3g} m"
+                f"{formulation.name}: plan at t = {t:.2f} s breaks its constraints: "
+                f"{report.failures()}"
             )
         # images in (t, t + run_s], and distance along the piece
         ts, ps, _, _ = piece.sample(50.0)

@@ -231,14 +231,14 @@ class Formulation:
         accept = AcceptanceContext(
             scenario, grid, sim.cell_value, lattice, scenario.budget_s - t, ev, rng
         )
-        final, stride, before = self._flown(scenario, state, ev, greedy, best, accept, status)
+        final, knot_of, before = self._flown(scenario, state, ev, greedy, best, accept, status)
         traj = final.trajectory
         status["dynamics"] = "ok"
         if self.retimer is not None:
             status.update(_toppra_report(self.retimer, traj, scenario, scenario.budget_s - t))
         return PlanResult(
             trajectory=traj,
-            execute_s=self._execute_s(traj, stride, scenario.camera.period_s),
+            execute_s=self._execute_s(traj, knot_of, scenario.camera.period_s),
             waypoints=final.waypoints,
             is_global=vps.is_global.copy(),
             objective=scoring.name,
@@ -290,8 +290,9 @@ class Formulation:
     def _flown(self, scenario, state, ev, greedy, best, accept, status):
         """The plan to fly: the greedy and the optimised paths made flyable (exact timing,
         repairs, checks), one chosen by the acceptance rule; if neither can be flown, a
-        safe plan.  Returns ``(candidate, stride, greedy utility)`` (stride: knots per
-        viewpoint, ``None`` for a safe plan flown whole; the utility NaN when the greedy
+        safe plan.  Returns ``(candidate, knot_of, greedy utility)`` (knot_of: the
+        trajectory knot of the start and of each viewpoint, ``None`` for a safe plan
+        flown whole; the utility NaN when the greedy
         path could not be flown: there is no flown value to compare)."""
         flown = {}
         for label, cand in (("greedy", greedy), ("optimised", best)):
@@ -314,7 +315,7 @@ class Formulation:
             status.update(info)
             final, got = flown[path]
             status.update(path=path, repair=got.repair, timing=got.timing)
-            return final, got.stride, before
+            return final, got.knot_of, before
         safe = safe_plan(scenario, self.generator, state, greedy.waypoints, ev.limit_fraction)
         if safe is None:
             raise PlanningError(
@@ -324,15 +325,15 @@ class Formulation:
         status.update(path=safe[1], repair=safe[1], timing="safe")
         return ev.score(safe[0]), None, before
 
-    def _execute_s(self, traj, stride, period_s: float) -> float:
+    def _execute_s(self, traj, knot_of, period_s: float) -> float:
         """Seconds of ``traj`` to fly before the next replan: the first ``replan_after``
-        viewpoints (``stride`` knots each; the whole plan if ``None``), at least one
-        camera period."""
+        viewpoints (up to knot ``knot_of[replan_after]``; the whole plan if ``None``),
+        at least one camera period."""
         knots = traj.knot_times
-        if self.replan_after is None or stride is None:  # safe plans are flown whole
+        if self.replan_after is None or knot_of is None:  # safe plans are flown whole
             n_fly = len(knots) - 1
         else:
-            n_fly = min(self.replan_after * stride, len(knots) - 1)
+            n_fly = int(knot_of[min(self.replan_after, len(knot_of) - 1)])
         execute = knots[n_fly]
         if execute < period_s:  # fly at least one camera period
             later = knots[knots >= period_s]

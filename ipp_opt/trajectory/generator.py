@@ -10,9 +10,10 @@ A generator turns waypoints and segment times into a :class:`Solution` (a
 - ``time_homogeneous`` — whether, from a start at rest, the solution for times
   ``λ T`` is the solution for ``T`` slowed down, ``p(t / λ)`` (true for unconstrained
   minimum-derivative problems; then one solve gives the exact time scale);
-- ``constrained(limits)`` — its counterpart that enforces speed and acceleration
-  limits itself (the OSQP QP for the minimum-snap generators), the planner's repair
-  when timing alone cannot meet the limits.
+- ``constrained(limits, geometric=())`` — its counterpart that enforces speed and
+  acceleration limits itself and keeps the geometric constraints (field boundary,
+  no-fly zones) by convex corridors: the OSQP QP for the minimum-snap generators,
+  the planner's repair when timing and routing alone cannot make a path flyable.
 
 :class:`~ipp_opt.trajectory.minsnap.ClosedFormMinSnap` and
 :class:`~ipp_opt.trajectory.qp.QPMinSnap` implement it; docs/formulations.md says how
@@ -42,7 +43,9 @@ class TrajectoryGenerator(Protocol):
         feasible)."""
         ...
 
-    def constrained(self, limits) -> TrajectoryGenerator:
+    def constrained(self, limits, geometric=()) -> TrajectoryGenerator:
         """The generator with the same cost and structure that enforces ``limits``
-        (``max_speed`` m/s, ``max_accel`` m/s²) itself."""
+        (``max_speed`` m/s, ``max_accel`` m/s²) and the ``geometric`` constraints
+        (:mod:`ipp_opt.constraints`: region, no-fly zones; each gives ``halfplanes(a, b)``
+        of a convex corridor around the straight segment ``a`` → ``b``) itself."""
         ...

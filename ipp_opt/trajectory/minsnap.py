@@ -80,11 +80,18 @@ class ClosedFormMinSnap:
         minimum-derivative problem scales exactly."""
         return True
 
-    def constrained(self, limits):
-        """The OSQP QP with the same cost and structure, enforcing ``limits``."""
+    def constrained(self, limits, geometric=()):
+        """The OSQP QP with the same cost and structure, enforcing ``limits`` and the
+        ``geometric`` constraints (convex corridors)."""
         from ipp_opt.trajectory.qp import QPMinSnap
 
-        return QPMinSnap(limits, derivative=self.derivative, n_coeffs=self.n_coeffs, end=self.end)
+        return QPMinSnap(
+            limits,
+            derivative=self.derivative,
+            n_coeffs=self.n_coeffs,
+            end=self.end,
+            geometric=geometric,
+        )
 
     def _structure(self, n_segments: int) -> Structure:
         st = self._structures.get(n_segments)

@@ -74,7 +74,7 @@ WORKSPACE_CACHE_SIZE = 32
 class _Workspace:
     """Sparsity pattern of one (segments, samples) structure, and its OSQP solver."""
 
-    def __init__(self, n_free: int, n_samples: int, n_dirs: int) -> None:
+    def __init__(self, n_free: int, n_samples: int, n_dirs: int, n_planes: int = 0) -> None:
         nz, m = 3 * n_free, n_samples
         self.n_z, self.n_w = nz, 3 * m
         self.n_x = nz + 3 * m
@@ -88,8 +88,12 @@ class _Workspace:
         poly = 3 * m + np.arange(m * n_dirs).reshape(m, n_dirs)
         r.append(np.repeat(poly.ravel(), 3))
         c.append(np.broadcast_to(w_col[:, None, :], (m, n_dirs, 3)).ravel())
+        # corridor rows: n · p(sample) <= c, dense in the three axes' z
+        planes = 3 * m + m * n_dirs + np.arange(n_planes)
+        r.append(np.repeat(planes, nz))
+        c.append(np.broadcast_to(np.arange(nz)[None, :], (n_planes, nz)).ravel())
         rows, cols = np.concatenate(r), np.concatenate(c)
-        self.n_rows = 3 * m + m * n_dirs
+        self.n_rows = 3 * m + m * n_dirs + n_planes
         self.order = np.lexsort((rows, cols))
         self.indices = rows[self.order].astype(np.int64)
         self.indptr = np.concatenate(
@@ -155,8 +159,14 @@ class QPMinSnap:
         warm_start: bool = True,
         polish: bool = True,
         max_iter: int = 20000,
+        geometric: tuple = (),
+        corridor_samples: int = 8,
     ) -> None:
         self.limits_pair = limit_values(limits)
+        self.geometric = tuple(geometric)
+        if not isinstance(corridor_samples, (int, np.integer)) or corridor_samples < 2:
+            raise ValueError(f"corridor_samples must be an integer >= 2, got {corridor_samples!r}")
+        self.corridor_samples = int(corridor_samples)
         self.derivative, self.n_coeffs, self.end = validate_derivative(derivative, n_coeffs, end)
         if not isinstance(samples_per_segment, (int, np.integer)) or samples_per_segment < 0:
             raise ValueError(
@@ -176,7 +186,7 @@ class QPMinSnap:
         self.warm_start = bool(warm_start)
         self.polish = bool(polish)
         self.polytope = polytope if polytope is not None else NormPolytope()
-        self.basis = BasisRows(self.n_coeffs, max_order=2)
+        self.basis = BasisRows(self.n_coeffs, max_order=2)  # orders 0 (corridor) to 2
         self.a_inv = endpoint_matrix_inverse(self.n_coeffs)
         self._hess = hermite_hessian(self.n_coeffs, self.derivative)
         self._structures: dict[int, Structure] = {}
@@ -199,10 +209,13 @@ class QPMinSnap:
         """Limits as constraints do not scale with time: re-solve for each scale."""
         return False
 
-    def constrained(self, limits) -> QPMinSnap:
-        """This QP's settings with other ``limits``."""
+    def constrained(self, limits, geometric=()) -> QPMinSnap:
+        """This QP's settings with other ``limits`` and ``geometric`` constraints (kept
+        by convex corridors, see :meth:`solve`)."""
         return QPMinSnap(
             limits,
+            geometric=geometric,
+            corridor_samples=self.corridor_samples,
             derivative=self.derivative,
             n_coeffs=self.n_coeffs,
             end=self.end,
@@ -235,11 +248,13 @@ class QPMinSnap:
             max_iter=self.max_iter,
         )
 
-    def _workspace(self, n_segments: int, n_free: int, n_samples: int) -> _Workspace:
-        key = (n_segments, n_samples)
+    def _workspace(
+        self, n_segments: int, n_free: int, n_samples: int, n_planes: int = 0
+    ) -> _Workspace:
+        key = (n_segments, n_samples, n_planes)
         ws = self._workspaces.pop(key, None)
         if ws is None:
-            ws = _Workspace(n_free, n_samples, self.polytope.n_directions)
+            ws = _Workspace(n_free, n_samples, self.polytope.n_directions, n_planes)
         self._workspaces[key] = ws  # most recently used last
         while len(self._workspaces) > WORKSPACE_CACHE_SIZE:
             self._workspaces.pop(next(iter(self._workspaces)))
@@ -307,22 +322,28 @@ class QPMinSnap:
         # They are checked exactly like every other point (a start over a limit still
         # fails loudly, through the violation check).
         samples = samples[~((samples[:, 0] == 0) & (samples[:, 1] <= START_TAU))]
+        corridor = self._corridor(w) if self.geometric else None
+        if corridor is not None and not any(len(c) for c in corridor):
+            corridor = None  # e.g. the plain box: checked afterwards, as it always was
+        pos = self._corridor_samples(corridor)
         z_start = -g if self.warm_start else np.zeros_like(g)
         for it in range(1, self.max_refinements + 2):
-            ws = self._workspace(s_count, nf, samples.shape[0])
             gmat, cvec = self._sample_rows(st, samples, times, scaling, d, linv, y_fixed)
+            prow, pbound = self._plane_rows(st, pos, corridor, times, scaling, d, linv, y_fixed)
             m = samples.shape[0]
+            ws = self._workspace(s_count, nf, m, pbound.size)
             nd = self.polytope.n_directions
             ax = np.concatenate(
                 [
                     np.ones(3 * m),
                     -np.broadcast_to(gmat[:, None, :], (m, 3, nf)).ravel(),
                     np.broadcast_to(self.polytope.directions[None], (m, nd, 3)).ravel(),
+                    prow.ravel(),
                 ]
             )[ws.order]
             bound = (1.0 - QP_LIMIT_MARGIN) * self.polytope.scale
-            lo = np.concatenate([cvec.ravel(), np.full(m * nd, -np.inf)])
-            hi = np.concatenate([cvec.ravel(), np.full(m * nd, bound)])
+            lo = np.concatenate([cvec.ravel(), np.full(m * nd + pbound.size, -np.inf)])
+            hi = np.concatenate([cvec.ravel(), np.full(m * nd, bound), pbound])
             q = np.concatenate([g.T.ravel(), np.zeros(3 * m)])
             if ws.solver is None:
                 ws.solver = osqp.OSQP()
@@ -344,19 +365,95 @@ class QPMinSnap:
             z = res.x[: ws.n_z].reshape(3, nf).T
             traj, y = trajectory_of(z)
             extra = self._violations(traj, floors)
-            if extra.size == 0:
+            more = self._geometric_violations(traj) if corridor is not None else extra[:0, :2]
+            if extra.size == 0 and more.size == 0:
                 cost = float(np.einsum("id,ij,jd->", y, big, y))
                 ms = (time.perf_counter() - t0) * 1e3
                 return Solution(traj, max(cost, 0.0), str(res.info.status), ms, iterations=it)
             samples, stalled = _merge(samples, extra)
+            if more.size:
+                pos, stalled_pos = _merge_positions(pos, more)
+                stalled = stalled or stalled_pos
             if stalled:
                 break
             z_start = z
         raise TrajectoryInfeasible(
-            f"limits still violated between samples after {it} QP solves "
-            f"(limits {vmax:g} m/s, {amax:g} m/s²)",
+            f"limits or geometric constraints still violated between samples after {it} QP "
+            f"solves (limits {vmax:g} m/s, {amax:g} m/s²)",
             status="limits-violated",
         )
+
+    # ------------------------------------------------------------------ corridors
+
+    def _corridor(self, w: np.ndarray) -> list[np.ndarray]:
+        """Per segment, the (H, 4) half-spaces ``n · p <= c`` (rows ``[nx, ny, nz, c]``)
+        of a convex corridor around the straight line between its waypoints that
+        keeps every geometric constraint (each constraint's ``halfplanes``)."""
+        out = []
+        for i in range(len(w) - 1):
+            try:
+                planes = [c.halfplanes(w[i], w[i + 1]) for c in self.geometric]
+            except ValueError as exc:
+                raise TrajectoryInfeasible(
+                    f"no convex corridor for segment {i}: {exc}", status="corridor-infeasible"
+                ) from None
+            out.append(np.vstack([np.zeros((0, 4)), *planes]))
+        return out
+
+    def _corridor_samples(self, corridor) -> np.ndarray:
+        """(P, 2) samples (segment, τ) inside every segment that has corridor planes."""
+        if corridor is None:
+            return np.zeros((0, 2))
+        n = self.corridor_samples
+        tau = np.arange(1, n) / n
+        segs = [s for s, planes in enumerate(corridor) if len(planes)]
+        return np.array([(s, t) for s in segs for t in tau], float).reshape(-1, 2)
+
+    def _plane_rows(self, st, pos, corridor, times, scaling, d, linv, y_fixed):
+        """Rows (K, 3 n_free) over the whitened variables (axis-major) and upper bounds
+        (K,) of the corridor constraints at the position samples ``pos``."""
+        nz = 3 * st.n_free
+        if corridor is None or pos.size == 0:
+            return np.zeros((0, nz)), np.zeros(0)
+        g0, c0 = self._sample_rows(
+            st, np.column_stack([pos, np.zeros(len(pos))]), times, scaling, d, linv, y_fixed
+        )
+        rows, bounds = [], []
+        for j, seg in enumerate(pos[:, 0].astype(int)):
+            planes = corridor[seg]
+            if len(planes) == 0:
+                continue
+            n, c = planes[:, :3], planes[:, 3]
+            rows.append((n[:, :, None] * g0[j][None, None, :]).reshape(len(planes), nz))
+            bounds.append(c - n @ c0[j])
+        if not rows:
+            return np.zeros((0, nz)), np.zeros(0)
+        return np.vstack(rows), np.concatenate(bounds)
+
+    def _geometric_violations(self, traj: Trajectory) -> np.ndarray:
+        """(M, 2) samples (segment, τ) where a geometric constraint is broken (its exact
+        worst point; every segment's midpoints between samples when it gives no time)."""
+        from ipp_opt.constraints import GEOMETRY_TOL_M
+
+        out = []
+        for c in self.geometric:
+            if getattr(c, "box", False):
+                continue  # no corridor planes: the caller's check rejects the result
+            amount, t = c.excess(traj)
+            if amount <= GEOMETRY_TOL_M:
+                continue
+            if np.isfinite(t):
+                seg = int(
+                    np.clip(
+                        np.searchsorted(traj.knot_times, t, "right") - 1, 0, traj.n_segments - 1
+                    )
+                )
+                tau = float(np.clip((t - traj.knot_times[seg]) / traj.segment_times[seg], 0, 1))
+                out.append((seg, tau))
+            else:
+                n = 2 * self.corridor_samples
+                out += [(s, k / n) for s in range(traj.n_segments) for k in range(1, n, 2)]
+        return np.array(out, float).reshape(-1, 2)
 
     # ------------------------------------------------------------------ helpers
 
@@ -383,16 +480,16 @@ class QPMinSnap:
 
     def _sample_rows(self, st, samples, times, scaling, d, linv, y_fixed):
         """Whitened rows ``G`` (M, n_free) and constants ``c`` (M, 3) with
-        ``p^(order)(sample) / limit = G z_axis + c_axis``."""
+        ``p^(order)(sample) / limit = G z_axis + c_axis`` (order 0: the position, m)."""
         seg = samples[:, 0].astype(int)
         tau = samples[:, 1]
         order = samples[:, 2].astype(int)
         coef = np.empty((samples.shape[0], 2 * st.k))
-        for o in (1, 2):
+        for o in (0, 1, 2):  # 0: positions (corridor rows), in metres
             sel = order == o
             if sel.any():
                 rows = self.basis.rows(o, tau[sel], cache=False) @ self.a_inv
-                lim = self.limits_pair[o - 1]
+                lim = 1.0 if o == 0 else self.limits_pair[o - 1]
                 coef[sel] = rows * scaling[seg[sel]] / (times[seg[sel]] ** o * lim)[:, None]
         perm = st.position[st.segment_vars[seg]]  # (M, 2k) permuted index of each local var
         nf = st.n_free
@@ -427,6 +524,19 @@ def _merge(samples: np.ndarray, extra: np.ndarray) -> tuple[np.ndarray, bool]:
     for row in extra:
         have = np.concatenate(out)
         same = (have[:, 0] == row[0]) & (have[:, 2] == row[2])
+        if np.any(np.abs(have[same, 1] - row[1]) < SAMPLE_MERGE_TOL):
+            stalled = True
+            continue
+        out.append(row[None, :])
+    return np.concatenate(out), stalled
+
+
+def _merge_positions(pos: np.ndarray, extra: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Append corridor samples (segment, τ), skipping near-duplicates (then ``stalled``)."""
+    out, stalled = [pos], False
+    for row in extra:
+        have = np.concatenate(out)
+        same = have[:, 0] == row[0]
         if np.any(np.abs(have[same, 1] - row[1]) < SAMPLE_MERGE_TOL):
             stalled = True
             continue

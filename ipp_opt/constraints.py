@@ -1,0 +1,461 @@
+"""Constraints as objects: what a flown trajectory must satisfy, each stated once.
+
+Following toppra (constraints are objects in a list, every algorithm takes the list),
+a mission's constraints come from :func:`for_scenario` and are passed around as a
+tuple.  Two kinds:
+
+``dynamic`` — :class:`DerivativeNorm` (:func:`SpeedNorm`, :func:`AccelNorm`,
+    :func:`JerkNorm`): a bound on the Euclidean norm of the ``order``-th time
+    derivative.  Slowing a trajectory down by ``λ`` divides it by ``λ^order``, so
+    timing alone can meet it; time scaling, stretching, the timing NLP, the QP and
+    TOPP-RA read their limits from these (:func:`limits_of`).
+``geometric`` — :class:`Region` (the field boundary polygon × the altitude range) and
+    :class:`NoFlyZone` (a polygon prism of full height): a bound on where the path
+    goes, unchanged by timing; the planner routes, densifies or rejects.
+
+Each constraint knows, in one place,
+
+- ``excess(trajectory) -> (amount, t)``: its exact worst violation (m/s, m/s² or m;
+  0 when it holds) from polynomial roots, not samples;
+- ``penalty(p, v, a)``: a graded penalty from sampled positions, velocities and
+  accelerations (the evaluator's inner loop; 0 when the samples satisfy it);
+- geometric ones: ``clear(a, b)``, whether the straight segment between two knots
+  satisfies it, and ``admits(points)``, whether points may be viewpoints.
+
+:func:`check` applies a list to a trajectory and returns a :class:`Report`.
+On the plain rectangle with no zones the region's checks are the axis-aligned box
+checks the planner used before (same numbers).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ipp_opt.trajectory.feasibility import DYNAMICS_TOL, box_excursion
+from ipp_opt.trajectory.polynomial import Trajectory
+
+__all__ = [
+    "GEOMETRY_TOL_M",
+    "ROUTE_MARGIN_M",
+    "AccelNorm",
+    "Constraint",
+    "DerivativeNorm",
+    "NoFlyZone",
+    "Region",
+    "Report",
+    "JerkNorm",
+    "SpeedNorm",
+    "check",
+    "for_scenario",
+    "geometric",
+    "limits_of",
+]
+
+GEOMETRY_TOL_M = 1e-6
+"""How far (m) a flown path may stray across a geometric constraint (exact check)."""
+ROUTE_MARGIN_M = 0.5
+"""Clearance (m) routes keep from no-fly zones and a non-convex boundary."""
+EXCURSION_TOL_M = 1e-3  # certified resolution of a polygon excursion's depth (m)
+
+
+@runtime_checkable
+class Constraint(Protocol):
+    """What every constraint provides (see the module docstring)."""
+
+    name: str
+    kind: str  # "dynamic" or "geometric"
+
+    def excess(self, trajectory: Trajectory) -> tuple[float, float]: ...
+
+    def penalty(self, p: np.ndarray, v: np.ndarray, a: np.ndarray) -> float: ...
+
+
+# ----------------------------------------------------------------------------- dynamic
+
+
+@dataclass(frozen=True)
+class DerivativeNorm:
+    """``|d^order p / dt^order| <= limit`` everywhere (Euclidean norm).
+
+    ``order`` 1 is speed (m/s), 2 acceleration (m/s²), 3 jerk (m/s³).
+    """
+
+    order: int
+    limit: float
+    name: str = ""
+    kind: str = "dynamic"
+
+    def __post_init__(self):
+        if self.order not in (1, 2, 3):
+            raise ValueError(f"DerivativeNorm.order must be 1, 2 or 3, got {self.order!r}")
+        lim = float(self.limit)
+        if not (np.isfinite(lim) and lim > 0):
+            raise ValueError(f"{self.label}.limit must be positive and finite, got {self.limit!r}")
+        object.__setattr__(self, "limit", lim)
+        if not self.name:
+            object.__setattr__(self, "name", self.label)
+
+    @property
+    def label(self) -> str:
+        return {1: "speed", 2: "accel", 3: "jerk"}[self.order]
+
+    def peak(self, trajectory: Trajectory) -> tuple[float, float]:
+        """Exact ``(max norm, time)`` (stationary points of the squared norm)."""
+        if self.order == 1:
+            return trajectory.peak_speed()
+        if self.order == 2:
+            return trajectory.peak_accel()
+        return trajectory._global_peak(3)
+
+    def excess(self, trajectory: Trajectory) -> tuple[float, float]:
+        value, t = self.peak(trajectory)
+        return max(value - self.limit, 0.0), t
+
+    def ok(self, trajectory: Trajectory, tol: float = DYNAMICS_TOL) -> bool:
+        return self.peak(trajectory)[0] <= self.limit * (1 + tol)
+
+    def stretch(self, trajectory: Trajectory) -> float:
+        """The uniform slow-down factor ``λ`` that brings the peak to the limit
+        (``(peak / limit) ** (1 / order)``; < 1 means it could go faster)."""
+        return (self.peak(trajectory)[0] / self.limit) ** (1.0 / self.order)
+
+    def scaled(self, fraction: float) -> DerivativeNorm:
+        """The same constraint at ``fraction`` x the limit (planning headroom)."""
+        return DerivativeNorm(self.order, self.limit * fraction, self.name)
+
+    def penalty(self, p, v, a) -> float:
+        """Sampled stretch excess ``max(λ - 1, 0)`` (orders 1 and 2; jerk is not
+        sampled by the evaluator and gives 0)."""
+        d = {1: v, 2: a}.get(self.order)
+        if d is None:
+            return 0.0
+        peak = float(np.sqrt((d * d).sum(axis=-1).max()))
+        return max((peak / self.limit) ** (1.0 / self.order) - 1.0, 0.0)
+
+
+def SpeedNorm(limit: float) -> DerivativeNorm:  # noqa: N802 - a constraint's name
+    """``|v| <= limit`` (m/s)."""
+    return DerivativeNorm(1, limit)
+
+
+def AccelNorm(limit: float) -> DerivativeNorm:  # noqa: N802
+    """``|a| <= limit`` (m/s²)."""
+    return DerivativeNorm(2, limit)
+
+
+def JerkNorm(limit: float) -> DerivativeNorm:  # noqa: N802
+    """``|j| <= limit`` (m/s³); checked exactly, not enforced by the timing steps."""
+    return DerivativeNorm(3, limit)
+
+
+@dataclass(frozen=True)
+class _Limits:
+    max_speed: float
+    max_accel: float
+
+
+def limits_of(constraints: Sequence) -> _Limits:
+    """``max_speed`` and ``max_accel`` of a constraint list (the tightest speed and
+    acceleration norms), for the algorithms that enforce them by timing."""
+    speed = [c.limit for c in constraints if getattr(c, "kind", "") == "dynamic" and c.order == 1]
+    accel = [c.limit for c in constraints if getattr(c, "kind", "") == "dynamic" and c.order == 2]
+    if not speed or not accel:
+        raise ValueError("constraints must include a speed norm and an acceleration norm")
+    return _Limits(min(speed), min(accel))
+
+
+# --------------------------------------------------------------------------- geometric
+
+
+@dataclass(frozen=True, eq=False)
+class Region:
+    """The path stays over ``polygon`` (the field boundary, x-y, m) and between
+    ``z_min`` and ``z_max`` (m).  ``box`` (default: when the polygon is the
+    field's rectangle) uses the exact axis-aligned box checks."""
+
+    polygon: object  # ipp_opt.geometry.Polygon
+    z_min: float
+    z_max: float
+    box: bool = False
+    name: str = "region"
+    kind: str = "geometric"
+
+    @property
+    def lower(self) -> np.ndarray:
+        x0, y0, _, _ = self.polygon.bounds
+        return np.array([x0, y0, self.z_min])
+
+    @property
+    def upper(self) -> np.ndarray:
+        _, _, x1, y1 = self.polygon.bounds
+        return np.array([x1, y1, self.z_max])
+
+    def excess(self, trajectory: Trajectory) -> tuple[float, float]:
+        """Exact largest excursion (m) out of the prism, and a time where it occurs
+        (NaN for the box check, which reports no time)."""
+        if self.box:
+            return box_excursion(trajectory, self.lower, self.upper), float("nan")
+        from ipp_opt.geometry import path_excursion
+
+        lo, hi = trajectory.extent()
+        z_out = float(max(self.z_min - lo[2], hi[2] - self.z_max, 0.0))
+        xy_out, t = path_excursion(trajectory, self.polygon, "inside", EXCURSION_TOL_M)
+        return (xy_out, t) if xy_out >= z_out else (z_out, float("nan"))
+
+    def penalty(self, p, v, a) -> float:
+        """Summed excursion (m) of the sampled positions ``p`` (..., 3)."""
+        out = np.maximum(self.lower - p, 0.0).sum() + np.maximum(p - self.upper, 0.0).sum()
+        if not self.box:
+            d = self.polygon.signed_distance(p.reshape(-1, 3)[:, :2])
+            out += np.maximum(d, 0.0).sum()
+        return float(out)
+
+    def halfplanes(self, a, b) -> np.ndarray:
+        """(H, 4) half-spaces ``[nx, ny, nz, c]`` (``n · p <= c``, m) of a convex corridor
+        around the straight segment ``a`` → ``b`` ((3,) m, both inside) that stays in the
+        region: the altitude range, and the polygon's edges (convex) or one separating
+        line per edge (non-convex).  None for the box: its checks stay as they were."""
+        if self.box:
+            return np.zeros((0, 4))
+        out = [[0.0, 0.0, 1.0, self.z_max], [0.0, 0.0, -1.0, -self.z_min]]
+        v = self.polygon.vertices
+        seg = np.array([a[:2], b[:2]], float)
+        for i in range(len(v)):
+            e = np.array([v[i], v[(i + 1) % len(v)]])
+            if self.polygon.is_convex:
+                d = e[1] - e[0]
+                n = np.array([d[1], -d[0]]) / np.hypot(*d)  # outward for a CCW polygon
+                out.append([n[0], n[1], 0.0, float(n @ e[0])])
+                continue
+            plane = separating_line(seg, e)
+            if plane is None:
+                raise ValueError(f"the segment {seg.tolist()} crosses {self.name}")
+            out.append([plane[0][0], plane[0][1], 0.0, plane[1]])
+        return np.array(out, float)
+
+    def clear(self, a, b) -> bool:
+        """Whether the straight segment ``a`` → ``b`` ((3,) m) stays inside."""
+        if self.box or self.polygon.is_convex:
+            return True  # knots inside a convex set: the segment is inside
+        return bool(self.polygon.segment_inside(a[:2], b[:2]))
+
+    def admits(self, points) -> np.ndarray:
+        """(N,) whether each point ((N, 3) or (N, 2), m) lies over the boundary."""
+        pts = _xy(points)
+        return self.polygon.contains(pts) if len(pts) else np.zeros(0, bool)
+
+
+@dataclass(frozen=True, eq=False)
+class NoFlyZone:
+    """The path never enters ``polygon`` (x-y, m), at any altitude."""
+
+    polygon: object  # ipp_opt.geometry.Polygon
+    name: str = "no-fly zone"
+    kind: str = "geometric"
+
+    def excess(self, trajectory: Trajectory) -> tuple[float, float]:
+        """Exact deepest incursion (m) into the zone and a time where it occurs."""
+        from ipp_opt.geometry import path_excursion
+
+        return path_excursion(trajectory, self.polygon, "outside", EXCURSION_TOL_M)
+
+    def penalty(self, p, v, a) -> float:
+        """Summed depth (m) of the sampled positions inside the zone, plus 1 m per
+        sample inside so even a grazing incursion costs."""
+        d = -self.polygon.signed_distance(np.asarray(p).reshape(-1, 3)[:, :2])
+        inside = d > 0
+        return float(d[inside].sum() + inside.sum())
+
+    def clear(self, a, b, margin: float = 0.0) -> bool:
+        return bool(self.polygon.segment_outside(a[:2], b[:2], margin))
+
+    def halfplanes(self, a, b) -> np.ndarray:
+        """(H, 4) half-spaces ``[nx, ny, 0, c]`` (``n · p <= c``, m): one line separating
+        the straight segment ``a`` → ``b`` from each triangle of the zone.  Raises
+        ``ValueError`` if the segment enters the zone."""
+        seg = np.array([a[:2], b[:2]], float)
+        out = []
+        for tri in self.polygon.triangles():
+            plane = separating_line(seg, tri)
+            if plane is None:
+                raise ValueError(f"the segment {seg.tolist()} enters {self.name}")
+            out.append([plane[0][0], plane[0][1], 0.0, plane[1]])
+        return np.array(out, float).reshape(-1, 4)
+
+    def admits(self, points) -> np.ndarray:
+        pts = _xy(points)
+        return self.polygon.signed_distance(pts) >= 0.0 if len(pts) else np.zeros(0, bool)
+
+
+def _segments_cross(p, q, r, s) -> bool:
+    """Whether the closed segments p-q and r-s ((2,) each) intersect."""
+
+    def orient(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+    d1, d2, d3, d4 = orient(r, s, p), orient(r, s, q), orient(p, q, r), orient(p, q, s)
+    if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and d1 * d2 < 0 and d3 * d4 < 0:
+        return True
+    return bool(
+        min(
+            _point_segment(p, r, s),
+            _point_segment(q, r, s),
+            _point_segment(r, p, q),
+            _point_segment(s, p, q),
+        )
+        < 1e-12
+    )
+
+
+def _point_segment(x, a, b) -> float:
+    """Distance from point ``x`` to the segment ``a``-``b``."""
+    d = b - a
+    t = np.clip(np.dot(x - a, d) / max(np.dot(d, d), 1e-300), 0.0, 1.0)
+    return float(np.hypot(*(a + t * d - x)))
+
+
+def _closest(x, a, b) -> np.ndarray:
+    d = b - a
+    t = np.clip(np.dot(x - a, d) / max(np.dot(d, d), 1e-300), 0.0, 1.0)
+    return a + t * d
+
+
+def separating_line(first, second) -> tuple[np.ndarray, float] | None:
+    """A line ``n · x = c`` (unit ``n`` (2,), ``c`` m) with the convex hull of ``first``
+    ((k, 2) points: a segment or a convex polygon's vertices) on the side
+    ``n · x <= c`` and that of ``second`` on ``n · x >= c``, midway between their closest
+    points; ``None`` if they touch or overlap."""
+    first, second = np.asarray(first, float), np.asarray(second, float)
+
+    def edges(pts):
+        return [(pts[i], pts[(i + 1) % len(pts)]) for i in range(len(pts) if len(pts) > 2 else 1)]
+
+    fe, se = edges(first), edges(second)
+    for p, q in fe:
+        for r, s in se:
+            if _segments_cross(p, q, r, s):
+                return None
+    # containment of one in the other (no edge crossings): test one vertex
+    for inner, outer in ((first, second), (second, first)):
+        if len(outer) > 2 and _inside_convex(inner[0], outer):
+            return None
+    best = (np.inf, None, None)
+    for x in first:
+        for r, s in se:
+            y = _closest(x, r, s)
+            if (dist := float(np.hypot(*(y - x)))) < best[0]:
+                best = (dist, x, y)
+    for y in second:
+        for p, q in fe:
+            x = _closest(y, p, q)
+            if (dist := float(np.hypot(*(y - x)))) < best[0]:
+                best = (dist, x, y)
+    dist, x, y = best
+    if not dist > 1e-12:
+        return None
+    n = (y - x) / dist
+    return n, float(n @ (0.5 * (x + y)))
+
+
+def _inside_convex(x, poly) -> bool:
+    cross = [
+        (poly[(i + 1) % len(poly)][0] - poly[i][0]) * (x[1] - poly[i][1])
+        - (poly[(i + 1) % len(poly)][1] - poly[i][1]) * (x[0] - poly[i][0])
+        for i in range(len(poly))
+    ]
+    return all(c >= 0 for c in cross) or all(c <= 0 for c in cross)
+
+
+def _xy(points) -> np.ndarray:
+    """(N, 2) x-y of points given as (N, 2) or (N, 3) (N may be 0)."""
+    pts = np.asarray(points, float)
+    if pts.size == 0:
+        return np.zeros((0, 2))
+    return pts.reshape(-1, pts.shape[-1])[:, :2]
+
+
+def geometric(constraints: Sequence) -> tuple:
+    """The geometric constraints of a list."""
+    return tuple(c for c in constraints if c.kind == "geometric")
+
+
+def for_scenario(scenario) -> tuple:
+    """The scenario's constraints: speed and acceleration norms, the region (field
+    boundary × altitude range) and one :class:`NoFlyZone` per zone."""
+    f, lim = scenario.field, scenario.limits
+    region = getattr(f, "region", None)
+    if region is None:  # a field without polygon support: the rectangle
+        from ipp_opt.geometry import rectangle
+
+        region = rectangle(f.size_x, f.size_y)
+    box = getattr(f, "boundary", None) is None
+    out = [
+        SpeedNorm(lim.max_speed),
+        AccelNorm(lim.max_accel),
+        Region(region, lim.min_altitude, lim.max_altitude, box=box, name="field boundary"),
+    ]
+    for i, zone in enumerate(getattr(f, "zones", ())):
+        out.append(NoFlyZone(zone, name=f"no-fly zone {i}"))
+    return tuple(out)
+
+
+# ------------------------------------------------------------------------------ check
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One constraint's worst excess over a trajectory."""
+
+    name: str
+    kind: str  # "dynamic" or "geometric"
+    excess: float  # m/s, m/s^2, m/s^3 or m
+    t: float  # s (NaN when the check reports no time)
+    ok: bool
+
+
+@dataclass(frozen=True)
+class Report:
+    """:func:`check`'s result: one :class:`Violation` per constraint."""
+
+    items: tuple[Violation, ...]
+
+    @property
+    def ok(self) -> bool:
+        return all(v.ok for v in self.items)
+
+    @property
+    def geometric_ok(self) -> bool:
+        return all(v.ok for v in self.items if v.kind == "geometric")
+
+    @property
+    def dynamic_ok(self) -> bool:
+        return all(v.ok for v in self.items if v.kind == "dynamic")
+
+    def failures(self) -> str:
+        """One line naming every violated constraint."""
+        return "; ".join(
+            f"{v.name} exceeded by {v.excess:.3g}" + ("" if np.isnan(v.t) else f" at t={v.t:.2f} s")
+            for v in self.items
+            if not v.ok
+        )
+
+
+def check(
+    trajectory: Trajectory,
+    constraints: Sequence,
+    tol: float = DYNAMICS_TOL,
+    geometry_tol_m: float = GEOMETRY_TOL_M,
+) -> Report:
+    """Apply every constraint to ``trajectory`` exactly.  Dynamic ones pass within
+    ``limit * (1 + tol)`` (as :func:`~ipp_opt.trajectory.check_dynamics`), geometric
+    ones within ``geometry_tol_m`` metres."""
+    items = []
+    for c in constraints:
+        amount, t = c.excess(trajectory)
+        limit = c.limit * tol if c.kind == "dynamic" else geometry_tol_m
+        items.append(Violation(c.name, c.kind, float(amount), float(t), bool(amount <= limit)))
+    return Report(tuple(items))

@@ -1,0 +1,167 @@
+"""Constraint objects (ipp_opt.constraints), routing around zones, and the refactor's
+promise: on the plain rectangle the missions give exactly the numbers they gave before."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import formulations
+from ipp_opt.constraints import (
+    AccelNorm,
+    JerkNorm,
+    Region,
+    SpeedNorm,
+    check,
+    for_scenario,
+    limits_of,
+)
+from ipp_opt.geometry import Polygon, rectangle
+from ipp_opt.planning.flyable import make_flyable
+from ipp_opt.planning.mission import run_mission
+from ipp_opt.planning.routing import route_knots
+from ipp_opt.scenario import Scenario
+from ipp_opt.trajectory import (
+    BoundaryState,
+    ClosedFormMinSnap,
+    DynamicLimits,
+    box_excursion,
+    check_dynamics,
+)
+
+# Recorded with the code before the constraint objects existed (commit b971faf): the
+# default rectangle must give the same numbers, bit for bit.
+GOLDEN_60S = [
+    ("information-none", 3, 6701.659568283606, 0.22596153846153844, 2),
+    ("information-global", 5, 5670.347484415664, 0.19444444444444445, 1),
+    ("classification-local", 7, 5708.29813376359, 0.16173570019723862, 1),
+    ("time-varying-global-rollout", 11, 6232.880827922589, 0.18941504178272983, 2),
+    ("information-global-nlp", 2, 6318.516680449091, 0.17653631284916202, 2),
+    ("lawnmower", 4, 8477.315136592571, 0.1347517730496454, 1),
+]
+GOLDEN_150S = [
+    ("information-none", 8, 2204.060425467096, 0.43621399176954734, 4),
+    ("time-varying-none-nlp", 9, 2311.561808729134, 0.4079207920792079, 4),
+]
+
+
+@pytest.mark.parametrize(
+    "budget, case", [(60.0, c) for c in GOLDEN_60S] + [(150.0, c) for c in GOLDEN_150S]
+)
+def test_rectangle_missions_give_the_numbers_they_gave_before(budget, case):
+    name, seed, entropy, f1, replans = case
+    r = run_mission(dataclasses.replace(Scenario(), budget_s=budget), formulations.get(name), seed)
+    assert (r.final.entropy_bits, r.final.f1, len(r.replans)) == (entropy, f1, replans)
+
+
+def _random_trajectory(rng, n=5, spread=20.0, times=1.5):
+    w = rng.uniform(-spread, spread, size=(n, 3)) + np.array([25.0, 25.0, 20.0])
+    t = rng.uniform(0.5, 2.0, size=n - 1) * times
+    return ClosedFormMinSnap().solve(w, t).trajectory
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_norm_constraints_agree_with_check_dynamics(seed):
+    rng = np.random.default_rng(seed)
+    traj = _random_trajectory(rng)
+    lim = DynamicLimits(rng.uniform(1, 6), rng.uniform(0.5, 4))
+    cons = (SpeedNorm(lim.max_speed), AccelNorm(lim.max_accel))
+    rep, dyn = check(traj, cons), check_dynamics(traj, lim)
+    assert rep.ok == dyn.ok
+    assert rep.items[0].excess == pytest.approx(max(dyn.max_speed - lim.max_speed, 0.0))
+    assert rep.items[1].excess == pytest.approx(max(dyn.max_accel - lim.max_accel, 0.0))
+    # the uniform stretch that brings the peak to the limit, checked by doing it
+    lam = max(c.stretch(traj) for c in cons)
+    slowed = type(traj)(traj.coeffs, traj.segment_times * lam)
+    rep = check_dynamics(slowed, lim)
+    assert rep.ok
+    assert max(rep.speed_ratio, rep.accel_ratio) == pytest.approx(1.0, rel=1e-9)
+
+
+def test_jerk_norm_is_exact_against_dense_sampling():
+    traj = _random_trajectory(np.random.default_rng(3))
+    t = np.linspace(0, traj.duration, 200_001)
+    sampled = np.linalg.norm(traj(t, order=3), axis=1).max()
+    peak, _ = JerkNorm(1.0).peak(traj)
+    assert sampled <= peak * (1 + 1e-9)
+    assert peak == pytest.approx(sampled, rel=1e-4)
+
+
+def test_limits_of_reads_the_tightest_norms_and_needs_both():
+    got = limits_of([SpeedNorm(3.0), AccelNorm(1.5), SpeedNorm(2.0)])
+    assert (got.max_speed, got.max_accel) == (2.0, 1.5)
+    with pytest.raises(ValueError, match="acceleration"):
+        limits_of([SpeedNorm(3.0)])
+    with pytest.raises(ValueError, match="speed.limit"):
+        SpeedNorm(-1.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_box_region_is_the_old_box_check_and_the_polygon_region_agrees(seed):
+    rng = np.random.default_rng(seed)
+    traj = _random_trajectory(rng, spread=30.0)
+    box = Region(rectangle(50.0, 50.0), 1.0, 45.0, box=True)
+    poly = Region(rectangle(50.0, 50.0), 1.0, 45.0, box=False)
+    old = box_excursion(traj, [0, 0, 1.0], [50, 50, 45.0])
+    assert box.excess(traj)[0] == old
+    # a polygon's excursion is the distance outside it; the box's is per axis: equal
+    # within the polygon check's certified resolution when the excursion is on one side
+    assert (poly.excess(traj)[0] > 1e-6) == (old > 1e-6)
+
+
+ZONE = Polygon(np.array([[20.0, 15.0], [30.0, 15.0], [30.0, 35.0], [20.0, 35.0]]), name="zone")
+
+
+def _zone_scenario(zones=(ZONE,)):
+    from ipp_opt.field import FieldSpec
+    from ipp_opt.scenario import StartState
+
+    field = FieldSpec(no_fly=tuple(tuple(map(tuple, z.vertices)) for z in zones))
+    return Scenario(field=field, start=StartState(np.array([5.0, 5.0, 45.0])))
+
+
+def test_a_zone_constraint_catches_a_straight_crossing_and_routing_avoids_it():
+    sc = _zone_scenario()
+    cons = for_scenario(sc)
+    assert [type(c).__name__ for c in cons] == [
+        "DerivativeNorm",
+        "DerivativeNorm",
+        "Region",
+        "NoFlyZone",
+    ]
+    a, b = np.array([10.0, 25.0, 10.0]), np.array([40.0, 25.0, 14.0])
+    straight = ClosedFormMinSnap().solve(np.vstack([a, b]), np.array([15.0])).trajectory
+    rep = check(straight, cons)
+    assert not rep.ok and "no-fly zone 0" in rep.failures()
+    assert rep.items[3].excess == pytest.approx(5.0, abs=2e-3)  # 5 m deep at the centre line
+    knots, index = route_knots(np.vstack([a, b]), cons)
+    assert index.tolist() == [0, len(knots) - 1] and len(knots) >= 3
+    for p, q in zip(knots[:-1], knots[1:], strict=True):
+        assert ZONE.segment_outside(p[:2], q[:2])
+    assert np.all(np.diff(knots[:, 2]) >= 0)  # altitude interpolated along the detour
+
+
+def test_make_flyable_routes_around_a_zone_and_the_result_passes_every_check():
+    sc = _zone_scenario()
+    state = BoundaryState(np.array([10.0, 25.0, 10.0]))
+    got, why = make_flyable(sc, ClosedFormMinSnap(), state, np.array([[40.0, 25.0, 14.0]]))
+    assert got is not None, why
+    assert got.detours > 0 and got.repair.startswith("route")
+    assert check(got.trajectory, for_scenario(sc)).ok
+    t = np.linspace(0, got.trajectory.duration, 50_001)  # dense-sampling oracle
+    xy = got.trajectory(t)[:, :2]
+    assert not ZONE.contains(xy).any() or ZONE.signed_distance(xy).min() >= -1e-6
+    assert got.knot_of[-1] == got.trajectory.n_segments
+
+
+def test_a_viewpoint_inside_a_zone_is_never_flown_to():
+    sc = _zone_scenario()
+    state = BoundaryState(np.array([10.0, 25.0, 10.0]))
+    got, why = make_flyable(sc, ClosedFormMinSnap(), state, np.array([[25.0, 25.0, 14.0]]))
+    assert got is None and "zone" in why
