@@ -29,8 +29,11 @@ from ipp_opt.trajectory import (
     BoundaryState,
     ClosedFormMinSnap,
     DynamicLimits,
+    TrajectoryInfeasible,
     box_excursion,
     check_dynamics,
+    stretch_until_feasible,
+    velocity_ramp_times,
 )
 
 # Recorded with the code before the constraint objects existed (commit b971faf): the
@@ -165,3 +168,51 @@ def test_a_viewpoint_inside_a_zone_is_never_flown_to():
     state = BoundaryState(np.array([10.0, 25.0, 10.0]))
     got, why = make_flyable(sc, ClosedFormMinSnap(), state, np.array([[25.0, 25.0, 14.0]]))
     assert got is None and "zone" in why
+
+
+def test_the_qp_keeps_a_corridor_around_a_zone_that_plain_minimum_snap_cuts():
+    # around two of the zone's corners, 0.3 m clear, with uneven segment times: the
+    # unconstrained minimum snap cuts into the zone (by 3.6 m)
+    sc = _zone_scenario()
+    cons = for_scenario(sc)
+    geo = tuple(c for c in cons if c.kind == "geometric")
+    knots = np.array(
+        [[10, 25, 10], [19.7, 35.3, 10], [30.3, 35.3, 10], [30.3, 14.7, 10], [40, 10, 10]], float
+    )
+    times = np.array([1.455, 0.905, 0.561, 0.525]) * velocity_ramp_times(knots, sc.limits)
+    free = ClosedFormMinSnap().solve(knots, times).trajectory
+    assert not check(free, geo).ok  # the case is real
+    qp = ClosedFormMinSnap().constrained(sc.limits, geo)
+    traj = stretch_until_feasible(qp, knots, times).trajectory  # as the planner's repair
+    assert check(traj, cons).ok
+    t = np.linspace(0, traj.duration, 100_001)  # dense oracle
+    assert ZONE.signed_distance(traj(t)[:, :2]).min() >= -1e-6
+    # without geometric constraints the QP is the old one: same path as before
+    old = stretch_until_feasible(ClosedFormMinSnap().constrained(sc.limits), knots, times)
+    old = old.trajectory
+    assert not check(old, geo).ok
+
+
+def test_a_corridor_cannot_be_built_through_a_zone():
+    sc = _zone_scenario()
+    geo = tuple(c for c in for_scenario(sc) if c.kind == "geometric")
+    qp = ClosedFormMinSnap().constrained(sc.limits, geo)
+    w = np.array([[10.0, 25.0, 10.0], [40.0, 25.0, 10.0]])
+    with pytest.raises(TrajectoryInfeasible, match="corridor"):
+        qp.solve(w, np.array([20.0]))
+
+
+def test_every_timing_algorithm_takes_the_constraint_list():
+    from ipp_opt.trajectory import TimeOptimal, scale_to_limits
+
+    sc = Scenario()
+    cons = for_scenario(sc)
+    w = np.array([[25.0, 25.0, 45.0], [10.0, 10.0, 8.0], [40.0, 12.0, 14.0]])
+    t = velocity_ramp_times(w, sc.limits)
+    by_list = scale_to_limits(ClosedFormMinSnap(), w, t, list(cons)).trajectory
+    by_limits = scale_to_limits(ClosedFormMinSnap(), w, t, sc.limits).trajectory
+    assert np.array_equal(by_list.segment_times, by_limits.segment_times)
+    assert check_dynamics(by_list, cons).ok == check(by_list, cons).ok
+    assert TimeOptimal(cons).retime(by_list).min_duration == pytest.approx(
+        TimeOptimal(sc.limits).retime(by_list).min_duration
+    )

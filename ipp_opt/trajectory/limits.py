@@ -58,7 +58,9 @@ def limit_values(limits) -> tuple[float, float]:
     Parameters
     ----------
     limits : object
-        Anything with attributes ``max_speed`` (m/s) and ``max_accel`` (m/s²).
+        Anything with attributes ``max_speed`` (m/s) and ``max_accel`` (m/s²), or a
+        list of constraints (:mod:`ipp_opt.constraints`) holding a speed norm and an
+        acceleration norm (the tightest of each).
 
     Returns
     -------
@@ -70,6 +72,10 @@ def limit_values(limits) -> tuple[float, float]:
     ValueError
         If an attribute is missing, non-finite or not positive.
     """
+    if isinstance(limits, (list, tuple)):
+        from ipp_opt.constraints import limits_of
+
+        limits = limits_of(limits)
     try:
         vmax, amax = limits.max_speed, limits.max_accel
     except AttributeError:
