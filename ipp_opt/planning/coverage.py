@@ -266,6 +266,7 @@ class Lawnmower:
                 for k, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True))
             ]
         legs = []  # [a, b, lead, n_periods, is_lane]
+        start = "direct"
         if polygonal:  # the first leg, from the start state, is checked exactly
             try:
                 n = self._min_periods(
@@ -277,6 +278,7 @@ class Lawnmower:
                     raise
                 # brake to rest along the velocity, then fly the plan from there
                 stop, n = self._brake(scenario, state, first_image_s, period, box)
+                start = "brake"
                 legs.append([pts[0], stop, first_image_s, n, False])
                 pts, lane_flags, _ = self._points(scenario, BoundaryState(stop))
             else:
@@ -290,7 +292,7 @@ class Lawnmower:
                 a, b, lead, period, lim, side_x, lane_flags[k], state if first else None, box
             )
             legs.append([a, b, lead, n, lane_flags[k]])
-        return self._finish(scenario, state, t, first_image_s, wall0, corners, legs)
+        return self._finish(scenario, state, t, first_image_s, wall0, corners, legs, start)
 
     def _brake(self, scenario, state, lead, period, box) -> tuple[np.ndarray, int]:
         """A stop point along the velocity that the first leg reaches inside the
@@ -318,7 +320,7 @@ class Lawnmower:
             f"field.no_fly within the limits"
         )
 
-    def _finish(self, scenario, state, t, first_image_s, wall0, corners, legs) -> PlanResult:
+    def _finish(self, scenario, state, t, first_image_s, wall0, corners, legs, start) -> PlanResult:
         lim = scenario.limits
         period = scenario.camera.period_s
         need = sum(lead + n * period for _, _, lead, n, _ in legs)
@@ -353,6 +355,8 @@ class Lawnmower:
             "coverage_s": float(need),
             "complete_within_budget": bool(need <= remaining + 1e-9),
         }
+        if start != "direct":  # a polygon field's moving start: braked first
+            status["start"] = start
         return PlanResult(
             trajectory=traj,
             execute_s=traj.duration,
