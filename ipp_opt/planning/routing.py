@@ -39,6 +39,28 @@ def admissible(points, constraints: Sequence) -> np.ndarray:
     return ok
 
 
+def points_between(a, b, fractions, constraints: Sequence) -> np.ndarray:
+    """(F, 3) points at ``fractions`` (each in (0, 1)) of the way from ``a`` to ``b``
+    ((3,) m) along the shortest clear route (the straight line when it is clear, or no
+    route exists), the altitude interpolated along it: intermediate viewpoints that
+    keep out of zones and inside the boundary."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    f = np.asarray(fractions, float)
+    line = a + (b - a) * f[:, None]
+    if not needs_routing(constraints) or len(f) == 0:
+        return line
+    routed = route_knots(np.vstack([a, b]), constraints)
+    if isinstance(routed, str):
+        return line
+    poly = routed[0]
+    d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly[:, :2], axis=0), axis=1))])
+    if d[-1] <= 0:
+        return line
+    s = f * d[-1]
+    xy = np.column_stack([np.interp(s, d, poly[:, 0]), np.interp(s, d, poly[:, 1])])
+    return np.column_stack([xy, a[2] + (b[2] - a[2]) * f])
+
+
 def route_knots(
     knots, constraints: Sequence, margin: float = ROUTE_MARGIN_M
 ) -> tuple[np.ndarray, np.ndarray] | str:

@@ -7,7 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
+from ipp_opt.constraints import for_scenario, geometric
 from ipp_opt.planning.objectives import rate
+from ipp_opt.planning.routing import points_between
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import velocity_ramp_times
 
@@ -84,6 +86,7 @@ def select_viewpoints(
     limits = scenario.limits
     period = scenario.camera.period_s
     prev = np.asarray(position, dtype=float)
+    geo = geometric(for_scenario(scenario))
     logodds = grid.logodds
     t_plan = float(t)
     points: list[np.ndarray] = []
@@ -102,8 +105,9 @@ def select_viewpoints(
         x = candidates[best]
         room = horizon - len(points)
         k = n_intermediate if room > n_intermediate else 0
-        for j in range(1, k + 1):
-            points.append(prev + (x - prev) * j / (k + 1))
+        # evenly spaced on the way there (around no-fly zones when they are in the way)
+        for p in points_between(prev, x, np.arange(1, k + 1) / (k + 1), geo):
+            points.append(p)
             flags.append(False)
         points.append(x.copy())
         flags.append(True)
