@@ -253,3 +253,25 @@ def test_nlp_time_shape_times_the_evaluator_like_the_flown_plan():
     assert abs(scored.duration / flown.trajectory.duration - 1.0) < 0.05
     plain = PathEvaluator(SCEN, sim, GEN, state, 0.0, 1.0, 300.0).trajectory(wps)[0]
     assert not np.allclose(plain.segment_times / plain.duration, rel, atol=0.02)
+
+
+def test_repairs_are_a_formulation_part_with_a_default_order():
+    from ipp_opt.planning.flyable import REPAIR_STEPS, Repairs
+
+    assert Repairs().steps == REPAIR_STEPS and formulations.get("information-none").repairs
+    with pytest.raises(ValueError, match="repairs.steps"):
+        Repairs(steps=("scale", "teleport"))
+    with pytest.raises(ValueError, match="timing step"):
+        Repairs(steps=("densify",))
+    with pytest.raises(ValueError, match="densify_rounds"):
+        Repairs(densify_rounds=-1)
+    sc, state, gen = SCEN, OVERSHOOT_START, GEN
+    # the overshooting path needs densifying: without it (and without the QP) it fails
+    got, why = make_flyable(sc, gen, state, OVERSHOOT_WPS, repairs=Repairs(("scale",)))
+    assert got is None and "scale" in why
+    got, _ = make_flyable(sc, gen, state, OVERSHOOT_WPS, repairs=Repairs(("scale", "densify")))
+    assert got is not None and got.rounds >= 1 and got.timing == "scale"
+    # stretch first when asked: the first step that works is the one reported
+    order = Repairs(("stretch", "scale", "densify"))
+    got, _ = make_flyable(sc, gen, state, OVERSHOOT_WPS, repairs=order)
+    assert got is not None and got.timing == "stretch"

@@ -63,6 +63,49 @@ REST_TOL = 1e-9  # speed (m/s) and acceleration (m/s^2) below which the UAV is a
 SAFE_INSET_M = 0.5  # safe-plan targets keep this far inside the box
 
 
+REPAIR_STEPS = ("scale", "stretch", "densify", "qp")
+
+
+@dataclass(frozen=True)
+class Repairs:
+    """Which flyable-plan repairs a formulation uses, and in which order (a part of
+    :class:`~ipp_opt.planning.planner.Formulation`).
+
+    ``steps`` lists any of ``"scale"`` (one uniform time scale), ``"stretch"``
+    (per-segment stretching), ``"densify"`` (midpoint insertion, up to
+    ``densify_rounds`` times, when the timed path breaks a geometric constraint) and
+    ``"qp"`` (the generator's constrained counterpart: limits and corridors as QP
+    constraints).  The timing steps are tried in the listed order on each knot set;
+    the QP, which changes the path's shape, comes after them.  Routing around zones
+    is not a repair: a path through a zone is never flown.  Default: all four.
+    """
+
+    steps: tuple = REPAIR_STEPS
+    densify_rounds: int = DENSIFY_ROUNDS
+
+    def __post_init__(self):
+        steps = tuple(self.steps)
+        bad = [s for s in steps if s not in REPAIR_STEPS]
+        if bad or len(set(steps)) != len(steps):
+            raise ValueError(
+                f"repairs.steps must be distinct names from {REPAIR_STEPS}, got {steps!r}"
+            )
+        if not any(s in steps for s in ("scale", "stretch", "qp")):
+            raise ValueError(
+                f"repairs.steps needs a timing step (scale, stretch or qp), got {steps!r}"
+            )
+        r = self.densify_rounds
+        if isinstance(r, bool) or int(r) != r or r < 0:
+            raise ValueError(f"repairs.densify_rounds must be an integer >= 0, got {r!r}")
+        object.__setattr__(self, "steps", steps)
+        object.__setattr__(self, "densify_rounds", int(r))
+
+    @property
+    def rounds(self) -> int:
+        """Midpoint-insertion rounds allowed (0 without ``"densify"``)."""
+        return self.densify_rounds if "densify" in self.steps else 0
+
+
 @dataclass(frozen=True, eq=False)
 class NLPTiming:
     """Near time-optimal segment timing for flown plans: once a path is flyable, the
@@ -189,6 +232,7 @@ def make_flyable(
     limit_fraction: float = 1.0,
     timing: NLPTiming | None = None,
     constraints=None,
+    repairs: Repairs | None = None,
 ) -> tuple[Flyable | None, str | None]:
     """A trajectory from ``state`` through ``waypoints`` that meets every constraint.
 
@@ -205,6 +249,7 @@ def make_flyable(
         :func:`ipp_opt.constraints.for_scenario`); the geometric ones are checked
         exactly, and the knots are first routed around zones and inside a non-convex
         boundary (:func:`~ipp_opt.planning.routing.route_knots`).
+    repairs : which repairs to try, in which order (default :class:`Repairs`).
 
     Returns
     -------
@@ -216,8 +261,9 @@ def make_flyable(
     routed = route_knots(path_points(state.position, waypoints, lim.max_altitude), geo)
     if isinstance(routed, str):
         return None, f"route: {routed}"
+    repairs = Repairs() if repairs is None else repairs
     knots, index = [routed[0]], routed[1]
-    for _ in range(DENSIFY_ROUNDS):
+    for _ in range(repairs.rounds):
         knots.append(densify(knots[-1]))
     errors: list[str] = []
     geo_failed = False
@@ -244,11 +290,14 @@ def make_flyable(
             return None
         return Flyable(traj, label, rounds, index * 2**rounds, len(knots[0]) - len(index))
 
-    timings = (
-        ("scale", lambda p, t: scale_to_limits(generator, p, t, target, start=state)),
-        ("stretch", lambda p, t: stretch_segments(generator, p, t, target, start=state)),
+    makers = {
+        "scale": lambda p, t: scale_to_limits(generator, p, t, target, start=state),
+        "stretch": lambda p, t: stretch_segments(generator, p, t, target, start=state),
+    }
+    timings = tuple((s, makers[s]) for s in repairs.steps if s in makers)
+    qp_limits = (
+        () if "qp" not in repairs.steps else ((target,) if limit_fraction >= 1.0 else (target, lim))
     )
-    qp_limits = (target,) if limit_fraction >= 1.0 else (target, lim)
     qps = tuple(
         (
             "qp",

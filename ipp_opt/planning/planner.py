@@ -28,6 +28,7 @@ from ipp_opt.planning.evaluation import HEADROOM, PathEvaluator
 from ipp_opt.planning.flyable import (
     BOX_TOL_M,
     PlanningError,
+    Repairs,
     flight_box,
     make_flyable,
     safe_plan,
@@ -142,6 +143,8 @@ class Formulation:
     refine : optional gradient refinement after the optimiser (or after greedy),
         e.g. :class:`~ipp_opt.planning.refine.SurrogateRefinement`; ``None`` (the
         default) skips it.
+    repairs : :class:`~ipp_opt.planning.flyable.Repairs`, the flyable-plan repairs
+        and their order (default: scale, stretch, densify, qp).
     """
 
     name: str = "time-varying-global"
@@ -158,6 +161,7 @@ class Formulation:
     refine: object | None = None
     terminal: object | None = None
     timing: object | None = None
+    repairs: Repairs = field(default_factory=Repairs)
 
     def __post_init__(self):
         if self.gain not in GAIN_MODELS:
@@ -299,7 +303,13 @@ class Formulation:
             if label == "optimised" and cand is greedy:
                 continue
             got, why = make_flyable(
-                scenario, self.generator, state, cand.waypoints, ev.limit_fraction, self.timing
+                scenario,
+                self.generator,
+                state,
+                cand.waypoints,
+                ev.limit_fraction,
+                self.timing,
+                repairs=self.repairs,
             )
             if got is None:
                 status[f"rejected_{label}"] = why
