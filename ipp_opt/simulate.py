@@ -90,6 +90,8 @@ class MLSimulation:
         self.rng = rng
         self.clamp = float(grid.clamp)
         self.logodds = grid.logodds.astype(_DTYPE)
+        inside = getattr(grid, "inside", None)  # cells off a polygon field never change
+        self.inside = None if inside is None else np.asarray(inside, dtype=_DTYPE)
         self.values = np.asarray(cell_value(self.logodds), dtype=_DTYPE)
         self.total = float(self.values.sum(dtype=np.float64))
         self.max_abs = float(np.abs(self.logodds).max())
@@ -134,7 +136,8 @@ class MLSimulation:
         clamp, value = self.clamp, self.cell_value
         for (iy0, iy1, ix0, ix1), h, m, t in rows:
             block = L[iy0:iy1, ix0:ix1]
-            block += (block > t) * _DTYPE(h - m) + _DTYPE(m)  # hit where "weed" is likelier
+            step = (block > t) * _DTYPE(h - m) + _DTYPE(m)  # hit where "weed" is likelier
+            block += step if self.inside is None else step * self.inside[iy0:iy1, ix0:ix1]
             if must_clip:
                 np.minimum(block, clamp, out=block)
                 np.maximum(block, -clamp, out=block)
@@ -148,8 +151,11 @@ class MLSimulation:
         gain = 0.0
         for ((iy0, iy1, ix0, ix1), h, m, t), tp, fp in zip(rows, tps, fps, strict=True):
             block = L[iy0:iy1, ix0:ix1]
-            up = block + _DTYPE(h)
-            down = block + _DTYPE(m)
+            if self.inside is None:
+                up, down = block + _DTYPE(h), block + _DTYPE(m)
+            else:
+                mask = self.inside[iy0:iy1, ix0:ix1]
+                up, down = block + _DTYPE(h) * mask, block + _DTYPE(m) * mask
             if must_clip:
                 np.minimum(up, clamp, out=up)
                 np.maximum(down, -clamp, out=down)
@@ -171,7 +177,8 @@ class MLSimulation:
         ):
             block = L[iy0:iy1, ix0:ix1]
             weed = U[k, iy0:iy1, ix0:ix1] < _p_weed(block, tp, fp)
-            block += weed * _DTYPE(h - m) + _DTYPE(m)
+            step = weed * _DTYPE(h - m) + _DTYPE(m)
+            block += step if self.inside is None else step * self.inside[iy0:iy1, ix0:ix1]
             if must_clip:
                 np.minimum(block, clamp, out=block)
                 np.maximum(block, -clamp, out=block)

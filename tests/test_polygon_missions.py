@@ -139,3 +139,25 @@ def test_random_polygon_fields_and_zones_are_never_violated(scenario, seed):
         assert check(traj, for_scenario(scenario)).ok, f.name
         assert check_dynamics(traj, scenario.limits).ok
         dense_oracle(traj, scenario)
+
+
+@pytest.mark.parametrize("gain", ["ml", "expected", "sampled"])
+def test_simulated_images_never_change_or_value_cells_off_the_field(gain):
+    from ipp_opt.simulate import MLSimulation
+
+    sc = l_field_scenario()
+    grid = sc.belief()
+    off = ~sc.field.inside
+    sim = MLSimulation(
+        sc.sensor,
+        grid,
+        lambda lo: np.abs(lo) * 0 + 1.0 / (1 + lo * lo),
+        gain,
+        np.random.default_rng(0),
+    )
+    # an image over the notch (outside the L) and one straddling its corner
+    gain_out, after = sim.run(np.array([[40.0, 40.0, 8.0]]))
+    assert gain_out == 0.0
+    _, after = sim.run(np.array([[40.0, 40.0, 8.0], [20.0, 20.0, 20.0]]))
+    assert np.array_equal(after[off], grid.logodds[off].astype(after.dtype))
+    assert not np.array_equal(after[~off], grid.logodds[~off].astype(after.dtype))

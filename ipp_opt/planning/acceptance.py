@@ -151,7 +151,9 @@ def greedy_continuation(
     logodds = np.asarray(logodds)
     total, clock = 0.0, 0.0  # seconds flown; images at every multiple of the period
     while clock + period <= time_s:
-        grid = OccupancyGrid(logodds.shape, clamp=context.grid.clamp, logodds=logodds)
+        grid = OccupancyGrid(
+            logodds.shape, clamp=context.grid.clamp, logodds=logodds, inside=context.grid.inside
+        )
         sim = MLSimulation(sc.sensor, grid, context.cell_value, "expected")
         i, rate, hop_s = best_next(sim, context.lattice, prev, sc.limits, period)
         if not np.isfinite(rate) or rate <= 0.0:

@@ -38,7 +38,8 @@ class NextImage:
         belief ``logodds`` ((ny, nx)), valued like the plan (the evaluator's cell
         value), with its expected gain."""
         sc = ev.scenario
-        grid = OccupancyGrid(logodds.shape, clamp=ev.sim.clamp, logodds=logodds)
+        inside = None if ev.sim.inside is None else ev.sim.inside > 0
+        grid = OccupancyGrid(logodds.shape, clamp=ev.sim.clamp, logodds=logodds, inside=inside)
         sim = MLSimulation(sc.sensor, grid, ev.sim.cell_value, "expected")
         i, rate, hop_s = best_next(sim, self.points, np.asarray(end, float), sc.limits, ev.period_s)
         if not np.isfinite(rate) or rate <= 0.0:

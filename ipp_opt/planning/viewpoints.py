@@ -97,7 +97,7 @@ def select_viewpoints(
         chosen = objective.at(t_plan, scenario.budget_s, rng)
         sim = MLSimulation(
             sensor,
-            OccupancyGrid(logodds.shape, clamp=grid.clamp, logodds=logodds),
+            OccupancyGrid(logodds.shape, clamp=grid.clamp, logodds=logodds, inside=grid.inside),
             chosen.cell_value(scenario),
             gain,
         )
