@@ -140,6 +140,8 @@ def run(args) -> int:
             knots=mission.exact,
             firmware=args.firmware,
             takeoff=args.takeoff,
+            boundary=mission.fence,
+            no_fly=mission.zones,
         )
         write_qgc_plan(out, plan)
         cmds = [item["command"] for item in plan["mission"]["items"]]
@@ -147,11 +149,23 @@ def run(args) -> int:
             f"{len(cmds)} items: {cmds.count(16)} waypoints, {cmds.count(178)} speed "
             f"changes, {cmds.count(2000)} image triggers"
         )
+        if plan["geoFence"]["polygons"]:
+            detail += f"; geofence: boundary and {len(mission.zones)} no-fly zone(s)"
     elif args.format == "geojson":
-        doc = geojson(traj, images, frame, mission.boundary, tolerance, knots=mission.exact)
+        doc = geojson(
+            traj,
+            images,
+            frame,
+            mission.boundary,
+            tolerance,
+            knots=mission.exact,
+            no_fly=mission.zones,
+        )
         write_geojson(out, doc)
         n = len(doc["features"][0]["geometry"]["coordinates"])
         detail = f"path of {n} points, {len(images)} images, field boundary"
+        if mission.zones:
+            detail += f", {len(mission.zones)} no-fly zone(s)"
     else:
         columns, table = geo_csv(traj, frame, rate, yaw)
         write_geo_csv(out, columns, table)

@@ -7,7 +7,8 @@
 * :mod:`~ipp_opt.export.geojson`: GeoJSON (RFC 7946) feature collections;
 * :mod:`~ipp_opt.export.geocsv`: sampled geodetic CSV (latitude, longitude, altitude,
   velocity, yaw);
-* :mod:`~ipp_opt.export.mission`: reading a mission folder (trajectory, images, field).
+* :mod:`~ipp_opt.export.mission`: reading a mission folder (trajectory, images, field
+  boundary and no-fly zones).
 
 Every function takes a :class:`~ipp_opt.trajectory.Trajectory`, image positions and a
 :class:`FieldFrame`, and returns the document; ``write_*`` write it atomically.
@@ -19,7 +20,7 @@ from ipp_opt.export.geodesy import FieldFrame, compass_bearing
 from ipp_opt.export.geojson import geojson, write_geojson
 from ipp_opt.export.mission import MissionPath, image_positions, read_mission
 from ipp_opt.export.path import chord_deviation, waypoint_times
-from ipp_opt.export.qgc import qgc_plan, write_qgc_plan
+from ipp_opt.export.qgc import geofence, qgc_plan, write_qgc_plan
 
 __all__ = [
     "GEO_CSV_COLUMNS",
@@ -28,6 +29,7 @@ __all__ = [
     "chord_deviation",
     "compass_bearing",
     "geo_csv",
+    "geofence",
     "geojson",
     "image_positions",
     "qgc_plan",

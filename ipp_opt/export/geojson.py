@@ -8,7 +8,9 @@ A ``FeatureCollection`` of
 * one ``Point`` per image, with properties ``time_s``, ``altitude_m`` (above the
   origin, i.e. home) and ``altitude_amsl_m``;
 * the field boundary: a ``Polygon`` whose one ring is closed (first point repeated
-  last) and counter-clockwise (RFC 7946's right-hand rule), on the ground.
+  last) and counter-clockwise (RFC 7946's right-hand rule), on the ground;
+* one ``Polygon`` per no-fly zone (``kind`` ``"no-fly"``, ``index``), rings as the
+  field's.
 
 Positions are ``[longitude, latitude, altitude]`` (RFC 7946 order: longitude first),
 degrees WGS 84; the altitude is the origin's altitude plus the height above it (see
@@ -37,6 +39,25 @@ def _ring_area(lonlat: np.ndarray) -> float:
     return float(np.sum(x * yn - xn * y) / 2.0)
 
 
+def _polygon(frame: FieldFrame, vertices, name: str, properties: dict) -> dict:
+    """A ``Polygon`` feature: one closed, counter-clockwise ring on the ground."""
+    b = np.asarray(vertices, dtype=float)
+    if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] < 3 or not np.all(np.isfinite(b)):
+        raise ValueError(f"{name} must be (P, 2) finite, P >= 3, got shape {b.shape}")
+    if np.allclose(b[0], b[-1]):
+        b = b[:-1]
+    blat, blon, _ = frame.to_geodetic(np.column_stack([b, np.zeros(len(b))]))
+    ring = np.column_stack([blon, blat])
+    ring = np.vstack([ring, ring[:1]])
+    if _ring_area(ring) < 0:
+        ring = ring[::-1]
+    return {
+        "type": "Feature",
+        "geometry": {"type": "Polygon", "coordinates": [ring.tolist()]},
+        "properties": properties,
+    }
+
+
 def geojson(
     trajectory: Trajectory,
     images,
@@ -44,6 +65,7 @@ def geojson(
     boundary=None,
     tolerance: float = 1.0,
     knots: bool = True,
+    no_fly=(),
 ) -> dict:
     """A GeoJSON ``FeatureCollection`` (a JSON-ready dict).
 
@@ -62,12 +84,15 @@ def geojson(
         Largest distance between the LineString and the polynomial.
     knots : bool
         Include the trajectory's knots among the LineString's points.
+    no_fly : sequence of (Q, 2) arrays, metres
+        No-fly zones in the field frame (either orientation; closed or not).
 
     Returns
     -------
     dict
         ``{"type": "FeatureCollection", "features": [...]}``: the path, the images,
-        then the field (each feature's ``properties.kind`` says which).
+        the field, then the no-fly zones (each feature's ``properties.kind`` says
+        which: ``"path"``, ``"image"``, ``"field"``, ``"no-fly"``).
     """
     img = np.asarray(images, dtype=float).reshape(-1, 4)
     img = img[np.argsort(img[:, 0], kind="stable")]
@@ -113,23 +138,10 @@ def geojson(
                 }
             )
     if boundary is not None:
-        b = np.asarray(boundary, dtype=float)
-        if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] < 3 or not np.all(np.isfinite(b)):
-            raise ValueError(f"boundary must be (P, 2) finite, P >= 3, got shape {b.shape}")
-        if np.allclose(b[0], b[-1]):
-            b = b[:-1]
-        blat, blon, _ = frame.to_geodetic(np.column_stack([b, np.zeros(len(b))]))
-        ring = np.column_stack([blon, blat])
-        ring = np.vstack([ring, ring[:1]])
-        if _ring_area(ring) < 0:
-            ring = ring[::-1]
-        features.append(
-            {
-                "type": "Feature",
-                "geometry": {"type": "Polygon", "coordinates": [ring.tolist()]},
-                "properties": {"kind": "field"},
-            }
-        )
+        features.append(_polygon(frame, boundary, "boundary", {"kind": "field"}))
+    zones = () if no_fly is None else no_fly
+    for i, zone in enumerate(zones):
+        features.append(_polygon(frame, zone, f"no_fly[{i}]", {"kind": "no-fly", "index": i}))
     return {"type": "FeatureCollection", "features": features}
 
 

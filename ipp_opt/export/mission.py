@@ -8,7 +8,9 @@ knots of the original polynomial are known then). Image positions are recomputed
 the camera fires at ``t = 0, P, 2P, ...`` up to the end of the flight and the
 budget, as in :func:`ipp_opt.planning.mission.run_mission`, with the period ``P``
 and the field from the scenario recorded in ``summary.json`` (``scenario``, TOML text)
-when it has one, else the default :class:`~ipp_opt.scenario.Scenario`.
+when it has one, else the default :class:`~ipp_opt.scenario.Scenario`. The field's
+boundary is its polygon (``[field] boundary``) or the rectangle, and its no-fly zones
+come with it (:func:`field_boundary`, :func:`field_zones`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ __all__ = [
     "IMAGE_TIME_EPS",
     "MissionPath",
     "field_boundary",
+    "field_zones",
     "image_positions",
     "read_mission",
     "trajectory_from_samples",
@@ -57,12 +60,18 @@ class MissionPath:
     images : (K, 4) array
         ``[t (s), x, y, z (m)]`` of every image, in time order.
     boundary : (P, 2) array, metres
-        The field boundary in the field frame, counter-clockwise, not closed.
+        The field boundary in the field frame, counter-clockwise, not closed: the
+        field's polygon, or the rectangle's four corners.
     exact : bool
         True when the trajectory is the saved polynomial (``trajectory.npz``), so its
         knots are the planner's; False when rebuilt from samples.
     sources : tuple of Path
         The files read.
+    zones : tuple of (Q, 2) arrays, metres
+        The no-fly zones in the field frame, counter-clockwise, not closed.
+    is_rectangle : bool
+        True for the plain rectangle (no boundary polygon, no zones): its plan has no
+        geofence, as before polygon fields existed.
     """
 
     trajectory: Trajectory
@@ -70,6 +79,14 @@ class MissionPath:
     boundary: np.ndarray
     exact: bool
     sources: tuple
+    zones: tuple = ()
+    is_rectangle: bool = True
+
+    @property
+    def fence(self) -> np.ndarray | None:
+        """The geofence's inclusion polygon: :attr:`boundary`, or None for the plain
+        rectangle (whose plan carries no geofence)."""
+        return None if self.is_rectangle else self.boundary
 
 
 def trajectory_from_samples(t, pos, vel, acc) -> Trajectory:
@@ -194,13 +211,24 @@ def _scenario(summary: dict, path: Path):
 
 
 def field_boundary(field) -> np.ndarray:
-    """(4, 2) counter-clockwise corners (m) of a rectangular field ``[0, size_x] x [0, size_y]``."""
+    """(P, 2) counter-clockwise vertices (m) of the field's outline, not closed: its
+    boundary polygon when it has one (``FieldSpec.boundary``, as stored in
+    ``FieldSpec.region``), else the four corners of ``[0, size_x] x [0, size_y]``."""
+    if getattr(field, "boundary", None) is not None:
+        return np.array(field.region.vertices, dtype=float)
     sx, sy = field.size_x, field.size_y
     return np.array([[0.0, 0.0], [sx, 0.0], [sx, sy], [0.0, sy]])
 
 
+def field_zones(field) -> tuple:
+    """The field's no-fly zones: a tuple of (Q, 2) counter-clockwise vertex arrays (m),
+    not closed (empty for a field without zones)."""
+    return tuple(np.array(z.vertices, dtype=float) for z in getattr(field, "zones", ()))
+
+
 def read_mission(folder, camera_period_s: float | None = None) -> MissionPath:
-    """Read the flown path, image positions and field boundary of a mission folder.
+    """Read the flown path, image positions, field boundary and no-fly zones of a mission
+    folder.
 
     Parameters
     ----------
@@ -240,7 +268,8 @@ def read_mission(folder, camera_period_s: float | None = None) -> MissionPath:
     else:
         raise ValueError(f"MISSION_DIR {str(folder)!r} has no trajectory.npz or trajectory.csv")
     scenario = _scenario(summary, summary_path)
-    period, boundary = scenario.camera.period_s, field_boundary(scenario.field)
+    field = scenario.field
+    period, boundary = scenario.camera.period_s, field_boundary(field)
     if camera_period_s is not None:
         period = positive("camera period", camera_period_s)
     budget = summary.get("budget_s", math.inf)
@@ -256,4 +285,12 @@ def read_mission(folder, camera_period_s: float | None = None) -> MissionPath:
             f"over {trajectory.duration:g} s gives {len(images)}; give the period explicitly "
             "(--camera-period)"
         )
-    return MissionPath(trajectory, images, boundary, exact, tuple(sources))
+    return MissionPath(
+        trajectory,
+        images,
+        boundary,
+        exact,
+        tuple(sources),
+        zones=field_zones(field),
+        is_rectangle=bool(field.is_rectangle),
+    )

@@ -16,6 +16,12 @@ The plan is a list of MAVLink mission items, as QGroundControl writes them
 * optionally ``MAV_CMD_NAV_TAKEOFF`` (22) first, to the start's altitude.
 
 Command items have ``frame`` ``MAV_FRAME_MISSION`` (2), as QGroundControl writes them.
+
+The ``geoFence`` (version 2) holds the field's boundary as an *inclusion* polygon and
+each no-fly zone as an *exclusion* polygon when they are given (``boundary``,
+``no_fly``), each ``{"inclusion": bool, "polygon": [[lat, lon], ...], "version": 1}``
+as QGroundControl's ``QGCFencePolygon`` saves it (vertices not closed, on the ground);
+without them (the plain rectangle) the geofence stays empty.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from ipp_opt.export.path import waypoint_times
 from ipp_opt.trajectory.polynomial import Trajectory
 
 __all__ = [
+    "FENCE_POLYGON_VERSION",
     "FIRMWARE_TYPES",
     "IMAGE_POSITION_TOL_M",
     "MAV_CMD_DO_CHANGE_SPEED",
@@ -43,6 +50,7 @@ __all__ = [
     "MAV_FRAME_MISSION",
     "MIN_SPEED_M_S",
     "SPEED_STEP_M_S",
+    "geofence",
     "qgc_plan",
     "write_qgc_plan",
 ]
@@ -77,6 +85,66 @@ IMAGE_POSITION_TOL_M = 0.01
 the same curve evaluated on a piece rather than the joined trajectory."""
 
 
+FENCE_POLYGON_VERSION = 1
+"""``version`` of each geofence polygon (QGroundControl's ``QGCFencePolygon``)."""
+
+GEOFENCE_VERSION = 2
+"""``version`` of the plan's ``geoFence`` object."""
+
+
+def _ring(name: str, vertices) -> np.ndarray:
+    """``vertices`` as a finite (P, 2) array, P >= 3, without a repeated closing vertex."""
+    try:
+        v = np.array(vertices, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be (P, 2) numbers, got {vertices!r}") from None
+    if v.ndim != 2 or v.shape[1] != 2 or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be (P, 2) finite numbers, got shape {v.shape}")
+    if v.shape[0] >= 2 and np.array_equal(v[0], v[-1]):
+        v = v[:-1]
+    if v.shape[0] < 3:
+        raise ValueError(f"{name} needs at least 3 vertices, got {v.shape[0]}")
+    return v
+
+
+def geofence(frame: FieldFrame, boundary=None, no_fly=()) -> dict:
+    """A plan's ``geoFence`` object: ``boundary`` as an inclusion polygon, each of
+    ``no_fly`` as an exclusion polygon.
+
+    Parameters
+    ----------
+    frame : FieldFrame
+    boundary : (P, 2) array, metres, optional
+        The field's outline in the field frame (not closed; a repeated closing vertex
+        is dropped); ``None``: no inclusion polygon.
+    no_fly : sequence of (Q, 2) arrays, metres
+        No-fly zones in the field frame.
+
+    Returns
+    -------
+    dict
+        ``{"circles": [], "polygons": [...], "version": 2}``; each polygon
+        ``{"inclusion": bool, "polygon": [[lat, lon], ...], "version": 1}``, vertices
+        in the given order, on the ground at the origin's altitude.
+    """
+    if not isinstance(frame, FieldFrame):
+        raise ValueError(f"frame must be a FieldFrame, got {type(frame).__name__}")
+    rings = [] if boundary is None else [(True, _ring("boundary", boundary))]
+    zones = () if no_fly is None else no_fly
+    rings += [(False, _ring(f"no_fly[{i}]", z)) for i, z in enumerate(zones)]
+    polygons = []
+    for inclusion, v in rings:
+        lat, lon, _ = frame.to_geodetic(np.column_stack([v, np.zeros(len(v))]))
+        polygons.append(
+            {
+                "inclusion": inclusion,
+                "polygon": np.column_stack([lat, lon]).tolist(),
+                "version": FENCE_POLYGON_VERSION,
+            }
+        )
+    return {"circles": [], "polygons": polygons, "version": GEOFENCE_VERSION}
+
+
 def _item(seq: int, command: int, frame: int, params, altitude: float | None = None) -> dict:
     item = {
         "autoContinue": True,
@@ -101,6 +169,8 @@ def qgc_plan(
     knots: bool = True,
     firmware: str = "px4",
     takeoff: bool = False,
+    boundary=None,
+    no_fly=(),
 ) -> dict:
     """A QGroundControl plan (a JSON-ready dict) that flies ``trajectory``.
 
@@ -124,6 +194,11 @@ def qgc_plan(
     takeoff : bool
         Start with a ``MAV_CMD_NAV_TAKEOFF`` to the start's altitude above the start
         (for a vehicle on the ground; ArduPilot needs it).
+    boundary : (P, 2) array, metres, optional
+        The field's outline (field frame): the geofence's inclusion polygon
+        (:func:`geofence`). Leave it ``None`` for the plain rectangle (empty geofence).
+    no_fly : sequence of (Q, 2) arrays, metres
+        No-fly zones (field frame): the geofence's exclusion polygons.
 
     Returns
     -------
@@ -131,7 +206,8 @@ def qgc_plan(
         ``fileType``, ``version``, ``groundStation``, ``mission`` (``items``,
         ``plannedHomePosition`` [lat, lon, alt AMSL], ``cruiseSpeed``, ``hoverSpeed``,
         ``firmwareType``, ``vehicleType``, ``version``, ``globalPlanAltitudeMode``),
-        ``geoFence`` and ``rallyPoints`` (empty).
+        ``geoFence`` (:func:`geofence`: empty without ``boundary`` and ``no_fly``) and
+        ``rallyPoints`` (empty).
     """
     if not isinstance(trajectory, Trajectory):
         raise ValueError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
@@ -140,6 +216,7 @@ def qgc_plan(
     if firmware not in FIRMWARE_TYPES:
         raise ValueError(f"firmware must be one of {', '.join(FIRMWARE_TYPES)}, got {firmware!r}")
     tol = positive("tolerance", tolerance)
+    fence = geofence(frame, boundary, no_fly)
     img = np.asarray(images, dtype=float).reshape(-1, 4)
     if not np.all(np.isfinite(img)):
         raise ValueError("images must be finite")
@@ -209,7 +286,7 @@ def qgc_plan(
     cruise = max(speeds) if speeds else MIN_SPEED_M_S
     return {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": fence,
         "groundStation": "QGroundControl",
         "mission": {
             "cruiseSpeed": cruise,
