@@ -155,6 +155,14 @@ class Scenario:
         return scenario_io.dumps(self, inline_mask=inline_mask)
 
     @property
+    def constraints(self) -> tuple:
+        """The mission's constraints (:func:`ipp_opt.constraints.for_scenario`): speed and
+        acceleration norms, the region (boundary × altitude range), the no-fly zones."""
+        from ipp_opt.constraints import for_scenario
+
+        return for_scenario(self)
+
+    @property
     def sensor(self) -> Sensor:
         return Sensor(self.field, self.camera, self.classifier)
 

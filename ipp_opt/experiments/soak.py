@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ipp_opt.planning.flyable import flight_box
-from ipp_opt.trajectory import box_excursion, check_dynamics
+from ipp_opt.constraints import check, geometric
+from ipp_opt.trajectory import check_dynamics
 
 END_TOL_S = 1e-6  # a mission ending this close to the budget has used it all
 
@@ -40,7 +40,8 @@ class TrialOutcome:
     budget_s: float = 0.0
     speed_excess: float = -np.inf
     accel_excess: float = -np.inf
-    box_excess_m: float = 0.0
+    box_excess_m: float = 0.0  # worst exact excess (m) over the geometric constraints:
+    # the field boundary and altitude range, and every no-fly zone
     repairs: dict = field(default_factory=dict)
     wall_s: float = 0.0
 
@@ -79,7 +80,9 @@ def soak_trial(scenario_name: str, scenario, formulation_name: str, seed: int) -
         budget_s=scenario.budget_s,
         speed_excess=report.max_speed / scenario.limits.max_speed - 1.0,
         accel_excess=report.max_accel / scenario.limits.max_accel - 1.0,
-        box_excess_m=box_excursion(traj, *flight_box(scenario)),
+        box_excess_m=max(
+            (v.excess for v in check(traj, geometric(scenario.constraints)).items), default=0.0
+        ),
         repairs=dict(repairs),
         wall_s=time.perf_counter() - wall,
     )
