@@ -1,12 +1,16 @@
 """The seed paper's figures from a sweep (and Fig. 1 from two missions).
 
 - :func:`fig1_paths`: lawnmower and adaptive paths over their final maps side by side,
-  with entropy against time (seed Fig. 1).
+  with entropy against time (seed Fig. 1); on a polygon field the cells outside the
+  boundary are grey and the boundary and no-fly zones are drawn
+  (:func:`ipp_opt.experiments.plots.draw_field`).
 - :func:`fig3_objectives`: the objectives with local CMA-ES — entropy,
   classification rate and F1 against time, means with 95 % bands (seed Fig. 3).
 - :func:`fig4_optimisers`: none / local / global CMA-ES for the time-varying objective
   (seed Fig. 4).
 - :func:`entropy_cdf_figure`: the CDF of entropy over a time histogram per formulation.
+- :func:`paths_figure`: Fig. 1's figure, returned rather than saved (for other uses,
+  e.g. ``examples/polygon_field.py``).
 
 Each writes ``<stem>.png`` and ``<stem>.pdf`` atomically (a temporary name in the same
 folder, then ``os.replace``) and returns the paths.  matplotlib is imported inside the
@@ -152,6 +156,19 @@ def fig1_paths(results, scenario, stem) -> list[Path]:
     ``results``: :class:`~ipp_opt.planning.mission.MissionResult` s on the same seed
     (e.g. the lawnmower and an adaptive planner); ``scenario``: the one they flew.
     """
+    return save(paths_figure(results, scenario), stem)
+
+
+def paths_figure(results, scenario, f1: bool = False):
+    """The figure of :func:`fig1_paths`, returned (not saved): one panel per mission
+    (path coloured by altitude, images, final P(weed); on a polygon field the cells
+    outside the boundary grey, the boundary outlined and the no-fly zones hatched red)
+    and entropy against time.  ``f1``: put the final F1 in each panel's title too.
+    """
+    from matplotlib.collections import LineCollection
+
+    from ipp_opt.experiments.plots import draw_field, map_cmap, masked_map, probability
+
     f = scenario.field
     extent = (0, f.size_x, 0, f.size_y)
     xs, ys = f.cell_centres()
@@ -161,8 +178,9 @@ def fig1_paths(results, scenario, stem) -> list[Path]:
     zmax = scenario.limits.max_altitude
     line = None
     for ax, r in zip(axes[:k], results, strict=True):
-        prob = 0.5 * (1.0 + np.tanh(0.5 * r.logodds))
-        ax.imshow(prob, origin="lower", extent=extent, cmap="Greens", vmin=0, vmax=1)
+        prob = masked_map(probability(r.logodds), f)
+        ax.imshow(prob, origin="lower", extent=extent, cmap=map_cmap("Greens"), vmin=0, vmax=1)
+        draw_field(ax, f)
         wy, wx = np.nonzero(r.truth)
         ax.scatter(
             xs[wx],
@@ -176,19 +194,23 @@ def fig1_paths(results, scenario, stem) -> list[Path]:
         )
         _, p, _, _ = r.trajectory.sample(5.0)
         seg = np.stack([p[:-1, :2], p[1:, :2]], axis=1)
-        from matplotlib.collections import LineCollection
-
-        line = LineCollection(seg, cmap="plasma", linewidths=1.6)
+        line = LineCollection(seg, cmap="plasma", linewidths=1.6, zorder=4)
         line.set_array(0.5 * (p[:-1, 2] + p[1:, 2]))
         line.set_clim(0, zmax)
         ax.add_collection(line)
-        ax.scatter(r.images[:, 1], r.images[:, 2], s=10, c="k", marker="x", lw=0.8, label="images")
+        ax.scatter(
+            r.images[:, 1], r.images[:, 2], s=10, c="k", marker="x", lw=0.8, label="images",
+            zorder=5,
+        )  # fmt: skip
+        title = f"{r.formulation}: {r.final.entropy_bits:.0f} bits"
+        if f1:
+            title += f", F1 {r.final.f1:.2f}"
         ax.set(
             xlim=(0, f.size_x),
             ylim=(0, f.size_y),
             xlabel="x [m]",
             ylabel="y [m]",
-            title=f"{r.formulation}: {r.final.entropy_bits:.0f} bits",
+            title=title,
             aspect="equal",
         )
         ax.legend(loc="upper right", fontsize=6, framealpha=0.8)
@@ -208,4 +230,4 @@ def fig1_paths(results, scenario, stem) -> list[Path]:
     ax.set(xlabel="time [s]", ylabel="map entropy [bits]", title=f"seed {results[0].seed}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return save(fig, stem)
+    return fig

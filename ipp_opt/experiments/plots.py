@@ -1,4 +1,9 @@
-"""The mission figure.
+"""The mission figure, and how every figure draws a field.
+
+:func:`masked_map` greys out the cells outside a polygon field's boundary (they are not
+part of the map); :func:`draw_field` outlines the boundary and hatches the no-fly zones
+(red) on a map axes, :func:`draw_field_3d` on the ground of a 3-D axes.  For the plain
+rectangle they draw nothing, so its figures are as before.
 
 matplotlib is imported inside the function, never at module level, and only through the
 object-oriented :class:`matplotlib.figure.Figure` API: no pyplot, no global figure
@@ -15,6 +20,97 @@ import numpy as np
 from ipp_opt._files import atomic_target
 
 DPI = 100  # 1650 x 520 pixels at the figure's size
+OUTSIDE_COLOUR = (0.86, 0.86, 0.86, 1.0)  # cells outside the boundary: light grey
+BOUNDARY_STYLE = {"edgecolor": "black", "linewidth": 1.4}
+ZONE_STYLE = {"facecolor": (0.84, 0.15, 0.16, 0.18), "edgecolor": "tab:red", "hatch": "///",
+              "linewidth": 1.2}  # fmt: skip
+
+
+def probability(logodds) -> np.ndarray:
+    """P(weed) of a log-odds map."""
+    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(logodds, dtype=float)))
+
+
+def masked_map(values, field):
+    """``values`` ((ny, nx)) as a masked array hiding the cells outside the field's
+    boundary (``field.inside``), for ``imshow`` with a colour map whose "bad" colour is
+    :data:`OUTSIDE_COLOUR` (:func:`map_cmap`); unmasked for the rectangle."""
+    inside = getattr(field, "inside", None)
+    values = np.asarray(values)
+    if inside is None:
+        return np.ma.asarray(values)
+    return np.ma.masked_array(values, mask=~inside)
+
+
+def map_cmap(name: str):
+    """The colour map ``name`` drawing masked cells (outside the boundary) grey."""
+    from matplotlib import colormaps
+
+    return colormaps[name].with_extremes(bad=OUTSIDE_COLOUR)
+
+
+def draw_field(ax, field, legend: bool = True, zorder: float = 3.0) -> list:
+    """Outline ``field``'s boundary polygon (when it has one) and hatch its no-fly zones
+    on the 2-D axes ``ax``; returns the patches added (none for the plain rectangle).
+
+    ``legend``: label the first zone "no-fly zone" and the outline "field boundary" so
+    that ``ax.legend()`` lists them."""
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    patches = []
+    if getattr(field, "boundary", None) is not None:
+        patches.append(
+            PolygonPatch(
+                np.asarray(field.region.vertices),
+                closed=True,
+                fill=False,
+                zorder=zorder,
+                label="field boundary" if legend else None,
+                **BOUNDARY_STYLE,
+            )
+        )
+    for i, zone in enumerate(getattr(field, "zones", ())):
+        patches.append(
+            PolygonPatch(
+                np.asarray(zone.vertices),
+                closed=True,
+                zorder=zorder,
+                label="no-fly zone" if legend and i == 0 else None,
+                **ZONE_STYLE,
+            )
+        )
+    for patch in patches:
+        ax.add_patch(patch)
+    return patches
+
+
+def draw_field_3d(ax, field, z: float = 0.0) -> None:
+    """The boundary (black) and zones (red, filled) of ``field`` on the plane ``z`` of
+    the 3-D axes ``ax``; nothing for the plain rectangle.  When something is drawn the
+    axes' depth sorting is turned off (``computed_zorder``), so artists stack by their
+    ``zorder``: the map's surface would otherwise hide what lies in its plane."""
+    if field.is_rectangle:
+        return
+    ax.computed_zorder = False
+    if getattr(field, "boundary", None) is not None:
+        v = np.asarray(field.region.vertices)
+        v = np.vstack([v, v[:1]])
+        ax.plot(v[:, 0], v[:, 1], np.full(len(v), z), color="black", lw=1.2, zorder=4)
+    if field.zones:
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+        verts = [
+            np.column_stack([zone.vertices, np.full(zone.n_vertices, z)]) for zone in field.zones
+        ]
+        ax.add_collection3d(
+            Poly3DCollection(
+                verts,
+                facecolors=ZONE_STYLE["facecolor"][:3] + (0.45,),
+                edgecolors=ZONE_STYLE["edgecolor"],
+                linewidths=1.0,
+                zorder=3,
+            )
+        )
 
 
 def mission_figure(result, scenario, path=None, reference=None):
@@ -28,11 +124,10 @@ def mission_figure(result, scenario, path=None, reference=None):
     Right: entropy and F1 against time, with ``reference`` (e.g. the lawnmower on
     the same seed) dashed.
     """
-    from matplotlib import colormaps
     from matplotlib.figure import Figure
 
     f = scenario.field
-    prob = 0.5 * (1.0 + np.tanh(0.5 * result.logodds))
+    prob = probability(result.logodds)
     xs, ys = f.cell_centres()
     _, p, _, _ = result.trajectory.sample(5.0)
     im = result.images
@@ -48,7 +143,7 @@ def mission_figure(result, scenario, path=None, reference=None):
         X,
         Y,
         np.zeros_like(X),
-        facecolors=colormaps["viridis"](prob),
+        facecolors=map_cmap("viridis")(masked_map(prob, f)),
         rstride=2,
         cstride=2,
         shade=False,
@@ -56,6 +151,7 @@ def mission_figure(result, scenario, path=None, reference=None):
         antialiased=False,
         zorder=0,
     )
+    draw_field_3d(ax3, f)
     ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:red", lw=1.6, label="flown path", zorder=5)
     ax3.scatter(im[:, 1], im[:, 2], im[:, 3], color="k", s=8, label="images", zorder=6)
     ax3.set(
@@ -70,7 +166,11 @@ def mission_figure(result, scenario, path=None, reference=None):
     ax3.legend(loc="upper left", fontsize=8)
 
     top = fig.add_subplot(gs[:, 1])
-    mesh = top.imshow(prob, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
+    mesh = top.imshow(
+        masked_map(prob, f), origin="lower", extent=extent, cmap=map_cmap("viridis"), vmin=0,
+        vmax=1,
+    )  # fmt: skip
+    draw_field(top, f)
     top.scatter(
         xs[wx],
         ys[wy],
