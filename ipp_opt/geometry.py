@@ -842,7 +842,11 @@ def path_excursion(trajectory, polygon: Polygon, keep: str, tol_m: float = 1e-3)
         The largest distance by which the xy path leaves the closed polygon
         (``keep="inside"``) or enters its interior (``"outside"``); 0.0 if it never does
         by more than :data:`EXCURSION_TOL`. Certified: ``true - tol_m <= depth_m <=
-        true`` (``depth_m`` is the distance at a point of the path).
+        true`` (``depth_m`` is the distance at a point of the path). Every wrong-side
+        interval is found exactly, and one deeper than :data:`EXCURSION_TOL` at its
+        midpoint is always reported; so 0.0 means the true depth is at most
+        ``EXCURSION_TOL``, except for an excursion that is within it of the boundary at
+        its midpoint and nowhere deeper than ``tol_m`` (then at most ``tol_m``).
     t_s : float
         A time (s) where that depth is reached; ``nan`` when ``depth_m == 0``.
 
