@@ -287,6 +287,8 @@ class Formulation:
             refine_ms=ref.wall_ms,
             refine_before=ref.true_before,
             refine_after=ref.true_after,
+            refine_surrogate_before=ref.surrogate_before,
+            refine_surrogate_after=ref.surrogate_after,
             refine_accepted=ref.accepted,
         )
         return ev.evaluate(ref.waypoints) if ref.accepted else best
