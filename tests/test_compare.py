@@ -71,3 +71,11 @@ def test_compare_cli_prints_a_table_and_refuses_bad_input(two_sweeps, capsys, tm
     assert main(["compare", str(a), "--baseline", "lawnmower", "--metric", "speed"]) == 2
     err = capsys.readouterr().err
     assert "--metric" in err and err.count("\n") == 2
+
+
+def test_compare_plot_draws_the_paired_differences(two_sweeps, tmp_path):
+    a, b = two_sweeps
+    png = tmp_path / "diff.png"
+    args = ["compare", str(a), str(b), "--baseline", "lawnmower", "--plot", str(png)]
+    assert main(args) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000

@@ -26,6 +26,12 @@ def register(subparsers):
         "--times", default="50,100,200,300", help="seconds to report (default %(default)s)"
     )
     p.add_argument("--out", default=None, help="also write the table to this markdown file")
+    p.add_argument(
+        "--plot",
+        default=None,
+        metavar="FILE",
+        help="also draw the differences over time with 95 %% bands (PNG or PDF)",
+    )
     p.set_defaults(func=run)
 
 
@@ -50,4 +56,8 @@ def run(args) -> int:
     print(text, end="")
     if args.out:
         atomic_write_text(args.out, text)
+    if args.plot:
+        from ipp_opt.experiments.plots import paired_figure
+
+        paired_figure(pc, args.baseline, args.plot)
     return 0

@@ -213,3 +213,30 @@ def mission_figure(result, scenario, path=None, reference=None):
         with atomic_target(Path(path)) as tmp:
             fig.savefig(tmp, dpi=DPI, format="png")
     return fig
+
+
+def paired_figure(pc, baseline: str, path, title: str | None = None):
+    """Mean difference of ``pc.metric`` to ``baseline`` over time, per formulation, with
+    its 95 % t-band (paired by seed, :class:`~ipp_opt.experiments.compare.PairedCurves`);
+    written to ``path`` (PNG/PDF by suffix).  Returns the figure."""
+    from matplotlib.figure import Figure
+
+    from ipp_opt.experiments.stats import t_interval
+
+    fig = Figure(figsize=(7.0, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    ax.axhline(0.0, color="0.3", lw=1.0)
+    for name, vals in pc.values.items():
+        if name == baseline:
+            continue
+        mean, lo, hi, _ = t_interval(vals - pc.values[baseline], axis=0)
+        (line,) = ax.plot(pc.grid, mean, lw=1.6, label=name)
+        ax.fill_between(pc.grid, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+    unit = " [bits]" if pc.metric == "entropy_bits" else ""
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{pc.metric} − {baseline}{unit}")
+    ax.set_title(title or f"paired by seed over {len(pc.seeds)} fields, 95 % bands")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=130)
+    return fig
