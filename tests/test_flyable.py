@@ -275,3 +275,27 @@ def test_repairs_are_a_formulation_part_with_a_default_order():
     order = Repairs(("stretch", "scale", "densify"))
     got, _ = make_flyable(sc, gen, state, OVERSHOOT_WPS, repairs=order)
     assert got is not None and got.timing == "stretch"
+
+
+def test_a_plan_toppra_cannot_retime_is_still_flown_and_says_why():
+    """Found by the random-scenario test: on this field classification-none flies a plan
+    through two viewpoints 1 mm apart, where it almost stops; TOPP-RA cannot retime a
+    path that stands still inside, and its report must say so, not end the mission."""
+    from ipp_opt.field import FieldSpec
+    from ipp_opt.scenario import StartState, UAVLimits
+    from ipp_opt.sensor import Camera
+
+    sc = Scenario(
+        field=FieldSpec(26.5, 36.5, 0.5),
+        limits=UAVLimits(
+            2.6864208310511977, 1.350791697064515, 2.0972158819557425, 13.47124019152386
+        ),
+        camera=Camera(fov_x_deg=47.53000273500125, fov_y_deg=37.77672387608584, frequency_hz=1.0),
+        budget_s=30.0,
+        start=StartState(np.array([25.80922012, 0.0, 4.2])),
+    )
+    result = run_mission(sc, formulations.get("classification-none"), seed=0)
+    assert result.trajectory.duration == pytest.approx(30.0)
+    dense_check(result.trajectory, sc)
+    reports = [r.status.get("toppra") for r in result.replans]
+    assert any(str(x).startswith("failed: trajectory stands still") for x in reports)

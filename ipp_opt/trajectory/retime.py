@@ -327,7 +327,10 @@ def _tangent_curvature(traj: Trajectory, t: np.ndarray):
     sp = np.linalg.norm(v, axis=1)
     rest = sp <= MOVING_SPEED
     if np.any(rest[1:-1]):
-        raise ValueError("trajectory stands still inside its path: it cannot be retimed")
+        raise TrajectoryInfeasible(  # a ValueError too
+            "trajectory stands still inside its path: it cannot be retimed",
+            status="stands-still",
+        )
     tan = v / np.where(rest, 1.0, sp)[:, None]
     if rest[0]:
         tan[0] = _rest_tangent(traj, True)
