@@ -11,7 +11,9 @@ a part, not a name), ``<objective>-global-refined`` (CMA-ES then
 gradient refinement on a smooth surrogate, :mod:`ipp_opt.planning.refine`),
 ``<name>-nlp`` for the greedy, global and global-rollout information and time-varying
 names (the flown plans and the evaluator timed by the segment-timing NLP,
-:class:`~ipp_opt.planning.flyable.NLPTiming`), plus ``lawnmower``.  Register your own
+:class:`~ipp_opt.planning.flyable.NLPTiming`), ``<objective>-global-safe-nlp`` (the
+optimised plan flown only when a paired test on its rollout value says it beats greedy's),
+plus ``lawnmower``.  Register your own
 with :func:`register`.
 
 >>> import dataclasses, formulations
@@ -107,6 +109,19 @@ for _base in (
             _REGISTRY[_base][0](), name=f"{_base}-nlp", timing=NLPTiming()
         ),
         f"{_REGISTRY[_base][1]}; segment times chosen by the timing NLP (IPOPT)",
+    )
+for _obj in ("information", "time-varying"):
+    register(
+        f"{_obj}-global-safe-nlp",
+        lambda _obj=_obj: dataclasses.replace(
+            _adaptive(_obj, "global")(),
+            name=f"{_obj}-global-safe-nlp",
+            acceptance=Rollout(draws=4, confidence=0.95),
+            timing=NLPTiming(),
+        ),
+        f"{OBJECTIVES[_obj][1]}; {OPTIMISERS['global'][1]}; the optimised plan flown only if "
+        "its rollout value beats greedy's at 95 % (paired t over 4 draws); segment times "
+        "chosen by the timing NLP (IPOPT)",
     )
 register(
     "lawnmower",

@@ -100,30 +100,53 @@ class HoldOut:
 class Rollout:
     """The candidate with the higher mean *total* value within the budget on
     ``draws`` fresh sets of sampled observations: the candidate's gain plus a
-    greedy continuation's (:func:`greedy_continuation`) from where it ends."""
+    greedy continuation's (:func:`greedy_continuation`) from where it ends.
+
+    With ``confidence`` (e.g. 0.95) the optimised plan must *prove* it is better: it is
+    flown only if the one-sided Student-t lower bound of its paired advantage over the
+    greedy plan (per draw: its total minus greedy's, same observations and continuation
+    draws) is above zero; otherwise the greedy plan is flown.  ``None`` (default)
+    compares the means.
+    """
 
     draws: int = 2
+    confidence: float | None = None
 
     def __post_init__(self):
         _check_draws(self.draws)
+        if self.confidence is not None:
+            c = float(self.confidence)
+            if not 0.5 <= c < 1.0 or self.draws < 2:
+                raise ValueError(
+                    "acceptance.confidence must be in [0.5, 1) with draws >= 2, got "
+                    f"confidence={self.confidence!r}, draws={self.draws!r}"
+                )
 
     def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
         sims = _fresh_sims(context, self.draws)
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
-        total = {}
+        values = {}
         for label, cand in candidates.items():
             poses, flown = _poses(context, cand)
             end = cand.trajectory.waypoints[-1]
             left = context.remaining_s - flown
-            values = []
+            per_draw = []
             for s, seq in zip(sims, seeds, strict=True):
                 gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
                 rng = np.random.default_rng(seq)
-                values.append(gain + greedy_continuation(context, after, end, left, rng))
-            total[label] = float(np.mean(values))
-        best = max(total, key=total.get)
-        return best, {f"rollout_{k}": v for k, v in total.items()}
+                per_draw.append(gain + greedy_continuation(context, after, end, left, rng))
+            values[label] = np.array(per_draw)
+        total = {k: float(v.mean()) for k, v in values.items()}
+        info = {f"rollout_{k}": v for k, v in total.items()}
+        if self.confidence is not None and {"greedy", "optimised"} <= set(values):
+            from scipy import stats
+
+            d = values["optimised"] - values["greedy"]
+            half = stats.t.ppf(self.confidence, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size)
+            info["rollout_advantage_low"] = float(d.mean() - half)
+            return ("optimised" if d.mean() - half > 0.0 else "greedy"), info
+        return max(total, key=total.get), info
 
 
 def greedy_continuation(
