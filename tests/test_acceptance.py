@@ -152,3 +152,34 @@ def test_acceptance_draws_are_validated():
             HoldOut(draws=bad)
         with pytest.raises(ValueError, match="acceptance.draws"):
             Rollout(draws=bad)
+
+
+def test_rollout_with_confidence_flies_the_optimised_plan_only_when_it_proves_better():
+    # the same trap as above: "near" leaves the patch next to the UAV
+    logodds = np.full(SCEN.field.shape, CERTAIN)
+    logodds[:20, :20] = 0.0
+    grid = OccupancyGrid(SCEN.field.shape, logodds=logodds)
+    ctx, ev, start = context(grid, 40.0)
+    ends = {
+        "greedy": (np.array([[45.0, 45.0, 3.0]]), np.array([20.0])),
+        "optimised": (np.array([[16.0, 16.0, 3.0]]), np.array([20.0])),
+    }
+    cands = candidates(ev, start, ends)
+    rule = Rollout(draws=4, confidence=0.95)
+    label, info = rule.choose(ctx, cands)
+    assert label == "optimised" and info["rollout_advantage_low"] > 0
+    # swapped: the optimised plan is the worse one, and it is never flown
+    swapped = {"greedy": cands["optimised"], "optimised": cands["greedy"]}
+    label, info = rule.choose(ctx, swapped)
+    assert label == "greedy" and info["rollout_advantage_low"] < 0
+    # a tie is not proof: identical plans keep the greedy one
+    label, info = rule.choose(ctx, {"greedy": cands["greedy"], "optimised": cands["greedy"]})
+    assert label == "greedy" and info["rollout_advantage_low"] == 0.0
+
+
+def test_rollout_confidence_is_validated():
+    for bad in (0.4, 1.0, 2):
+        with pytest.raises(ValueError, match="acceptance.confidence"):
+            Rollout(draws=4, confidence=bad)
+    with pytest.raises(ValueError, match="draws >= 2"):
+        Rollout(draws=1, confidence=0.95)
