@@ -72,12 +72,46 @@ class StartState:
             object.__setattr__(self, name, vector3(f"start.{name}", getattr(self, name)))
 
 
+START_CLEARANCE_M = 1.0  # a default start keeps this far inside the boundary and off zones
+
+
+def _default_start_xy(field) -> tuple[float, float]:
+    """The field's centre, or on a polygon field where the centre is off the map or in
+    a zone, the map cell centre nearest to it that is at least
+    :data:`START_CLEARANCE_M` inside the boundary and away from every zone."""
+    cx, cy = (float(v) for v in field.centre)
+    if field.boundary is None and not field.no_fly:
+        return cx, cy
+
+    def clear(xy):
+        ok = field.region.signed_distance(xy) <= -START_CLEARANCE_M
+        for zone in field.zones:
+            ok &= zone.signed_distance(xy) >= START_CLEARANCE_M
+        return ok
+
+    if clear(np.array([[cx, cy]]))[0]:
+        return cx, cy
+    xs, ys = field.cell_centres()
+    gx, gy = np.meshgrid(xs, ys)
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    xy = xy[clear(xy)]
+    if len(xy) == 0:
+        raise ValueError(
+            "start: no point of the field lies 1 m inside field.boundary and clear of "
+            "field.no_fly; give [start] position"
+        )
+    best = xy[np.argmin(np.hypot(xy[:, 0] - cx, xy[:, 1] - cy))]
+    return float(best[0]), float(best[1])
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """Everything that defines a mission except the random seed.
 
     ``start=None`` means the seed's start: the field centre at the maximum
-    altitude, at rest.  ``weeds`` is a ground-truth generator (``sample(field, rng)``).
+    altitude, at rest (on a polygon field whose centre is off the map or in a no-fly
+    zone, the map point nearest the centre, 1 m clear).  ``weeds`` is a ground-truth
+    generator (``sample(field, rng)``).
     """
 
     field: FieldSpec = _field(default_factory=FieldSpec)
@@ -113,7 +147,7 @@ class Scenario:
                 f"limit {MAX_IMAGES:,} per mission"
             )
         if self.start is None:
-            cx, cy = self.field.centre
+            cx, cy = _default_start_xy(self.field)
             object.__setattr__(
                 self, "start", StartState(np.array([cx, cy, self.limits.max_altitude]))
             )
