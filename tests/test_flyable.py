@@ -203,7 +203,7 @@ def test_random_valid_scenarios_finish_for_every_formulation(scenario, seed):
         dataclasses.replace(formulations.get("information-global"), acceptance=HoldOut()),
         formulations.get("time-varying-local-rollout"),
         formulations.get("information-global-refined"),
-        formulations.get("time-varying-global-nlp"),
+        formulations.get("information-none-nlp"),
         dataclasses.replace(formulations.get("information-none"), terminal=NextImage),
     ]
     for f in [*(formulations.get(n) for n in names), *extra]:
