@@ -169,6 +169,13 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryError:
         return _fail(prog, "error: out of memory (an input too large for this machine?)", 2, debug)
     except Exception as exc:  # a bug: one line, the traceback with --debug
+        signalled = _signal_inside(exc)
+        if signalled is not None:  # e.g. Ctrl-C inside a class body, wrapped by Python
+            return (
+                _fail(prog, "interrupted (SIGINT)", EXIT_SIGINT, debug)
+                if isinstance(signalled, KeyboardInterrupt)
+                else _fail(prog, "terminated (SIGTERM)", EXIT_SIGTERM, debug)
+            )
         hint = "" if debug else " (rerun with --debug for the traceback)"
         message = f"internal error: {type(exc).__name__}: {exc}"
         return _fail(prog, one_line(message)[: MAX_MESSAGE_CHARS - len(hint)] + hint, 2, debug)
@@ -176,6 +183,18 @@ def main(argv: list[str] | None = None) -> int:
         restore_logging()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _signal_inside(exc: BaseException) -> BaseException | None:
+    """The KeyboardInterrupt or Terminated an exception wraps (Python turns one raised
+    while a class is being built, e.g. during an import, into a RuntimeError), or None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (KeyboardInterrupt, Terminated)):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 class _Formatter(logging.Formatter):

@@ -50,7 +50,8 @@ def _staging(parent: Path, name: str) -> list[Path]:
 
 def _start_mission(out: Path, *extra):
     return subprocess.Popen(
-        [EXE, "mission", "--formulation", "information-none", "--budget", "300",
+        # CMA-ES: several seconds of flight (greedy now flies 300 s in under one)
+        [EXE, "mission", "--formulation", "information-global", "--budget", "300",
          "--out", str(out), "--no-progress", *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -173,3 +174,22 @@ def test_force_replaces_an_earlier_result_whole(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == sorted(RESULT_FILES)
     assert json.loads((out / "summary.json").read_text())["formulation"] == "information-none"
     assert _staging(tmp_path, "run") == []
+
+
+def test_a_signal_python_wrapped_in_another_error_still_exits_as_a_signal():
+    """Ctrl-C while a class is being built (an import) reaches the CLI as a RuntimeError
+    from ``__set_name__``; it is an interruption, not an internal error."""
+    from ipp_opt.cli import Terminated, _signal_inside
+
+    class Wrapper:
+        def __set_name__(self, owner, name):
+            raise KeyboardInterrupt
+
+    with pytest.raises(RuntimeError) as info:
+        type("Built", (), {"x": Wrapper()})
+    assert isinstance(_signal_inside(info.value), KeyboardInterrupt)
+    try:
+        raise ValueError("outer") from Terminated()
+    except ValueError as exc:
+        assert isinstance(_signal_inside(exc), Terminated)
+    assert _signal_inside(RuntimeError("a bug")) is None
