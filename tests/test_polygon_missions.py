@@ -161,3 +161,17 @@ def test_simulated_images_never_change_or_value_cells_off_the_field(gain):
     _, after = sim.run(np.array([[40.0, 40.0, 8.0], [20.0, 20.0, 20.0]]))
     assert np.array_equal(after[off], grid.logodds[off].astype(after.dtype))
     assert not np.array_equal(after[~off], grid.logodds[~off].astype(after.dtype))
+
+
+def test_the_lawnmower_skips_lanes_a_zone_cuts_off_from_the_rest_of_the_field():
+    """Found by benchmarks/polygon_soak.py: a zone that meets the boundary on two sides
+    encloses a pocket no clear path reaches; its lanes are skipped, the rest flown."""
+    pocket_wall = ((0.0, 35.0), (15.0, 35.0), (15.0, 50.0), (13.0, 50.0), (13.0, 37.0),
+                   (0.0, 37.0))  # fmt: skip
+    sc = Scenario(field=FieldSpec(no_fly=(pocket_wall,)), budget_s=120.0)
+    result = run_mission(sc, formulations.get("lawnmower"), seed=0)
+    report = check(result.trajectory, for_scenario(sc))
+    assert report.ok, report.failures()
+    dense_oracle(result.trajectory, sc)
+    xy = result.trajectory(np.linspace(0, result.trajectory.duration, 5000))[:, :2]
+    assert not np.any((xy[:, 0] < 13.0) & (xy[:, 1] > 37.0))  # never in the pocket

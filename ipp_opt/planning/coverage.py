@@ -228,17 +228,26 @@ class Lawnmower:
         """Polygon field: ``(points (N+1, 3), is_lane per leg, corners)``: the start,
         then every rest point (route points included) in flight order."""
         f = scenario.field
-        pieces = self._pieces(scenario)
-        corners = np.array([p for piece in pieces for p in piece])
-        pts, lanes = [np.asarray(state.position, float)], []
-        for piece in pieces:
+        pts, lanes, flown = [np.asarray(state.position, float)], [], []
+        for piece in self._pieces(scenario):
+            try:
+                via = _connect(f, pts[-1], piece[0])
+            except ValueError:
+                # cut off from the UAV (a zone meets the boundary around it): skip the lane
+                continue
+            for q in via:
+                pts.append(np.array([q[0], q[1], piece[0][2]]))
+                lanes.append(False)
             for k, p in enumerate(piece):
-                via = _connect(f, pts[-1], p) if (k == 0) else []
-                for q in via:
-                    pts.append(np.array([q[0], q[1], p[2]]))
-                    lanes.append(False)
                 pts.append(p)
                 lanes.append(k > 0)
+            flown.append(piece)
+        if not flown:
+            raise ValueError(
+                "no lawnmower lane can be reached from the start inside field.boundary and "
+                "outside field.no_fly"
+            )
+        corners = np.array([p for piece in flown for p in piece])
         return np.array(pts), lanes, corners
 
     def plan(
