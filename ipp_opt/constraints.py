@@ -218,7 +218,9 @@ class Region:
         """(H, 4) half-spaces ``[nx, ny, nz, c]`` (``n · p <= c``, m) of a convex corridor
         around the straight segment ``a`` → ``b`` ((3,) m, both inside) that stays in the
         region: the altitude range, and the polygon's edges (convex) or one separating
-        line per edge (non-convex).  None for the box: its checks stay as they were."""
+        line per edge (non-convex).  Empty for the box: its checks stay as they were."""
+        from ipp_opt.geometry import separating_halfplane
+
         if self.box:
             return np.zeros((0, 4))
         out = [[0.0, 0.0, 1.0, self.z_max], [0.0, 0.0, -1.0, -self.z_min]]
@@ -231,7 +233,7 @@ class Region:
                 n = np.array([d[1], -d[0]]) / np.hypot(*d)  # outward for a CCW polygon
                 out.append([n[0], n[1], 0.0, float(n @ e[0])])
                 continue
-            plane = separating_line(seg, e)
+            plane = separating_halfplane(seg[0], seg[1], e)
             if plane is None:
                 raise ValueError(f"the segment {seg.tolist()} crosses {self.name}")
             out.append([plane[0][0], plane[0][1], 0.0, plane[1]])
@@ -277,10 +279,12 @@ class NoFlyZone:
         """(H, 4) half-spaces ``[nx, ny, 0, c]`` (``n · p <= c``, m): one line separating
         the straight segment ``a`` → ``b`` from each triangle of the zone.  Raises
         ``ValueError`` if the segment enters the zone."""
+        from ipp_opt.geometry import separating_halfplane
+
         seg = np.array([a[:2], b[:2]], float)
         out = []
         for tri in self.polygon.triangles():
-            plane = separating_line(seg, tri)
+            plane = separating_halfplane(seg[0], seg[1], tri)
             if plane is None:
                 raise ValueError(f"the segment {seg.tolist()} enters {self.name}")
             out.append([plane[0][0], plane[0][1], 0.0, plane[1]])
@@ -289,85 +293,6 @@ class NoFlyZone:
     def admits(self, points) -> np.ndarray:
         pts = _xy(points)
         return self.polygon.signed_distance(pts) >= 0.0 if len(pts) else np.zeros(0, bool)
-
-
-def _segments_cross(p, q, r, s) -> bool:
-    """Whether the closed segments p-q and r-s ((2,) each) intersect."""
-
-    def orient(a, b, c):
-        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-    d1, d2, d3, d4 = orient(r, s, p), orient(r, s, q), orient(p, q, r), orient(p, q, s)
-    if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and d1 * d2 < 0 and d3 * d4 < 0:
-        return True
-    return bool(
-        min(
-            _point_segment(p, r, s),
-            _point_segment(q, r, s),
-            _point_segment(r, p, q),
-            _point_segment(s, p, q),
-        )
-        < 1e-12
-    )
-
-
-def _point_segment(x, a, b) -> float:
-    """Distance from point ``x`` to the segment ``a``-``b``."""
-    d = b - a
-    t = np.clip(np.dot(x - a, d) / max(np.dot(d, d), 1e-300), 0.0, 1.0)
-    return float(np.hypot(*(a + t * d - x)))
-
-
-def _closest(x, a, b) -> np.ndarray:
-    d = b - a
-    t = np.clip(np.dot(x - a, d) / max(np.dot(d, d), 1e-300), 0.0, 1.0)
-    return a + t * d
-
-
-def separating_line(first, second) -> tuple[np.ndarray, float] | None:
-    """A line ``n · x = c`` (unit ``n`` (2,), ``c`` m) with the convex hull of ``first``
-    ((k, 2) points: a segment or a convex polygon's vertices) on the side
-    ``n · x <= c`` and that of ``second`` on ``n · x >= c``, midway between their closest
-    points; ``None`` if they touch or overlap."""
-    first, second = np.asarray(first, float), np.asarray(second, float)
-
-    def edges(pts):
-        return [(pts[i], pts[(i + 1) % len(pts)]) for i in range(len(pts) if len(pts) > 2 else 1)]
-
-    fe, se = edges(first), edges(second)
-    for p, q in fe:
-        for r, s in se:
-            if _segments_cross(p, q, r, s):
-                return None
-    # containment of one in the other (no edge crossings): test one vertex
-    for inner, outer in ((first, second), (second, first)):
-        if len(outer) > 2 and _inside_convex(inner[0], outer):
-            return None
-    best = (np.inf, None, None)
-    for x in first:
-        for r, s in se:
-            y = _closest(x, r, s)
-            if (dist := float(np.hypot(*(y - x)))) < best[0]:
-                best = (dist, x, y)
-    for y in second:
-        for p, q in fe:
-            x = _closest(y, p, q)
-            if (dist := float(np.hypot(*(y - x)))) < best[0]:
-                best = (dist, x, y)
-    dist, x, y = best
-    if not dist > 1e-12:
-        return None
-    n = (y - x) / dist
-    return n, float(n @ (0.5 * (x + y)))
-
-
-def _inside_convex(x, poly) -> bool:
-    cross = [
-        (poly[(i + 1) % len(poly)][0] - poly[i][0]) * (x[1] - poly[i][1])
-        - (poly[(i + 1) % len(poly)][1] - poly[i][1]) * (x[0] - poly[i][0])
-        for i in range(len(poly))
-    ]
-    return all(c >= 0 for c in cross) or all(c <= 0 for c in cross)
 
 
 def _xy(points) -> np.ndarray:
@@ -426,14 +351,6 @@ class Report:
     @property
     def ok(self) -> bool:
         return all(v.ok for v in self.items)
-
-    @property
-    def geometric_ok(self) -> bool:
-        return all(v.ok for v in self.items if v.kind == "geometric")
-
-    @property
-    def dynamic_ok(self) -> bool:
-        return all(v.ok for v in self.items if v.kind == "dynamic")
 
     def failures(self) -> str:
         """One line naming every violated constraint."""
