@@ -101,6 +101,53 @@ class MLSimulation:
         """Gain of images from ``poses`` ((K, 3) m: x, y, altitude, in order)."""
         return self.run(poses)[0]
 
+    def gains_each(self, poses) -> np.ndarray:
+        """(M,) gain of one image from each of ``poses`` ((M, 3), m), every one from the
+        base belief: ``[self.gain(p[None]) for p in poses]``, bit for bit, with the
+        windows and the classifier evaluated once (the greedy step's inner loop)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        if self.gain_model == "sampled" or len(poses) == 0:
+            return np.array([self.gain(p[None]) for p in poses], dtype=float)
+        windows = self.sensor.camera.windows(self.sensor.field, poses)
+        clf = self.sensor.classifier
+        hit, miss, thr = clf.ml_model(poses[:, 2])
+        keep = (
+            ((hit != 0.0) | (miss != 0.0))
+            & (windows[:, 1] > windows[:, 0])
+            & (windows[:, 3] > windows[:, 2])
+        )
+        tp, fp = clf.likelihoods(poses[:, 2])
+        out = np.zeros(len(poses))
+        clamp, value, inside = self.clamp, self.cell_value, self.inside
+        for i in np.flatnonzero(keep):
+            (iy0, iy1, ix0, ix1) = windows[i].tolist()
+            h, m, t = float(hit[i]), float(miss[i]), float(thr[i])
+            must_clip = self.max_abs + max(abs(h), abs(m)) > clamp
+            block = self.logodds[iy0:iy1, ix0:ix1]
+            mask = None if inside is None else inside[iy0:iy1, ix0:ix1]
+            if self.gain_model == "ml":  # as _ml: the whole map's value summed again
+                step = (block > t) * _DTYPE(h - m) + _DTYPE(m)
+                new = block + (step if mask is None else step * mask)
+                if must_clip:
+                    np.minimum(new, clamp, out=new)
+                    np.maximum(new, -clamp, out=new)
+                V = self.values.copy()
+                V[iy0:iy1, ix0:ix1] = value(new)
+                out[i] = self.total - float(V.sum(dtype=np.float64))
+                continue
+            if mask is None:  # as _expected
+                up, down = block + _DTYPE(h), block + _DTYPE(m)
+            else:
+                up, down = block + _DTYPE(h) * mask, block + _DTYPE(m) * mask
+            if must_clip:
+                np.minimum(up, clamp, out=up)
+                np.maximum(down, -clamp, out=down)
+            v_up, v_down = value(up), value(down)
+            p_weed = _p_weed(block, float(tp[i]), float(fp[i]))
+            old = self.values[iy0:iy1, ix0:ix1]
+            out[i] = 0.0 + float(old.sum() - (v_down + p_weed * (v_up - v_down)).sum())
+        return out
+
     def run(self, poses) -> tuple[float, np.ndarray]:
         """Simulate images from ``poses`` ((K, 3), m) in order.
 

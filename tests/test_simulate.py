@@ -278,3 +278,29 @@ def test_gain_model_errors_name_the_problem():
         MLSimulation(SENSOR, grid, entropy_bits, gain="mean")
     with pytest.raises(ValueError, match="needs rng"):
         MLSimulation(SENSOR, grid, entropy_bits, gain="sampled")
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_images=st.integers(0, 30),
+    poses=st.lists(pose_strategy, min_size=1, max_size=12),
+    model=st.sampled_from(["ml", "expected", "sampled"]),
+    clamp=st.sampled_from([3.0, 20.0]),
+    polygon=st.booleans(),
+)
+def test_gains_each_is_one_gain_call_per_pose_bit_for_bit(
+    seed, n_images, poses, model, clamp, polygon
+):
+    base = noisy_belief(seed, n_images)
+    inside = None
+    if polygon:  # a field whose right part is off the map
+        inside = np.ones(SCENARIO.field.shape, dtype=bool)
+        inside[:, 70:] = False
+    grid = OccupancyGrid(base.logodds.shape, clamp=clamp, logodds=base.logodds, inside=inside)
+    poses = np.array(poses)
+    for value in (entropy_bits, unclassified_value):
+        sim = MLSimulation(SENSOR, grid, value, model, np.random.default_rng(seed))
+        each = sim.gains_each(poses)
+        one_by_one = [sim.gain(p[None]) for p in poses]
+        assert each.tolist() == one_by_one

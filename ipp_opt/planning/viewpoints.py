@@ -8,7 +8,6 @@ import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
 from ipp_opt.constraints import for_scenario, geometric
-from ipp_opt.planning.objectives import rate
 from ipp_opt.planning.routing import points_between
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import velocity_ramp_times
@@ -35,12 +34,15 @@ def best_next(
     simulated image there (``sim``) ÷ its velocity-ramp travel time, floored at one
     camera period.  Returns ``(index, rate, travel_s)``; points closer than
     :data:`MIN_HOP_M` to ``prev`` are not moves and are skipped."""
-    movable = np.linalg.norm(candidates - prev, axis=1) >= MIN_HOP_M
+    movable = np.flatnonzero(np.linalg.norm(candidates - prev, axis=1) >= MIN_HOP_M)
     scores = np.full(len(candidates), -np.inf)
     times = np.full(len(candidates), np.inf)
-    for i in np.flatnonzero(movable):
-        times[i] = velocity_ramp_times(np.vstack([prev, candidates[i]]), limits)[0]
-        scores[i] = rate(sim.gain(candidates[i][None]), times[i], period_s)
+    if movable.size:
+        # one chain prev, c0, prev, c1, ...: its even segments are the hops prev -> c_i
+        chain = np.empty((2 * movable.size, 3))
+        chain[0::2], chain[1::2] = prev, candidates[movable]
+        times[movable] = velocity_ramp_times(chain, limits)[0::2]
+        scores[movable] = sim.gains_each(candidates[movable]) / np.maximum(times[movable], period_s)
     best = int(np.argmax(scores))
     return best, float(scores[best]), float(times[best])
 
