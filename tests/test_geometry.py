@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -424,6 +424,7 @@ def grid_route_length(region, zones, a, b, h=1.0):
 
 @settings(PROPERTY, max_examples=10)
 @given(seeds)
+@example(seed=409393722)  # a gap the 1 m grid cannot pass (CI, session 4)
 def test_route_is_clear_and_near_a_grid_graph_shortest_path(seed):
     rng = np.random.default_rng(seed)
     region = Polygon(l_shape(rng) if rng.random() < 0.5 else star_polygon(rng, rmin=30, rmax=48))
@@ -463,7 +464,11 @@ def test_route_is_clear_and_near_a_grid_graph_shortest_path(seed):
     assert length >= np.linalg.norm(b - a) - 1e-9
     if np.isfinite(grid):
         assert length <= grid + 0.5  # shortest: never beaten by a feasible grid path
-        assert length >= grid / 1.09 - 3.0  # an 8-connected path is at most 8.3 % longer
+        # an 8-connected path is at most 8.3 % longer where the grid can follow the
+        # route; a gap narrower than the 1 m grid's steps needs a finer grid to pass
+        if length < grid / 1.09 - 3.0:
+            grid = grid_route_length(region, zones, a, b, h=0.25)
+        assert length >= grid / 1.09 - 3.0
     margin_path = route(a, b, region, zones, margin=0.5)
     if margin_path is not None:
         assert_clear(margin_path, region, zones, 0.5)
