@@ -13,6 +13,11 @@ gradient refinement on a smooth surrogate, :mod:`ipp_opt.planning.refine`),
 names (the flown plans and the evaluator timed by the segment-timing NLP,
 :class:`~ipp_opt.planning.flyable.NLPTiming`), ``<objective>-global-safe-nlp`` (the
 optimised plan flown only when a paired test on its rollout value says it beats greedy's),
+``<objective>-<local|global>-trust-nlp`` (CMA-ES within 2 m of the greedy plan, a
+trust region, with a quarter of the evaluations), ``<objective>-<local|global>-dominant-nlp``
+(the same, the optimised plan flown only when its rollout value curve dominates greedy's:
+``Rollout(continuation="plans", dominance=True)``), ``<objective>-lattice-nlp`` (CMA-ES
+over sequences of lattice points, :class:`~ipp_opt.planning.lattice.LatticeDecoder`),
 plus ``lawnmower``.  Register your own
 with :func:`register`.
 
@@ -123,6 +128,47 @@ for _obj in ("information", "time-varying"):
         "its rollout value beats greedy's at 95 % (paired t over 4 draws); segment times "
         "chosen by the timing NLP (IPOPT)",
     )
+for _obj in ("information", "time-varying"):
+    register(
+        f"{_obj}-lattice-nlp",
+        lambda _obj=_obj: dataclasses.replace(
+            _adaptive(_obj, "global")(),
+            name=f"{_obj}-lattice-nlp",
+            optimiser=CMAES(scope="global", lattice=True, sigma=(10.0, 10.0, 6.0)),
+            timing=NLPTiming(),
+        ),
+        f"{OBJECTIVES[_obj][1]}; CMA-ES over sequences of lattice points (global viewpoints "
+        "snapped to the lattice, intermediates on the route between them); segment times "
+        "chosen by the timing NLP (IPOPT)",
+    )
+TRUST = {"radius": 2.0, "sigma": (1.0, 1.0, 1.0), "popsize": 8, "iterations": 20}
+for _obj in ("information", "time-varying"):
+    for _opt in ("local", "global"):
+        register(
+            f"{_obj}-{_opt}-trust-nlp",
+            lambda _obj=_obj, _opt=_opt: dataclasses.replace(
+                _adaptive(_obj, _opt)(),
+                name=f"{_obj}-{_opt}-trust-nlp",
+                optimiser=CMAES(scope=_opt, **TRUST),
+                timing=NLPTiming(),
+            ),
+            f"{OBJECTIVES[_obj][1]}; {OPTIMISERS[_opt][1]} within 2 m of the greedy plan "
+            "(trust region); segment times chosen by the timing NLP (IPOPT)",
+        )
+for _obj in ("information", "time-varying"):
+    for _opt in ("local", "global"):
+        register(
+            f"{_obj}-{_opt}-dominant-nlp",
+            lambda _obj=_obj, _opt=_opt: dataclasses.replace(
+                _REGISTRY[f"{_obj}-{_opt}-trust-nlp"][0](),
+                name=f"{_obj}-{_opt}-dominant-nlp",
+                acceptance=Rollout(continuation="plans", dominance=True),
+            ),
+            f"{OBJECTIVES[_obj][1]}; {OPTIMISERS[_opt][1]} within 2 m of the greedy plan; "
+            "the optimised plan flown only if its value curve to the end of the budget, "
+            "with greedy plans after it, is never below the greedy plan's; segment times "
+            "chosen by the timing NLP (IPOPT)",
+        )
 register(
     "lawnmower",
     Lawnmower,

@@ -20,7 +20,9 @@ from ipp_opt.planning.acceptance import (
     HoldOut,
     ReplanDraws,
     Rollout,
+    _dominant,
     greedy_continuation,
+    plan_continuation,
 )
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.lattice import Lattice
@@ -183,3 +185,55 @@ def test_rollout_confidence_is_validated():
             Rollout(draws=4, confidence=bad)
     with pytest.raises(ValueError, match="draws >= 2"):
         Rollout(draws=1, confidence=0.95)
+
+
+def test_dominance_rollout_flies_the_optimised_plan_only_when_its_curve_is_never_below():
+    # value curves (seconds, value) per draw: optimised ahead early, behind late
+    early = {
+        "greedy": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 100.0, 400.0]))],
+        "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, 390.0]))],
+    }
+    label, info = _dominant(early, 90.0, {})
+    assert label == "greedy" and info["rollout_dominance_margin"] == pytest.approx(-10.0)
+    ahead = {
+        "greedy": early["greedy"],
+        "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, 400.0]))],
+    }
+    assert _dominant(ahead, 90.0, {})[0] == "optimised"
+    with pytest.raises(ValueError, match="dominance"):
+        Rollout(dominance=True)  # needs the plan continuation
+
+
+def test_plan_continuation_is_zero_without_time_and_grows_with_time_within_the_map():
+    grid = fresh_grid(5)
+    ctx, _, start = context(grid, 300.0)
+    ctx = dataclasses.replace(ctx, generator=GEN)
+    pos = start.position
+
+    def value(s):
+        return plan_continuation(ctx, grid.logodds, pos, s, np.random.default_rng(8))
+
+    assert value(0.0) == 0.0 and value(0.99 * SCEN.camera.period_s) == 0.0
+    values = [value(s) for s in (20.0, 60.0, 150.0)]
+    assert 0.0 < values[0] <= values[1] <= values[2]  # the same draws, flown further
+    assert values[2] <= float(entropy_bits(grid.logodds).sum())
+    assert value(60.0) == values[1]  # deterministic given the generator
+    # a map with nothing left to learn leaves (almost) nothing to gain
+    certain = np.full(SCEN.field.shape, CERTAIN)
+    assert plan_continuation(ctx, certain, pos, 60.0, np.random.default_rng(8)) < 0.1 * values[1]
+
+
+def test_rollout_continuation_is_validated():
+    with pytest.raises(ValueError, match="continuation"):
+        Rollout(continuation="teleport")
+
+
+@pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
+def test_dominant_formulation_flies_the_optimised_plan_only_with_a_non_negative_margin(seed, t):
+    f = formulations.get("information-global-dominant-nlp")
+    grid = fresh_grid(seed)
+    start = BoundaryState(np.array([25.0, 25.0, 15.0]))
+    res = f.plan(SCEN, grid, start, t, 0.0, np.random.default_rng(seed))
+    # in these states CMA-ES found a different flyable plan, so the rule had to choose
+    margin = res.status["rollout_dominance_margin"]
+    assert (res.status["path"] == "optimised") == (margin >= 0.0)

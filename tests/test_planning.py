@@ -12,7 +12,7 @@ from ipp_opt import OccupancyGrid, Scenario
 from ipp_opt.belief import logit
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.evaluation import PathEvaluator
-from ipp_opt.planning.lattice import Lattice
+from ipp_opt.planning.lattice import Lattice, LatticeDecoder
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying, rate
 from ipp_opt.planning.viewpoints import select_viewpoints
 from ipp_opt.simulate import MLSimulation
@@ -237,6 +237,63 @@ def test_cmaes_on_xy_keeps_the_altitudes_and_still_improves():
     assert res.improved and not np.array_equal(res.x[:, :2], x0[:, :2])
 
 
+def test_cmaes_trust_region_keeps_every_coordinate_near_its_start():
+    ev = _evaluator()
+    x0 = np.array([[20.0, 20.0, 20.0], [15.0, 15.0, 10.0], [30.0, 12.0, 10.0]])
+    opt = CMAES(popsize=8, iterations=10, radius=1.5, sigma=(1.0, 1.0, 1.0))
+    res = opt.minimise(ev.cost, x0, np.ones(3, bool), ev.lower, ev.upper, np.random.default_rng(4))
+    assert np.all(np.abs(res.x - x0) <= 1.5 + 1e-9)
+    assert res.cost <= ev.cost(x0) + 1e-12
+    assert res.improved  # the region is small, not empty
+
+
+def test_cmaes_scores_each_decoded_candidate_once():
+    # a decode onto a 5 m grid: many samples collapse, each distinct point is costed once
+    calls = []
+
+    def cost(x):
+        calls.append(x.copy())
+        return float(((x - 17.0) ** 2).sum())
+
+    x0 = np.array([[10.0, 10.0, 10.0]])
+    res = CMAES(popsize=8, iterations=12, sigma=(4.0, 4.0, 4.0)).minimise(
+        cost,
+        x0,
+        np.ones(1, bool),
+        np.zeros(3),
+        np.full(3, 50.0),
+        np.random.default_rng(0),
+        decode=lambda x: np.round(x / 5.0) * 5.0,
+    )
+    keys = [c.tobytes() for c in calls[1:]]  # after the start's own evaluation
+    assert len(keys) == len(set(keys)) and res.evaluations == len(calls)
+    assert np.all(np.mod(res.x, 5.0) == 0.0) and res.cost < cost(x0)
+
+
+def test_lattice_decoder_snaps_global_points_and_respaces_intermediates():
+    pts = Lattice().points(SCEN.field, SCEN.camera)
+    is_global = np.array([False, True, False, True, True])
+    start = np.array([25.0, 25.0, 10.0])
+    rng = np.random.default_rng(5)
+    x = np.column_stack([rng.uniform(0, 50, (5, 2)), rng.uniform(5, 30, 5)])
+    y = LatticeDecoder(pts, is_global, start)(x)
+    for i in np.flatnonzero(is_global):  # the nearest lattice point, by brute force
+        d = np.linalg.norm(pts - x[i], axis=1)
+        assert np.array_equal(y[i], pts[np.argmin(d)])
+    assert np.allclose(y[0], 0.5 * (start + y[1])) and np.allclose(y[2], 0.5 * (y[1] + y[3]))
+    assert np.array_equal(LatticeDecoder(pts, is_global, start)(y), y)  # idempotent
+
+
+def test_lattice_cmaes_flies_only_lattice_points():
+    f = formulations.get("information-lattice-nlp")
+    grid = OccupancyGrid(SCEN.field.shape)
+    res = f.plan(SCEN, grid, BoundaryState(SCEN.start.position), 0.0, 0.0, np.random.default_rng(2))
+    pts = Lattice().points(SCEN.field, SCEN.camera)
+    for w in res.waypoints[res.is_global]:
+        assert np.min(np.linalg.norm(pts - w, axis=1)) < 1e-9
+    assert res.objective_after >= res.objective_before - 1e-9
+
+
 @pytest.mark.parametrize(
     "kw",
     [
@@ -245,6 +302,9 @@ def test_cmaes_on_xy_keeps_the_altitudes_and_still_improves():
         {"popsize": 1},
         {"iterations": 0},
         {"axes": "z"},
+        {"radius": 0.0},
+        {"radius": float("nan")},
+        {"scope": "local", "lattice": True},
     ],
 )
 def test_cmaes_rejects_bad_settings(kw):

@@ -39,7 +39,9 @@ class AcceptanceContext:
     """What an acceptance rule may look at: the ``scenario``, the replan's belief
     ``grid``, the scoring objective's ``cell_value``, the ``lattice`` points
     ((M, 3), m), the ``remaining_s`` budget, the evaluator ``ev`` (image times,
-    scoring) and the planner's generator ``rng`` (fresh draws come from it)."""
+    scoring), the planner's generator ``rng`` (fresh draws come from it), and the
+    planner's trajectory ``generator``, ``horizon`` and ``n_intermediate`` (for a
+    continuation that flies greedy plans as the planner does)."""
 
     scenario: object
     grid: OccupancyGrid
@@ -47,7 +49,13 @@ class AcceptanceContext:
     lattice: np.ndarray
     remaining_s: float
     ev: object
-    rng: np.random.Generator
+    rng: np.random.Generator | None
+    generator: object = None
+    horizon: int = 7
+    n_intermediate: int = 1
+
+
+CONTINUATIONS = ("hops", "plans")
 
 
 @dataclass(frozen=True)
@@ -107,13 +115,26 @@ class Rollout:
     greedy plan (per draw: its total minus greedy's, same observations and continuation
     draws) is above zero; otherwise the greedy plan is flown.  ``None`` (default)
     compares the means.
+
+    ``continuation``: ``"hops"`` (default) values the rest of the budget with straight
+    hops between lattice points (:func:`greedy_continuation`); ``"plans"`` with greedy
+    *plans* flown from rest to rest as the mission flies them
+    (:func:`plan_continuation`, about 5x the cost).
     """
 
     draws: int = 2
     confidence: float | None = None
+    continuation: str = "hops"
+    dominance: bool = False
 
     def __post_init__(self):
         _check_draws(self.draws)
+        if self.dominance and self.continuation != "plans":
+            raise ValueError("acceptance.dominance=True needs acceptance.continuation='plans'")
+        if self.continuation not in CONTINUATIONS:
+            raise ValueError(
+                f"acceptance.continuation must be one of {CONTINUATIONS}, got {self.continuation!r}"
+            )
         if self.confidence is not None:
             c = float(self.confidence)
             if not 0.5 <= c < 1.0 or self.draws < 2:
@@ -126,7 +147,7 @@ class Rollout:
         sims = _fresh_sims(context, self.draws)
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
-        values = {}
+        values, curves = {}, {}
         for label, cand in candidates.items():
             poses, flown = _poses(context, cand)
             end = cand.trajectory.waypoints[-1]
@@ -135,10 +156,20 @@ class Rollout:
             for s, seq in zip(sims, seeds, strict=True):
                 gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
                 rng = np.random.default_rng(seq)
-                per_draw.append(gain + greedy_continuation(context, after, end, left, rng))
+                if self.continuation == "plans":
+                    ends: list = []
+                    later = plan_continuation(context, after, end, left, rng, ends)
+                    t_k = np.array([0.0, flown] + [flown + e for e, _ in ends])
+                    v_k = np.array([0.0, gain] + [gain + v for _, v in ends])
+                    curves.setdefault(label, []).append((t_k, v_k))
+                else:
+                    later = greedy_continuation(context, after, end, left, rng)
+                per_draw.append(gain + later)
             values[label] = np.array(per_draw)
         total = {k: float(v.mean()) for k, v in values.items()}
         info = {f"rollout_{k}": v for k, v in total.items()}
+        if self.dominance and {"greedy", "optimised"} <= set(curves):
+            return _dominant(curves, context.remaining_s, info)
         if self.confidence is not None and {"greedy", "optimised"} <= set(values):
             from scipy import stats
 
@@ -166,8 +197,8 @@ def greedy_continuation(
     average hop speed).  With ``rng`` the images' observations are *sampled* from the
     sensor model (as the plan's own images are scored, unbiased for what the hops
     would realise); without, each image is worth its expected drop and advances the
-    belief with its ML observation.  Returns the summed value (the objective's
-    units)."""
+    belief with its ML observation.  Returns the summed
+    value (the objective's units)."""
     sc = context.scenario
     period = sc.camera.period_s
     prev = np.asarray(position, float)
@@ -193,6 +224,97 @@ def greedy_continuation(
         total += gain
         clock += step
         prev = target
+    return total
+
+
+CHECK_EVERY_S = 25.0  # the dominance test compares the value curves this often
+
+
+def _dominant(curves: dict, remaining_s: float, info: dict) -> tuple[str, dict]:
+    """``"optimised"`` if its mean value curve (over the draws; linear between plan
+    ends) is at least greedy's at every check time from when both plans have ended
+    to the end of the budget, else ``"greedy"``."""
+    start = max(max(t[1] for t, _ in curves[k]) for k in ("greedy", "optimised"))
+    checks = np.append(np.arange(start, remaining_s, CHECK_EVERY_S), remaining_s)
+
+    def mean_curve(label):
+        return np.mean([np.interp(checks, t, v) for t, v in curves[label]], axis=0)
+
+    margin = mean_curve("optimised") - mean_curve("greedy")
+    info["rollout_dominance_margin"] = float(margin.min())
+    return ("optimised" if np.all(margin >= 0.0) else "greedy"), info
+
+
+@dataclass(frozen=True)
+class _FixedValue:
+    """An objective whose cell value never changes (the continuation's)."""
+
+    value: object
+    name: str = "continuation"
+
+    def at(self, t, budget_s, rng):
+        return self
+
+    def cell_value(self, scenario):
+        return self.value
+
+
+def plan_continuation(
+    context: AcceptanceContext,
+    logodds: np.ndarray,
+    position,
+    time_s: float,
+    rng: np.random.Generator,
+    ends: list | None = None,
+) -> float:
+    """Value the greedy *planner* collects in ``time_s`` seconds from ``position``
+    ((3,), m, at rest) on the belief ``logodds``: greedy horizons of
+    ``context.horizon`` lattice viewpoints (with intermediates), each flown as a
+    minimum-snap plan from rest to rest at the limits, an image every camera period,
+    observations sampled with ``rng``; as the mission flies greedy plans (without
+    the segment-timing NLP).  Returns the summed value (the objective's units); with
+    a list ``ends``, appends ``(seconds, value so far)`` at the end of every plan."""
+    from ipp_opt.planning.evaluation import PathEvaluator
+    from ipp_opt.planning.viewpoints import select_viewpoints
+    from ipp_opt.trajectory import BoundaryState
+
+    sc = context.scenario
+    period = sc.camera.period_s
+    objective = _FixedValue(context.cell_value)
+    pos = np.asarray(position, float)
+    logodds = np.asarray(logodds)
+    total, clock = 0.0, 0.0
+    while time_s - clock >= period:
+        grid = OccupancyGrid(
+            logodds.shape, clamp=context.grid.clamp, logodds=logodds, inside=context.grid.inside
+        )
+        vps = select_viewpoints(
+            sc,
+            grid,
+            context.lattice,
+            objective,
+            pos,
+            0.0,
+            rng,
+            context.horizon,
+            context.n_intermediate,
+            "expected",
+        )
+        sim = MLSimulation(sc.sensor, grid, context.cell_value, "sampled", rng)
+        first = (-clock) % period
+        ev = PathEvaluator(
+            sc, sim, context.generator, BoundaryState(pos), first, 1.0, time_s - clock
+        )
+        cand = ev.evaluate(vps.waypoints)
+        flown = min(cand.trajectory.duration, time_s - clock)
+        if cand.image_times.size == 0 or flown <= 0:
+            break
+        gain, logodds = sim.run(cand.trajectory(cand.image_times))
+        total += gain
+        clock += flown
+        pos = cand.trajectory.waypoints[-1]
+        if ends is not None:
+            ends.append((clock, total))
     return total
 
 

@@ -45,6 +45,15 @@ class CMAES:
         altitudes are kept; CMA-ES moves the viewpoints horizontally only).
     popsize : population per iteration.
     iterations : maximum iterations.
+    lattice : when True, every candidate is *decoded* before it is scored: each global
+        viewpoint moves to its nearest lattice point and the intermediate ones to
+        evenly spaced points on the route between them, so CMA-ES searches sequences of
+        lattice points (the greedy plan's kind of path) jointly instead of one point
+        at a time.  Needs ``scope="global"`` (the intermediates are not free).
+        Identical decoded candidates are scored once.
+    radius : optional trust region (m): each free coordinate stays within this distance
+        of its start value (the greedy plan's), as well as inside the box; ``None``
+        (default) searches the whole box.
     """
 
     scope: str = "global"
@@ -52,12 +61,20 @@ class CMAES:
     popsize: int = 12
     iterations: int = 45
     axes: str = "xyz"
+    lattice: bool = False
+    radius: float | None = None
 
     def __post_init__(self):
         if self.scope not in SCOPES:
             raise ValueError(f"cmaes.scope must be one of {SCOPES}, got {self.scope!r}")
         if self.axes not in AXES:
             raise ValueError(f"cmaes.axes must be one of {tuple(AXES)}, got {self.axes!r}")
+        if self.lattice and self.scope != "global":
+            raise ValueError(f"cmaes.lattice=True needs cmaes.scope='global', got {self.scope!r}")
+        if self.radius is not None and not (np.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(
+                f"cmaes.radius must be None or a positive number (m), got {self.radius!r}"
+            )
         sigma = tuple(float(s) for s in self.sigma)
         if len(sigma) != 3 or not all(np.isfinite(s) and s > 0 for s in sigma):
             raise ValueError(f"cmaes.sigma must be 3 positive numbers (m), got {self.sigma!r}")
@@ -82,11 +99,15 @@ class CMAES:
         lower: np.ndarray,
         upper: np.ndarray,
         rng: np.random.Generator,
+        decode: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> OptimiserResult:
         """Minimise ``cost((H, 3) viewpoints)`` over the ``free`` rows of ``x0``.
 
-        ``lower``/``upper``: (3,) box of every viewpoint (m).  The returned point
-        is never worse than ``x0``: if CMA-ES finds nothing better, ``x0`` is kept.
+        ``lower``/``upper``: (3,) box of every viewpoint (m).  ``decode``: optional map
+        of a sampled (H, 3) candidate to the one scored and returned (e.g. snapped to
+        the lattice); each distinct decoded candidate is scored once.  The returned
+        point is never worse than ``x0``: if CMA-ES finds nothing better, ``x0`` is
+        kept.
         """
         x0 = np.asarray(x0, dtype=float).reshape(-1, 3)
         # (H, 3) coordinates that move: the free rows, on this optimiser's axes
@@ -98,14 +119,29 @@ class CMAES:
         if n_free == 0:
             return OptimiserResult(x0, f0, 1, 0, "nothing to optimise", False)
         lo, hi = lower[free], upper[free]
+        if self.radius is not None:  # the trust region around the start
+            lo = np.maximum(lo, np.minimum(x0[free], hi) - self.radius)
+            hi = np.minimum(hi, np.maximum(x0[free], lo) + self.radius)
         inset = BOUND_INSET * (hi - lo)
         start = np.clip(x0[free], lo + inset, hi - inset)
         stds = np.broadcast_to(np.asarray(self.sigma), x0.shape)[free]
 
+        seen: dict[bytes, float] = {}
+
         def full(z):
             x = x0.copy()
             x[free] = np.asarray(z)
-            return x
+            return x if decode is None else decode(x)
+
+        def score(x) -> tuple[float, bool]:
+            """(cost, whether it was computed now) of a decoded candidate."""
+            key = x.tobytes()
+            if key in seen:
+                return seen[key], False
+            f = float(cost(x))
+            f = f if np.isfinite(f) else 1e12
+            seen[key] = f
+            return f, True
 
         opts = {
             "bounds": [lo.tolist(), hi.tolist()],
@@ -128,9 +164,9 @@ class CMAES:
             zs = es.ask()
             fs = []
             for z in zs:
-                f = float(cost(full(z)))
-                fs.append(f if np.isfinite(f) else 1e12)
-            evals += len(zs)
+                f, new = score(full(z))
+                fs.append(f)
+                evals += new
             es.tell(zs, fs)
             i = int(np.argmin(fs))
             if fs[i] < best_f:

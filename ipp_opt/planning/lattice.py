@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.field import FieldSpec
+from ipp_opt.planning.routing import points_between
 from ipp_opt.sensor import Camera
 
 CLEARANCE_M = 0.5
@@ -87,6 +88,43 @@ class Lattice:
                 f"points per level"
             )
         return points[keep]
+
+
+@dataclass(frozen=True, eq=False)
+class LatticeDecoder:
+    """Maps a plan's viewpoints onto the lattice, the kind of path greedy flies.
+
+    Each global viewpoint (``is_global``) moves to its nearest point of ``points``
+    ((M, 3), m, Euclidean); the intermediate ones before it are placed evenly on the
+    clear route from the previous global viewpoint (or ``start``, (3,) m) to it, as
+    :func:`~ipp_opt.planning.viewpoints.select_viewpoints` places them.  ``geometric``:
+    the scenario's geometric constraints (routing around no-fly zones).
+    """
+
+    points: np.ndarray
+    is_global: np.ndarray
+    start: np.ndarray
+    geometric: tuple = ()
+
+    def __call__(self, x) -> np.ndarray:
+        """(H, 3) decoded copy of the viewpoints ``x`` ((H, 3), m)."""
+        x = np.array(x, dtype=float).reshape(-1, 3)
+        pts = np.asarray(self.points, float)
+        prev = np.asarray(self.start, float)
+        pending: list[int] = []
+        for i, g in enumerate(np.asarray(self.is_global, bool)):
+            if not g:
+                pending.append(i)
+                continue
+            x[i] = pts[int(np.argmin(((pts - x[i]) ** 2).sum(axis=1)))]
+            if pending:
+                k = len(pending)
+                x[pending] = points_between(
+                    prev, x[i], np.arange(1, k + 1) / (k + 1), self.geometric
+                )
+                pending = []
+            prev = x[i]
+        return x
 
 
 def clear(field: FieldSpec, xy, margin: float = CLEARANCE_M) -> np.ndarray:

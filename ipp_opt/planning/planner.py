@@ -33,7 +33,7 @@ from ipp_opt.planning.flyable import (
     make_flyable,
     safe_plan,
 )
-from ipp_opt.planning.lattice import Lattice
+from ipp_opt.planning.lattice import Lattice, LatticeDecoder
 from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.refine import RefineContext
 from ipp_opt.planning.viewpoints import select_viewpoints
@@ -229,11 +229,20 @@ class Formulation:
         )
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}
-        best = self._optimise(ev, vps, greedy, rng, status)
+        best = self._optimise(ev, vps, greedy, rng, status, lattice)
         if self.refine is not None:  # gradient refinement on a smooth surrogate
             best = self._refine(scenario, grid, scoring, state, t, first_image_s, ev, best, status)
         accept = AcceptanceContext(
-            scenario, grid, sim.cell_value, lattice, scenario.budget_s - t, ev, rng
+            scenario,
+            grid,
+            sim.cell_value,
+            lattice,
+            scenario.budget_s - t,
+            ev,
+            rng,
+            generator=self.generator,
+            horizon=self.horizon,
+            n_intermediate=self.n_intermediate,
         )
         final, knot_of, before = self._flown(scenario, state, ev, greedy, best, accept, status)
         traj = final.trajectory
@@ -253,13 +262,22 @@ class Formulation:
             status=status,
         )
 
-    def _optimise(self, ev, vps, greedy, rng, status):
+    def _optimise(self, ev, vps, greedy, rng, status, lattice):
         """The optimiser's candidate (``greedy`` if there is none or it found nothing)."""
         if self.optimiser is None:
             status["optimiser"] = "none"
             return greedy
+        decode = None
+        if getattr(self.optimiser, "lattice", False):  # search sequences of lattice points
+            decode = LatticeDecoder(lattice, vps.is_global, ev.start.position, ev.geometric)
         res = self.optimiser.minimise(
-            ev.cost, vps.waypoints, self.optimiser.free_mask(vps.is_global), ev.lower, ev.upper, rng
+            ev.cost,
+            vps.waypoints,
+            self.optimiser.free_mask(vps.is_global),
+            ev.lower,
+            ev.upper,
+            rng,
+            decode,
         )
         status["optimiser"] = res.status
         return ev.evaluate(res.x) if res.improved else greedy
