@@ -200,6 +200,18 @@ def test_dominance_rollout_flies_the_optimised_plan_only_when_its_curve_is_never
         "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, 400.0]))],
     }
     assert _dominant(ahead, 90.0, {})[0] == "optimised"
+    # with confidence, a lead on the mean is not enough when the draws disagree
+    noisy = {
+        "greedy": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 100.0, v])) for v in (400, 400)],
+        "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, v])) for v in (380, 440)],
+    }
+    assert _dominant(noisy, 90.0, {})[0] == "optimised"  # mean lead of 10
+    assert _dominant(noisy, 90.0, {}, confidence=0.95)[0] == "greedy"
+    steady = {
+        "greedy": noisy["greedy"],
+        "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, v])) for v in (409, 411)],
+    }
+    assert _dominant(steady, 90.0, {}, confidence=0.95)[0] == "optimised"
     with pytest.raises(ValueError, match="dominance"):
         Rollout(dominance=True)  # needs the plan continuation
 

@@ -169,7 +169,7 @@ class Rollout:
         total = {k: float(v.mean()) for k, v in values.items()}
         info = {f"rollout_{k}": v for k, v in total.items()}
         if self.dominance and {"greedy", "optimised"} <= set(curves):
-            return _dominant(curves, context.remaining_s, info)
+            return _dominant(curves, context.remaining_s, info, self.confidence)
         if self.confidence is not None and {"greedy", "optimised"} <= set(values):
             from scipy import stats
 
@@ -230,17 +230,27 @@ def greedy_continuation(
 CHECK_EVERY_S = 25.0  # the dominance test compares the value curves this often
 
 
-def _dominant(curves: dict, remaining_s: float, info: dict) -> tuple[str, dict]:
-    """``"optimised"`` if its mean value curve (over the draws; linear between plan
-    ends) is at least greedy's at every check time from when both plans have ended
-    to the end of the budget, else ``"greedy"``."""
+def _dominant(
+    curves: dict, remaining_s: float, info: dict, confidence: float | None = None
+) -> tuple[str, dict]:
+    """``"optimised"`` if its value curve (linear between plan ends) is at least
+    greedy's at every check time from when both plans have ended to the end of the
+    budget, else ``"greedy"``.  Without ``confidence`` the means over the draws are
+    compared; with it, the one-sided Student-t lower bound of the paired difference
+    (per draw, same observations) must be at least zero at every check time."""
     start = max(max(t[1] for t, _ in curves[k]) for k in ("greedy", "optimised"))
     checks = np.append(np.arange(start, remaining_s, CHECK_EVERY_S), remaining_s)
 
-    def mean_curve(label):
-        return np.mean([np.interp(checks, t, v) for t, v in curves[label]], axis=0)
+    def per_draw(label):
+        return np.array([np.interp(checks, t, v) for t, v in curves[label]])
 
-    margin = mean_curve("optimised") - mean_curve("greedy")
+    d = per_draw("optimised") - per_draw("greedy")  # (draws, checks)
+    margin = d.mean(axis=0)
+    if confidence is not None:
+        from scipy import stats
+
+        n = d.shape[0]
+        margin = margin - stats.t.ppf(confidence, n - 1) * d.std(axis=0, ddof=1) / np.sqrt(n)
     info["rollout_dominance_margin"] = float(margin.min())
     return ("optimised" if np.all(margin >= 0.0) else "greedy"), info
 
