@@ -16,7 +16,8 @@ optimised plan flown only when a paired test on its rollout value says it beats 
 ``<objective>-<local|global>-trust-nlp`` (CMA-ES within 2 m of the greedy plan, a
 trust region, with a quarter of the evaluations), ``<objective>-<local|global>-dominant-nlp``
 (the same, the optimised plan flown only when its rollout value curve dominates greedy's:
-``Rollout(continuation="plans", dominance=True)``), ``<objective>-lattice-nlp`` (CMA-ES
+``Rollout(continuation="plans", dominance=True)``; ``-dominant-safe-nlp`` asks it at 95 %
+over 4 draws), ``<objective>-lattice-nlp`` (CMA-ES
 over sequences of lattice points, :class:`~ipp_opt.planning.lattice.LatticeDecoder`),
 plus ``lawnmower``.  Register your own
 with :func:`register`.
@@ -168,6 +169,18 @@ for _obj in ("information", "time-varying"):
             "the optimised plan flown only if its value curve to the end of the budget, "
             "with greedy plans after it, is never below the greedy plan's; segment times "
             "chosen by the timing NLP (IPOPT)",
+        )
+        register(
+            f"{_obj}-{_opt}-dominant-safe-nlp",
+            lambda _obj=_obj, _opt=_opt: dataclasses.replace(
+                _REGISTRY[f"{_obj}-{_opt}-trust-nlp"][0](),
+                name=f"{_obj}-{_opt}-dominant-safe-nlp",
+                acceptance=Rollout(continuation="plans", dominance=True, draws=4, confidence=0.95),
+            ),
+            f"{OBJECTIVES[_obj][1]}; {OPTIMISERS[_opt][1]} within 2 m of the greedy plan; "
+            "the optimised plan flown only if its value curve is above greedy's at every "
+            "check time at 95 % (paired t over 4 draws); segment times chosen by the "
+            "timing NLP (IPOPT)",
         )
 register(
     "lawnmower",
