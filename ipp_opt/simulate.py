@@ -101,6 +101,19 @@ class MLSimulation:
         """Gain of images from ``poses`` ((K, 3) m: x, y, altitude, in order)."""
         return self.run(poses)[0]
 
+    def _images(self, poses: np.ndarray):
+        """``(windows, hit, miss, threshold, keep)`` of images from ``poses`` ((K, 3), m):
+        their footprint windows (K, 4), the classifier's log-odds steps and ML thresholds
+        (K,), and which images can change the map at all (K,) bool."""
+        windows = self.sensor.camera.windows(self.sensor.field, poses)
+        hit, miss, thr = self.sensor.classifier.ml_model(poses[:, 2])
+        keep = (
+            ((hit != 0.0) | (miss != 0.0))
+            & (windows[:, 1] > windows[:, 0])
+            & (windows[:, 3] > windows[:, 2])
+        )
+        return windows, hit, miss, thr, keep
+
     def gains_each(self, poses) -> np.ndarray:
         """(M,) gain of one image from each of ``poses`` ((M, 3), m), every one from the
         base belief: ``[self.gain(p[None]) for p in poses]``, bit for bit, with the
@@ -108,15 +121,8 @@ class MLSimulation:
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         if self.gain_model == "sampled" or len(poses) == 0:
             return np.array([self.gain(p[None]) for p in poses], dtype=float)
-        windows = self.sensor.camera.windows(self.sensor.field, poses)
-        clf = self.sensor.classifier
-        hit, miss, thr = clf.ml_model(poses[:, 2])
-        keep = (
-            ((hit != 0.0) | (miss != 0.0))
-            & (windows[:, 1] > windows[:, 0])
-            & (windows[:, 3] > windows[:, 2])
-        )
-        tp, fp = clf.likelihoods(poses[:, 2])
+        windows, hit, miss, thr, keep = self._images(poses)
+        tp, fp = self.sensor.classifier.likelihoods(poses[:, 2])
         out = np.zeros(len(poses))
         clamp, value, inside = self.clamp, self.cell_value, self.inside
         for i in np.flatnonzero(keep):
@@ -155,14 +161,8 @@ class MLSimulation:
         after the simulated images (a fresh array).
         """
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        windows = self.sensor.camera.windows(self.sensor.field, poses)
+        windows, hit, miss, thr, keep = self._images(poses)
         clf = self.sensor.classifier
-        hit, miss, thr = clf.ml_model(poses[:, 2])
-        keep = (
-            ((hit != 0.0) | (miss != 0.0))
-            & (windows[:, 1] > windows[:, 0])
-            & (windows[:, 3] > windows[:, 2])
-        )
         L = self.logodds.copy()
         if not keep.any():
             return 0.0, L
