@@ -90,16 +90,27 @@ for _obj in ("information", "time-varying"):
                 _adaptive(_obj, _opt, _acc),
                 f"{_obj_doc}; {OPTIMISERS[_opt][1]}; {_acc_doc}",
             )
-for _obj in ("information", "time-varying"):
+
+
+def _variant(base: str, name: str, doc: str, **parts) -> None:
+    """Register ``name``: the formulation ``base`` with ``parts`` replaced, described as
+    ``base``'s description followed by ``doc``."""
     register(
+        name,
+        lambda: dataclasses.replace(_REGISTRY[base][0](), name=name, **parts),
+        f"{_REGISTRY[base][1]}; {doc}",
+    )
+
+
+NLP_DOC = "segment times chosen by the timing NLP (IPOPT)"
+TRUST = {"radius": 2.0, "sigma": (1.0, 1.0, 1.0), "popsize": 8, "iterations": 20}
+for _obj in ("information", "time-varying"):
+    _variant(
+        f"{_obj}-global",
         f"{_obj}-global-refined",
-        lambda _obj=_obj: dataclasses.replace(
-            _adaptive(_obj, "global")(),
-            name=f"{_obj}-global-refined",
-            refine=SurrogateRefinement(),
-        ),
-        f"{OBJECTIVES[_obj][1]}; {OPTIMISERS['global'][1]}; then IPOPT on a smooth CasADi "
-        "surrogate of the information gain (information replans only)",
+        "then IPOPT on a smooth CasADi surrogate of the information gain (information "
+        "replans only)",
+        refine=SurrogateRefinement(),
     )
 for _base in (
     "information-none",
@@ -109,78 +120,46 @@ for _base in (
     "time-varying-global",
     "time-varying-global-rollout",
 ):
-    register(
-        f"{_base}-nlp",
-        lambda _base=_base: dataclasses.replace(
-            _REGISTRY[_base][0](), name=f"{_base}-nlp", timing=NLPTiming()
-        ),
-        f"{_REGISTRY[_base][1]}; segment times chosen by the timing NLP (IPOPT)",
-    )
+    _variant(_base, f"{_base}-nlp", NLP_DOC, timing=NLPTiming())
 for _obj in ("information", "time-varying"):
-    register(
+    _variant(
+        f"{_obj}-global",
         f"{_obj}-global-safe-nlp",
-        lambda _obj=_obj: dataclasses.replace(
-            _adaptive(_obj, "global")(),
-            name=f"{_obj}-global-safe-nlp",
-            acceptance=Rollout(draws=4, confidence=0.95),
-            timing=NLPTiming(),
-        ),
-        f"{OBJECTIVES[_obj][1]}; {OPTIMISERS['global'][1]}; the optimised plan flown only if "
-        "its rollout value beats greedy's at 95 % (paired t over 4 draws); segment times "
-        "chosen by the timing NLP (IPOPT)",
+        "the optimised plan flown only if its rollout value beats greedy's at 95 % (paired t "
+        f"over 4 draws); {NLP_DOC}",
+        acceptance=Rollout(draws=4, confidence=0.95),
+        timing=NLPTiming(),
     )
-for _obj in ("information", "time-varying"):
-    register(
+    _variant(
+        f"{_obj}-global",
         f"{_obj}-lattice-nlp",
-        lambda _obj=_obj: dataclasses.replace(
-            _adaptive(_obj, "global")(),
-            name=f"{_obj}-lattice-nlp",
-            optimiser=CMAES(scope="global", lattice=True, sigma=(10.0, 10.0, 6.0)),
-            timing=NLPTiming(),
-        ),
-        f"{OBJECTIVES[_obj][1]}; CMA-ES over sequences of lattice points (global viewpoints "
-        "snapped to the lattice, intermediates on the route between them); segment times "
-        "chosen by the timing NLP (IPOPT)",
+        "over sequences of lattice points (global viewpoints snapped to the lattice, "
+        f"intermediates on the route between them); {NLP_DOC}",
+        optimiser=CMAES(scope="global", lattice=True, sigma=(10.0, 10.0, 6.0)),
+        timing=NLPTiming(),
     )
-TRUST = {"radius": 2.0, "sigma": (1.0, 1.0, 1.0), "popsize": 8, "iterations": 20}
-for _obj in ("information", "time-varying"):
     for _opt in ("local", "global"):
-        register(
-            f"{_obj}-{_opt}-trust-nlp",
-            lambda _obj=_obj, _opt=_opt: dataclasses.replace(
-                _adaptive(_obj, _opt)(),
-                name=f"{_obj}-{_opt}-trust-nlp",
-                optimiser=CMAES(scope=_opt, **TRUST),
-                timing=NLPTiming(),
-            ),
-            f"{OBJECTIVES[_obj][1]}; {OPTIMISERS[_opt][1]} within 2 m of the greedy plan "
-            "(trust region); segment times chosen by the timing NLP (IPOPT)",
+        _trust = f"{_obj}-{_opt}-trust-nlp"
+        _variant(
+            f"{_obj}-{_opt}",
+            _trust,
+            f"within 2 m of the greedy plan (trust region); {NLP_DOC}",
+            optimiser=CMAES(scope=_opt, **TRUST),
+            timing=NLPTiming(),
         )
-for _obj in ("information", "time-varying"):
-    for _opt in ("local", "global"):
-        register(
+        _variant(
+            _trust,
             f"{_obj}-{_opt}-dominant-nlp",
-            lambda _obj=_obj, _opt=_opt: dataclasses.replace(
-                _REGISTRY[f"{_obj}-{_opt}-trust-nlp"][0](),
-                name=f"{_obj}-{_opt}-dominant-nlp",
-                acceptance=Rollout(continuation="plans", dominance=True),
-            ),
-            f"{OBJECTIVES[_obj][1]}; {OPTIMISERS[_opt][1]} within 2 m of the greedy plan; "
-            "the optimised plan flown only if its value curve to the end of the budget, "
-            "with greedy plans after it, is never below the greedy plan's; segment times "
-            "chosen by the timing NLP (IPOPT)",
+            "the optimised plan flown only if its value curve to the end of the budget, with "
+            "greedy plans after it, is never below the greedy plan's",
+            acceptance=Rollout(continuation="plans", dominance=True),
         )
-        register(
+        _variant(
+            _trust,
             f"{_obj}-{_opt}-dominant-safe-nlp",
-            lambda _obj=_obj, _opt=_opt: dataclasses.replace(
-                _REGISTRY[f"{_obj}-{_opt}-trust-nlp"][0](),
-                name=f"{_obj}-{_opt}-dominant-safe-nlp",
-                acceptance=Rollout(continuation="plans", dominance=True, draws=4, confidence=0.95),
-            ),
-            f"{OBJECTIVES[_obj][1]}; {OPTIMISERS[_opt][1]} within 2 m of the greedy plan; "
             "the optimised plan flown only if its value curve is above greedy's at every "
-            "check time at 95 % (paired t over 4 draws); segment times chosen by the "
-            "timing NLP (IPOPT)",
+            "check time at 95 % (paired t over 4 draws)",
+            acceptance=Rollout(continuation="plans", dominance=True, draws=4, confidence=0.95),
         )
 register(
     "lawnmower",
