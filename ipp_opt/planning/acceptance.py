@@ -16,7 +16,9 @@ nothing about the map the plan leaves for the rest of the mission (myopia).  An
   gains) collects from the belief and the position the plan leaves, in the time
   left.  This is one step of policy improvement over the greedy policy (a rollout
   algorithm): it accepts the optimised plan only when it leaves the mission better
-  off, not only faster now.
+  off, not only faster now.  Its continuation can also fly greedy plans, and with
+  ``dominance=True`` the optimised plan must never be behind greedy's on the whole
+  value curve, not only at the end.
 
 Each rule has ``choose(context, candidates) -> (label, info)`` where ``candidates``
 maps a label to a scored :class:`~ipp_opt.planning.evaluation.Candidate` and
@@ -120,6 +122,14 @@ class Rollout:
     hops between lattice points (:func:`greedy_continuation`); ``"plans"`` with greedy
     *plans* flown from rest to rest as the mission flies them
     (:func:`plan_continuation`, about 5x the cost).
+
+    ``dominance=True`` (needs ``continuation="plans"``) asks more than a higher total:
+    the optimised plan is flown only if its value curve (gain against time, linear
+    between plan ends) is at least greedy's at every check, every
+    :data:`CHECK_EVERY_S` seconds from when both plans have ended to the end of the
+    budget: on the mean over the draws, or with ``confidence`` on the paired t lower
+    bound.  A plan ahead now but behind later is not flown (docs/planning.md, "The
+    dominance rule").
     """
 
     draws: int = 2
