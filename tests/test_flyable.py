@@ -255,6 +255,27 @@ def test_nlp_time_shape_times_the_evaluator_like_the_flown_plan():
     assert not np.allclose(plain.segment_times / plain.duration, rel, atol=0.02)
 
 
+def test_nlp_timing_remembers_its_last_allocation_and_only_that():
+    from ipp_opt.planning.evaluation import path_points
+    from ipp_opt.planning.flyable import NLPTiming
+
+    state = BoundaryState(np.array([25.0, 25.0, 20.0]))
+    wps = np.array([[15.0, 15.0, 15.0], [35.0, 16.0, 18.0], [34.0, 35.0, 12.0]])
+    pts = path_points(state.position, wps, SCEN.limits.max_altitude)
+    timing = NLPTiming()
+    first = timing.allocate(SCEN.limits, GEN, pts, state)
+    assert timing.allocate(SCEN.limits, GEN, pts.copy(), state) is first  # same question
+    fresh = NLPTiming().allocator(SCEN.limits).allocate(GEN, pts, state)
+    assert np.array_equal(first.times, fresh.times)  # the remembered answer is the answer
+    moved = pts.copy()
+    moved[-1, 0] += 1.0
+    assert timing.allocate(SCEN.limits, GEN, moved, state) is not first
+    moving = BoundaryState(state.position, np.array([0.5, 0.0, 0.0]))
+    assert timing.allocate(SCEN.limits, GEN, pts, moving).times is not first.times
+    slower = UAVLimits(max_speed=2.0, max_accel=1.0)
+    assert not np.array_equal(timing.allocate(slower, GEN, pts, state).times, first.times)
+
+
 def test_repairs_are_a_formulation_part_with_a_default_order():
     from ipp_opt.planning.flyable import REPAIR_STEPS, Repairs
 

@@ -117,6 +117,7 @@ class NLPTiming:
 
     samples_per_segment: int = 10
     _allocators: dict = field(default_factory=dict, init=False, repr=False)
+    _last: list = field(default_factory=list, init=False, repr=False)
 
     def time_shape(
         self, scenario, generator, state, waypoints, limit_fraction
@@ -128,13 +129,31 @@ class NLPTiming:
         target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
         pts = path_points(state.position, waypoints, lim.max_altitude)
         try:
-            res = self.allocator(target).allocate(generator, pts, state)
+            res = self.allocate(target, generator, pts, state)
         except (ValueError, TrajectoryInfeasible):
             return None
         if not res.status.startswith("nlp"):
             return None
         shape = res.times / velocity_ramp_times(pts, lim)
         return shape / shape.mean()
+
+    def allocate(self, limits, generator, pts, state):
+        """``self.allocator(limits).allocate(generator, pts, state)``, remembering the last
+        call: a replan asks for the greedy path's timing twice (its time shape for the
+        evaluator, then the flown plan), and IPOPT is a quarter of a replan."""
+        pts = np.asarray(pts, dtype=float)
+        key = (
+            float(limits.max_speed),
+            float(limits.max_accel),
+            pts.shape,
+            pts.tobytes(),
+            *(np.asarray(state.derivative(k), float).tobytes() for k in range(4)),
+        )
+        if self._last and self._last[0] == key and self._last[1] is generator:
+            return self._last[2]
+        res = self.allocator(limits).allocate(generator, pts, state)
+        self._last[:] = [key, generator, res]
+        return res
 
     def allocator(self, limits):
         from ipp_opt.trajectory import TimeAllocator
@@ -309,7 +328,7 @@ def make_flyable(
         for label, make in timings:
             if (got := attempt(label, i, pts, make)) is not None:
                 if timing is not None:
-                    got = _faster(timing.allocator(target), generator, pts, state, got, lim, geo)
+                    got = _faster(timing, target, generator, pts, state, got, lim, geo)
                 return got, None
         if not geo_failed:
             break  # the limits, not the geometry, failed: more knots will not help
@@ -320,10 +339,11 @@ def make_flyable(
     return None, "; ".join(errors)
 
 
-def _faster(allocator, generator, pts, state, got: Flyable, lim, geo) -> Flyable:
-    """``got`` re-timed by the NLP if that is faster and passes the exact checks."""
+def _faster(timing, target, generator, pts, state, got: Flyable, lim, geo) -> Flyable:
+    """``got`` re-timed by the NLP (``timing`` at the ``target`` limits) if that is faster
+    and passes the exact checks."""
     try:
-        traj = allocator.allocate(generator, pts, state).solution.trajectory
+        traj = timing.allocate(target, generator, pts, state).solution.trajectory
     except (ValueError, TrajectoryInfeasible):
         return got
     if (
