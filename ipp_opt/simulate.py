@@ -151,7 +151,7 @@ class MLSimulation:
             v_up, v_down = value(up), value(down)
             p_weed = _p_weed(block, float(tp[i]), float(fp[i]))
             old = self.values[iy0:iy1, ix0:ix1]
-            out[i] = 0.0 + float(old.sum() - (v_down + p_weed * (v_up - v_down)).sum())
+            out[i] = float(old.sum() - (v_down + p_weed * (v_up - v_down)).sum())
         return out
 
     def run(self, poses) -> tuple[float, np.ndarray]:

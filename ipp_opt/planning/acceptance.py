@@ -32,8 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
-from ipp_opt.planning.viewpoints import best_next
+from ipp_opt.planning.evaluation import PathEvaluator
+from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
+from ipp_opt.trajectory import BoundaryState
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +53,7 @@ class AcceptanceContext:
     lattice: np.ndarray
     remaining_s: float
     ev: object
-    rng: np.random.Generator | None
+    rng: np.random.Generator
     generator: object = None
     horizon: int = 7
     n_intermediate: int = 1
@@ -121,7 +123,7 @@ class Rollout:
     ``continuation``: ``"hops"`` (default) values the rest of the budget with straight
     hops between lattice points (:func:`greedy_continuation`); ``"plans"`` with greedy
     *plans* flown from rest to rest as the mission flies them
-    (:func:`plan_continuation`, about 5x the cost).
+    (:func:`plan_continuation`, dearer: every step plans and solves a trajectory).
 
     ``dominance=True`` (needs ``continuation="plans"``) asks more than a higher total:
     the optimised plan is flown only if its value curve (gain against time, linear
@@ -207,8 +209,8 @@ def greedy_continuation(
     average hop speed).  With ``rng`` the images' observations are *sampled* from the
     sensor model (as the plan's own images are scored, unbiased for what the hops
     would realise); without, each image is worth its expected drop and advances the
-    belief with its ML observation.  Returns the summed
-    value (the objective's units)."""
+    belief with its ML observation.  Returns the summed value (the objective's
+    units)."""
     sc = context.scenario
     period = sc.camera.period_s
     prev = np.asarray(position, float)
@@ -294,10 +296,6 @@ def plan_continuation(
     observations sampled with ``rng``; as the mission flies greedy plans (without
     the segment-timing NLP).  Returns the summed value (the objective's units); with
     a list ``ends``, appends ``(seconds, value so far)`` at the end of every plan."""
-    from ipp_opt.planning.evaluation import PathEvaluator
-    from ipp_opt.planning.viewpoints import select_viewpoints
-    from ipp_opt.trajectory import BoundaryState
-
     sc = context.scenario
     period = sc.camera.period_s
     objective = _FixedValue(context.cell_value)
