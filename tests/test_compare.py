@@ -79,3 +79,60 @@ def test_compare_plot_draws_the_paired_differences(two_sweeps, tmp_path):
     args = ["compare", str(a), str(b), "--baseline", "lawnmower", "--plot", str(png)]
     assert main(args) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_sup_t_band_is_pointwise_for_one_column_and_wider_for_many_independent_ones():
+    rng = np.random.default_rng(3)
+    one = rng.normal(size=(200, 1))
+    same = np.repeat(one, 12, axis=1)  # twelve copies of one column: one test, not twelve
+    _, lo, hi, crit = stats.sup_t_band(same, np.random.default_rng(0))
+    assert 1.8 < crit < 2.2  # the normal 97.5 % point, 1.96
+    _, tlo, thi, _ = stats.t_interval(same)
+    np.testing.assert_allclose(hi - lo, thi - tlo, rtol=0.12)
+    indep = rng.normal(size=(200, 20))
+    crit20 = stats.sup_t_band(indep, np.random.default_rng(0))[3]
+    assert 2.6 < crit20 < 3.4  # Bonferroni over 20 two-sided tests: 3.02
+
+
+def test_sup_t_band_flags_a_null_difference_about_five_percent_of_the_time():
+    """Family-wise error over 15 times, 150 null studies of 40 fields: the simultaneous
+    band flags ~5 % of them, the pointwise intervals most of them (1 - 0.95^15 = 54 %)."""
+    rng = np.random.default_rng(11)
+    flags_sim, flags_pt = 0, 0
+    for _ in range(150):
+        d = rng.normal(size=(40, 15))
+        _, lo, hi, _ = stats.sup_t_band(d, rng, resamples=500)
+        flags_sim += bool(np.any((lo > 0) | (hi < 0)))
+        _, lo, hi, _ = stats.t_interval(d)
+        flags_pt += bool(np.any((lo > 0) | (hi < 0)))
+    assert flags_sim / 150 < 0.12
+    assert flags_pt / 150 > 0.3
+
+
+def test_sup_t_band_refuses_bad_samples_and_keeps_exact_columns_exact():
+    with pytest.raises(ValueError, match="samples"):
+        stats.sup_t_band(np.zeros(5), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="samples"):
+        stats.sup_t_band(np.array([[1.0, np.nan], [2.0, 3.0]]), np.random.default_rng(0))
+    x = np.column_stack([np.full(30, 4.0), np.random.default_rng(1).normal(size=30)])
+    mean, lo, hi, _ = stats.sup_t_band(x, np.random.default_rng(0))
+    assert lo[0] == hi[0] == mean[0] == 4.0  # no spread: exact
+
+
+def test_never_worse_lists_the_worse_times_with_both_bands(two_sweeps, capsys):
+    a, b = two_sweeps
+    pc = compare.paired_curves([a, b], ["lawnmower", "information-none"])
+    worse = dataclasses.replace(pc, values={**pc.values, "x": pc.values["lawnmower"] + 50.0})
+    t = compare.worse_times(worse, "x", "lawnmower", 5.0, "simultaneous")
+    np.testing.assert_array_equal(t, pc.grid[pc.grid >= 5.0])  # shifted everywhere
+    assert not compare.never_worse(worse, "x", "lawnmower", band="simultaneous")
+    with pytest.raises(ValueError, match="band"):
+        compare.never_worse(pc, "lawnmower", "lawnmower", band="bonferroni")
+    text = compare.never_worse_markdown(worse, "lawnmower", 5.0)
+    span = f"{pc.grid[pc.grid >= 5.0][0]:g}–{pc.grid[-1]:g}"
+    assert f"| x | {span} | {span} |" in text
+    assert "| information-none |" in text
+    assert (
+        main(["compare", str(a), str(b), "--baseline", "lawnmower", "--never-worse-from", "5"]) == 0
+    )
+    assert "pointwise | simultaneous" in capsys.readouterr().out

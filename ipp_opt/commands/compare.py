@@ -25,6 +25,15 @@ def register(subparsers):
     p.add_argument(
         "--times", default="50,100,200,300", help="seconds to report (default %(default)s)"
     )
+    p.add_argument(
+        "--never-worse-from",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="also list, per formulation, the times from SECONDS at which it is "
+        "significantly worse than --baseline, with pointwise and with simultaneous "
+        "(sup-t bootstrap) 95 %% bands",
+    )
     p.add_argument("--out", default=None, help="also write the table to this markdown file")
     p.add_argument(
         "--plot",
@@ -37,7 +46,7 @@ def register(subparsers):
 
 def run(args) -> int:
     from ipp_opt._files import atomic_write_text
-    from ipp_opt.experiments.compare import paired_curves, paired_markdown
+    from ipp_opt.experiments.compare import never_worse_markdown, paired_curves, paired_markdown
     from ipp_opt.experiments.stats import METRICS
 
     if args.metric not in METRICS:
@@ -53,6 +62,8 @@ def run(args) -> int:
             names.append(args.baseline)
     pc = paired_curves(args.dirs, names, args.metric)
     text = paired_markdown(pc, args.baseline, times)
+    if args.never_worse_from is not None:
+        text += "\n" + never_worse_markdown(pc, args.baseline, args.never_worse_from)
     print(text, end="")
     if args.out:
         atomic_write_text(args.out, text)

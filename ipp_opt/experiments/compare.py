@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.experiments.stats import curves, t_interval, time_grid
+from ipp_opt.experiments.stats import curves, sup_t_band, t_interval, time_grid
 from ipp_opt.experiments.sweep import read_settings, read_trials
 
 LOWER_IS_BETTER = {"entropy_bits": True}  # other metrics (rates, F-scores): higher is better
@@ -122,12 +122,82 @@ def paired_markdown(pc: PairedCurves, baseline: str, times) -> str:
     return "\n".join(lines) + "\n"
 
 
-def never_worse(pc: PairedCurves, candidate: str, reference: str, t_from: float = 0.0) -> bool:
+BANDS = ("pointwise", "simultaneous")
+
+
+def never_worse(
+    pc: PairedCurves,
+    candidate: str,
+    reference: str,
+    t_from: float = 0.0,
+    band: str = "pointwise",
+    rng: np.random.Generator | None = None,
+) -> bool:
     """Whether ``candidate`` is never significantly worse than ``reference`` at the
-    grid times from ``t_from``: at each, the 95 % t-interval of the paired difference
-    does not lie wholly on the losing side (above 0 for entropy, below 0 otherwise)."""
-    lower = LOWER_IS_BETTER.get(pc.metric, False)
+    grid times from ``t_from``: at each, the 95 % band of the paired difference does
+    not lie wholly on the losing side (above 0 for entropy, below 0 otherwise).
+
+    ``band="pointwise"``: a t-interval at each time (about 50 tests at 95 % over a
+    300 s mission, so a chance flag somewhere is likely even with no difference);
+    ``"simultaneous"``: the sup-t band over those times
+    (:func:`~ipp_opt.experiments.stats.sup_t_band`, bootstrap draws from ``rng``,
+    default ``default_rng(0)``), which flags some time by chance at most 5 % of the
+    time."""
+    return not worse_times(pc, candidate, reference, t_from, band, rng).size
+
+
+def worse_times(
+    pc: PairedCurves,
+    candidate: str,
+    reference: str,
+    t_from: float = 0.0,
+    band: str = "pointwise",
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
+    """The grid times from ``t_from`` (s) at which ``candidate`` is significantly worse
+    than ``reference``: the band (see :func:`never_worse`) lies wholly on the losing
+    side."""
+    if band not in BANDS:
+        raise ValueError(f"band must be one of {BANDS}, got {band!r}")
     sel = pc.grid >= t_from
     d = pc.values[candidate][:, sel] - pc.values[reference][:, sel]
-    _, lo, hi, _ = t_interval(d)
-    return bool(np.all(lo <= 0.0)) if lower else bool(np.all(hi >= 0.0))
+    if band == "simultaneous":
+        _, lo, hi, _ = sup_t_band(d, np.random.default_rng(0) if rng is None else rng)
+    else:
+        _, lo, hi, _ = t_interval(d)
+    lower = LOWER_IS_BETTER.get(pc.metric, False)
+    return pc.grid[sel][lo > 0.0] if lower else pc.grid[sel][hi < 0.0]
+
+
+def never_worse_markdown(pc: PairedCurves, baseline: str, t_from: float) -> str:
+    """A markdown table: for each formulation, the times from ``t_from`` at which it is
+    significantly worse than ``baseline``, with pointwise and with simultaneous 95 %
+    bands ("none" when it never is)."""
+    if baseline not in pc.values:
+        raise ValueError(f"baseline {baseline!r} is not among {', '.join(pc.values)}")
+    step = float(np.median(np.diff(pc.grid))) if pc.grid.size > 1 else 0.0
+    lines = [
+        f"times (s) from {t_from:g} s at which each is worse than {baseline} ({pc.metric}, "
+        f"{len(pc.seeds)} fields, 95 % bands)\n",
+        "| formulation | pointwise | simultaneous |",
+        "|---|---|---|",
+    ]
+    for name in pc.values:
+        if name == baseline:
+            continue
+        cells = [_spans(worse_times(pc, name, baseline, t_from, b), step) for b in BANDS]
+        lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines) + "\n"
+
+
+def _spans(times: np.ndarray, step: float) -> str:
+    """``"110–115, 200"`` for grid times, runs of consecutive ones joined; ``"none"``."""
+    if not times.size:
+        return "none"
+    runs, start = [], 0
+    for i in range(1, times.size + 1):
+        if i == times.size or times[i] - times[i - 1] > 1.5 * step:
+            a, b = times[start], times[i - 1]
+            runs.append(f"{a:g}" if a == b else f"{a:g}–{b:g}")
+            start = i
+    return ", ".join(runs)

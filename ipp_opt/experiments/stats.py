@@ -72,6 +72,44 @@ def t_interval(samples: np.ndarray, axis: int = 0):
     return mean, mean - half, mean + half, n
 
 
+BAND_RESAMPLES = 4000  # bootstrap resamples of a simultaneous band
+
+
+def sup_t_band(
+    samples: np.ndarray,
+    rng: np.random.Generator,
+    confidence: float = CONFIDENCE,
+    resamples: int = BAND_RESAMPLES,
+):
+    """A *simultaneous* ``confidence`` band for the column means of ``samples`` (n, K):
+    ``(mean, low, high, crit)`` such that all K means lie within their intervals at
+    once with probability ``confidence`` (the sup-t band: ``mean ± crit · se``, where
+    ``crit`` is the ``confidence`` quantile of ``max_k |m*_k - m_k| / se_k`` over
+    bootstrap resamples of the rows, drawn from ``rng``).  A pointwise 95 % interval
+    at each of many times flags some time by chance far more often than 5 %; this band
+    does so at most 5 % of the time.  Columns without spread (se = 0, e.g. t = 0, where
+    every mission starts from the same map) have zero width and do not count in the
+    maximum.  ``samples`` must be finite and have n >= 2 rows."""
+    x = np.asarray(samples, float)
+    if x.ndim != 2 or x.shape[0] < 2 or not np.all(np.isfinite(x)):
+        raise ValueError(f"samples must be a finite (n >= 2, K) array, got shape {x.shape}")
+    n = x.shape[0]
+    mean = x.mean(axis=0)
+    se = x.std(axis=0, ddof=1) / math.sqrt(n)
+    live = se > 0.0
+    if not live.any():
+        return mean, mean.copy(), mean.copy(), 0.0
+    xl, ml, sl = x[:, live], mean[live], se[live]
+    sup = np.empty(resamples)
+    chunk = max(1, 2_000_000 // (n * xl.shape[1]))  # bound the memory of a batch
+    for a in range(0, resamples, chunk):
+        b = min(a + chunk, resamples)
+        boot = xl[rng.integers(0, n, size=(b - a, n))].mean(axis=1)  # (b - a, K live)
+        sup[a:b] = np.max(np.abs(boot - ml) / sl, axis=1)
+    crit = float(np.quantile(sup, confidence))
+    return mean, mean - crit * se, mean + crit * se, crit
+
+
 def curves(records: list[dict], grid: np.ndarray) -> dict[str, np.ndarray]:
     """metric -> (trials, K) resampled values of ``records`` (ok trials) on ``grid``."""
     out = {m: np.empty((len(records), len(grid))) for m in METRICS}
