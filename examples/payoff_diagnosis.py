@@ -46,9 +46,9 @@ class Spy:
         self.name = inner.name
         self.rows = []
 
-    def plan(self, scenario, grid, state, t, first_image_s, rng):
+    def plan(self, scenario, grid, state, t, first_image_s, rng, objective_rng=None):
         g = grid.copy()
-        plan = self.inner.plan(scenario, grid, state, t, first_image_s, rng)
+        plan = self.inner.plan(scenario, grid, state, t, first_image_s, rng, objective_rng)
         # greedy from the same state, on its own generator (Information: deterministic)
         greedy = self.greedy.plan(scenario, g, state, t, first_image_s, np.random.default_rng(0))
         scoring = self.inner.objective.at(t, scenario.budget_s, np.random.default_rng(1))

@@ -15,11 +15,11 @@ names (the flown plans and the evaluator timed by the segment-timing NLP,
 optimised plan flown only when a paired test on its rollout value says it beats greedy's),
 ``<objective>-<local|global>-trust-nlp`` (CMA-ES within 2 m of the greedy plan, a
 trust region, with a quarter of the evaluations), ``<objective>-<local|global>-dominant-nlp``
-(the same, the optimised plan flown only when its rollout value curve dominates greedy's:
-``Rollout(continuation="plans", dominance=True)``; ``-dominant-safe-nlp`` asks it at 95 %
-over 4 draws), ``<objective>-lattice-nlp`` (CMA-ES
-over sequences of lattice points, :class:`~ipp_opt.planning.lattice.LatticeDecoder`),
-plus ``lawnmower``.  Register your own
+(the same, the optimised plan flown only when its rollout curve of entropy reduction, the
+mission's metric, dominates greedy's: ``Rollout(continuation="plans", dominance=True,
+value=Information())``; ``-dominant-safe-nlp`` asks it at 95 % over 4 draws),
+``<objective>-lattice-nlp`` (CMA-ES over sequences of lattice points,
+:class:`~ipp_opt.planning.lattice.LatticeDecoder`), plus ``lawnmower``.  Register your own
 with :func:`register`.
 
 >>> import dataclasses, formulations
@@ -150,16 +150,18 @@ for _obj in ("information", "time-varying"):
         _variant(
             _trust,
             f"{_obj}-{_opt}-dominant-nlp",
-            "the optimised plan flown only if its value curve to the end of the budget, with "
-            "greedy plans after it, is never below the greedy plan's",
-            acceptance=Rollout(continuation="plans", dominance=True),
+            "the optimised plan flown only if its entropy-reduction curve to the end of the "
+            "budget, with greedy plans after it, is never below the greedy plan's",
+            acceptance=Rollout(continuation="plans", dominance=True, value=Information()),
         )
         _variant(
             _trust,
             f"{_obj}-{_opt}-dominant-safe-nlp",
-            "the optimised plan flown only if its value curve is above greedy's at every "
-            "check time at 95 % (paired t over 4 draws)",
-            acceptance=Rollout(continuation="plans", dominance=True, draws=4, confidence=0.95),
+            "the optimised plan flown only if its entropy-reduction curve is above greedy's at "
+            "every check time at 95 % (paired t over 4 draws)",
+            acceptance=Rollout(
+                continuation="plans", dominance=True, draws=4, confidence=0.95, value=Information()
+            ),
         )
 register(
     "lawnmower",

@@ -26,8 +26,9 @@ from ipp_opt.planning.acceptance import (
 )
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.lattice import Lattice
+from ipp_opt.planning.objectives import Information, TimeVarying
 from ipp_opt.simulate import MLSimulation
-from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap
+from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap, check_dynamics
 
 SCEN = Scenario()
 GEN = ClosedFormMinSnap()
@@ -114,6 +115,34 @@ def test_rollout_prefers_the_plan_that_ends_next_to_what_is_left():
     # the seed's rule has little to tell them apart with (a rate of crumbs)
     assert abs(cands["near"].utility - cands["far"].utility) < NOW_BITS / 20.0
     assert ReplanDraws().choose(ctx, cands)[0] in cands
+
+
+def test_rollout_measures_in_its_value_objective_not_the_replans():
+    """``Rollout(value=Information())`` judges in entropy whatever the replan scored with:
+    on a replan whose objective values nothing it chooses exactly as on an entropy one."""
+    logodds = np.full(SCEN.field.shape, CERTAIN)
+    logodds[:20, :20] = 0.0
+    grid = OccupancyGrid(SCEN.field.shape, logodds=logodds)
+    ends = {
+        "far": (np.array([[45.0, 45.0, 3.0]]), np.array([20.0])),
+        "near": (np.array([[16.0, 16.0, 3.0]]), np.array([20.0])),
+    }
+
+    def blind(lo):  # an objective that values nothing
+        return np.zeros(np.shape(lo), np.float32)
+
+    ctx, ev, start = context(grid, 40.0)
+    cands = candidates(ev, start, ends)
+    _, info = Rollout(draws=1).choose(dataclasses.replace(ctx, cell_value=blind), cands)
+    assert info == {"rollout_far": 0.0, "rollout_near": 0.0}  # it sees nothing to choose by
+    in_entropy = Rollout(draws=1, value=Information()).choose(
+        dataclasses.replace(context(grid, 40.0)[0], cell_value=blind), cands
+    )
+    assert in_entropy == Rollout(draws=1).choose(context(grid, 40.0)[0], cands)
+    assert in_entropy[0] == "near"
+    for bad in (TimeVarying(), "entropy"):
+        with pytest.raises(ValueError, match="acceptance.value"):
+            Rollout(value=bad)
 
 
 def test_continuation_value_is_zero_without_time_or_uncertainty_and_grows_with_time():
@@ -249,3 +278,50 @@ def test_dominant_formulation_flies_the_optimised_plan_only_with_a_non_negative_
     # in these states CMA-ES found a different flyable plan, so the rule had to choose
     margin = res.status["rollout_dominance_margin"]
     assert (res.status["path"] == "optimised") == (margin >= 0.0)
+
+
+def test_shrunk_plans_are_tried_in_order_after_the_optimised_one():
+    """The optimised plan idles (it lags greedy's curve), the shrunk one is greedy's own
+    plan (margin exactly 0): the rule flies the first dominating candidate in order."""
+    grid = fresh_grid(3)
+    ctx, ev, start = context(grid, 60.0)
+    ctx = dataclasses.replace(ctx, generator=GEN)
+    quick = (np.array([[30.0, 25.0, 15.0]]), np.array([4.0]))
+    idle = (np.array([[30.0, 25.0, 15.0]]), np.array([30.0]))  # the same hop, 30 s long
+    cands = candidates(ev, start, {"greedy": quick, "optimised": idle, "optimised-0.5": quick})
+    rule = Rollout(continuation="plans", dominance=True, shrink=(0.5,))
+    label, info = rule.choose(ctx, cands)
+    assert info["rollout_dominance_margin"] < 0.0
+    assert info["rollout_dominance_margin_optimised-0.5"] == 0.0
+    assert label == "optimised-0.5"
+    # without the shrunk candidate the rule falls back to greedy
+    two = {k: cands[k] for k in ("greedy", "optimised")}
+    fresh = dataclasses.replace(context(grid, 60.0)[0], generator=GEN)
+    assert rule.choose(fresh, two)[0] == "greedy"
+    g, o = np.zeros((2, 3)), np.ones((2, 3))
+    blends = Rollout(continuation="plans", dominance=True, shrink=(0.5, 0.25)).extra_candidates(
+        g, o
+    )
+    assert list(blends) == ["optimised-0.5", "optimised-0.25"]
+    np.testing.assert_array_equal(blends["optimised-0.25"], np.full((2, 3), 0.25))
+    for bad in ({"shrink": (0.5,)}, {"shrink": (1.0,), "dominance": True}):
+        with pytest.raises(ValueError, match="shrink"):
+            Rollout(continuation="plans", **bad)
+
+
+@pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
+def test_a_shrinking_formulation_flies_the_blend_it_tested(seed, t):
+    base = formulations.get("information-global-dominant-nlp")
+    f = dataclasses.replace(base, acceptance=dataclasses.replace(base.acceptance, shrink=(0.5,)))
+    grid = fresh_grid(seed)
+    start = BoundaryState(np.array([25.0, 25.0, 15.0]))
+    res = f.plan(SCEN, grid, start, t, 0.0, np.random.default_rng(seed))
+    st = res.status
+    tried_blend = "rollout_dominance_margin_optimised-0.5" in st
+    assert tried_blend == (st["rollout_dominance_margin"] < 0.0)  # only when optimised lost
+    if st["path"] == "optimised-0.5":
+        assert st["rollout_dominance_margin_optimised-0.5"] >= 0.0
+    elif st["path"] == "greedy" and tried_blend:
+        assert st["rollout_dominance_margin_optimised-0.5"] < 0.0
+    # the flown plan passes the dynamics check whichever candidate it is
+    assert check_dynamics(res.trajectory, SCEN.limits).ok

@@ -37,18 +37,21 @@ from ipp_opt.trajectory import (
 )
 
 # Recorded with the code before the constraint objects existed (commit b971faf): the
-# default rectangle must give the same numbers, bit for bit.
+# default rectangle must give the same numbers, bit for bit.  The two time-varying
+# missions were re-recorded when the objective's draws got their own stream (common
+# random numbers across formulations, ipp_opt/planning/mission.py); the others did not
+# change with it.
 GOLDEN_60S = [
     ("information-none", 3, 6701.659568283606, 0.22596153846153844, 2),
     ("information-global", 5, 5670.347484415664, 0.19444444444444445, 1),
     ("classification-local", 7, 5708.29813376359, 0.16173570019723862, 1),
-    ("time-varying-global-rollout", 11, 6232.880827922589, 0.18941504178272983, 2),
+    ("time-varying-global-rollout", 11, 5570.468375068845, 0.20192307692307693, 1),
     ("information-global-nlp", 2, 6318.516680449091, 0.17653631284916202, 2),
     ("lawnmower", 4, 8477.315136592571, 0.1347517730496454, 1),
 ]
 GOLDEN_150S = [
     ("information-none", 8, 2204.060425467096, 0.43621399176954734, 4),
-    ("time-varying-none-nlp", 9, 2311.561808729134, 0.4079207920792079, 4),
+    ("time-varying-none-nlp", 9, 2578.0426492718443, 0.3597883597883597, 4),
 ]
 
 

@@ -129,13 +129,13 @@ class FailsOnSecondReplan:
         self.name = inner.name
         self.calls = 0
 
-    def plan(self, *args):
+    def plan(self, *args, **kwargs):
         from ipp_opt.planning.planner import PlanningError
 
         self.calls += 1
         if self.calls == 2:
             raise PlanningError("no feasible plan (test)")
-        return self.inner.plan(*args)
+        return self.inner.plan(*args, **kwargs)
 
 
 def test_a_failed_replan_continues_the_previous_plan_to_rest():
@@ -156,11 +156,38 @@ def test_a_failed_first_replan_raises():
     class Never:
         name = "never"
 
-        def plan(self, *args):
+        def plan(self, *args, **kwargs):
             raise PlanningError("no feasible plan (test)")
 
     with pytest.raises(PlanningError):
         run_mission(SHORT, Never(), seed=0)
+
+
+class BurnsPlannerDraws:
+    """Wraps a formulation; takes numbers from the planner's generator before every replan,
+    as an optimiser would, and plans as the formulation does."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name = inner.name
+
+    def plan(self, scenario, grid, state, t, first_image_s, rng, objective_rng=None):
+        rng.random(1000)
+        return self.inner.plan(scenario, grid, state, t, first_image_s, rng, objective_rng)
+
+
+def test_time_varying_draws_are_common_random_numbers():
+    """The time-varying objective's choices do not depend on what else drew from the
+    planner's generator: a greedy mission that burns planner draws flies the same path and
+    faces the same objectives (the paired comparisons of docs/planning.md rely on it)."""
+    scen = dataclasses.replace(Scenario(), budget_s=120.0)
+    f = formulations.get("time-varying-none")
+    plain = run_mission(scen, f, seed=5)
+    burnt = run_mission(scen, BurnsPlannerDraws(f), seed=5)
+    objectives = [r.objective for r in plain.replans]
+    assert {"information", "classification"} <= set(objectives)  # both were drawn
+    assert [r.objective for r in burnt.replans] == objectives
+    assert np.array_equal(burnt.images, plain.images)
 
 
 def test_a_whole_mission_leaves_the_global_rng_alone():

@@ -27,12 +27,14 @@ maps a label to a scored :class:`~ipp_opt.planning.evaluation.Candidate` and
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
 from ipp_opt.planning.evaluation import PathEvaluator
+from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState
@@ -132,15 +134,42 @@ class Rollout:
     budget: on the mean over the draws, or with ``confidence`` on the paired t lower
     bound.  A plan ahead now but behind later is not flown (docs/planning.md, "The
     dominance rule").
+
+    ``value``: the objective the rule measures in, e.g. ``Information()`` to compare in
+    the mission's metric (entropy) whatever objective the replan scored with; ``None``
+    (default) measures in the replan's scoring objective.  With a time-varying
+    objective the scoring objective is one draw (information or classification), so
+    the rule would judge plans by the draw rather than by the map they leave.
+
+    ``shrink`` (with ``dominance``), e.g. ``(0.5,)``: when the optimised plan does not
+    dominate, the planner also offers the plans a fraction of the way from the greedy
+    waypoints to the optimised ones (:meth:`extra_candidates`, labels
+    ``"optimised-<fraction>"``), tried in order; the first that dominates is flown.
     """
 
     draws: int = 2
     confidence: float | None = None
     continuation: str = "hops"
     dominance: bool = False
+    value: object | None = None
+    shrink: tuple[float, ...] = ()
 
     def __post_init__(self):
         _check_draws(self.draws)
+        shrink = tuple(self.shrink)
+        if shrink and (not self.dominance or not all(0.0 < a < 1.0 for a in shrink)):
+            raise ValueError(
+                "acceptance.shrink needs dominance=True and fractions in (0, 1), got "
+                f"shrink={self.shrink!r}, dominance={self.dominance!r}"
+            )
+        if self.value is not None and (
+            isinstance(self.value, TimeVarying)
+            or not callable(getattr(self.value, "cell_value", None))
+        ):
+            raise ValueError(
+                "acceptance.value must be None or an objective with a fixed cell value "
+                f"(Information(), Classification()), got {self.value!r}"
+            )
         if self.dominance and self.continuation != "plans":
             raise ValueError("acceptance.dominance=True needs acceptance.continuation='plans'")
         if self.continuation not in CONTINUATIONS:
@@ -156,11 +185,18 @@ class Rollout:
                 )
 
     def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
+        if self.value is not None:  # measure in this objective, not the replan's
+            context = dataclasses.replace(
+                context, cell_value=self.value.cell_value(context.scenario)
+            )
         sims = _fresh_sims(context, self.draws)
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
-        values, curves = {}, {}
-        for label, cand in candidates.items():
+        curves: dict = {}
+
+        def totals(label):
+            """Per draw, the candidate's gain plus its continuation's (and its curve)."""
+            cand = candidates[label]
             poses, flown = _poses(context, cand)
             end = cand.trajectory.waypoints[-1]
             left = context.remaining_s - flown
@@ -177,11 +213,25 @@ class Rollout:
                 else:
                     later = greedy_continuation(context, after, end, left, rng)
                 per_draw.append(gain + later)
-            values[label] = np.array(per_draw)
+            return np.array(per_draw)
+
+        if self.dominance and "greedy" in candidates and len(candidates) > 1:
+            # the optimised plan, then the shrunk ones in order, until one dominates
+            info = {"rollout_greedy": float(totals("greedy").mean())}
+            for label in candidates:
+                if label == "greedy":
+                    continue
+                info[f"rollout_{label}"] = float(totals(label).mean())
+                pair = {"greedy": curves["greedy"], "optimised": curves[label]}
+                margin = _dominance_margin(pair, context.remaining_s, self.confidence)
+                key = "" if label == "optimised" else f"_{label}"
+                info[f"rollout_dominance_margin{key}"] = margin
+                if margin >= 0.0:
+                    return label, info
+            return "greedy", info
+        values = {label: totals(label) for label in candidates}
         total = {k: float(v.mean()) for k, v in values.items()}
         info = {f"rollout_{k}": v for k, v in total.items()}
-        if self.dominance and {"greedy", "optimised"} <= set(curves):
-            return _dominant(curves, context.remaining_s, info, self.confidence)
         if self.confidence is not None and {"greedy", "optimised"} <= set(values):
             from scipy import stats
 
@@ -190,6 +240,12 @@ class Rollout:
             info["rollout_advantage_low"] = float(d.mean() - half)
             return ("optimised" if d.mean() - half > 0.0 else "greedy"), info
         return max(total, key=total.get), info
+
+    def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
+        """Waypoints ((H, 3), m) of the plans to try after the optimised one, by label:
+        ``"optimised-<a>"`` a fraction ``a`` of the way from ``greedy``'s waypoints to
+        ``optimised``'s, for each ``a`` in ``shrink``."""
+        return {f"optimised-{a:g}": greedy + a * (optimised - greedy) for a in self.shrink}
 
 
 def greedy_continuation(
@@ -242,14 +298,12 @@ def greedy_continuation(
 CHECK_EVERY_S = 25.0  # the dominance test compares the value curves this often
 
 
-def _dominant(
-    curves: dict, remaining_s: float, info: dict, confidence: float | None = None
-) -> tuple[str, dict]:
-    """``"optimised"`` if its value curve (linear between plan ends) is at least
-    greedy's at every check time from when both plans have ended to the end of the
-    budget, else ``"greedy"``.  Without ``confidence`` the means over the draws are
-    compared; with it, the one-sided Student-t lower bound of the paired difference
-    (per draw, same observations) must be at least zero at every check time."""
+def _dominance_margin(curves: dict, remaining_s: float, confidence: float | None = None) -> float:
+    """The smallest margin of the ``"optimised"`` value curve (linear between plan ends)
+    over greedy's at the check times, every :data:`CHECK_EVERY_S` from when both plans
+    have ended to the end of the budget: of the means over the draws or, with
+    ``confidence``, of the one-sided Student-t lower bound of the paired difference (per
+    draw, same observations).  Non-negative: the optimised curve dominates."""
     start = max(max(t[1] for t, _ in curves[k]) for k in ("greedy", "optimised"))
     checks = np.append(np.arange(start, remaining_s, CHECK_EVERY_S), remaining_s)
 
@@ -263,8 +317,16 @@ def _dominant(
 
         n = d.shape[0]
         margin = margin - stats.t.ppf(confidence, n - 1) * d.std(axis=0, ddof=1) / np.sqrt(n)
-    info["rollout_dominance_margin"] = float(margin.min())
-    return ("optimised" if np.all(margin >= 0.0) else "greedy"), info
+    return float(margin.min())
+
+
+def _dominant(
+    curves: dict, remaining_s: float, info: dict, confidence: float | None = None
+) -> tuple[str, dict]:
+    """``"optimised"`` if its value curve is at least greedy's at every check time
+    (:func:`_dominance_margin` ≥ 0), else ``"greedy"``; the margin goes into ``info``."""
+    info["rollout_dominance_margin"] = _dominance_margin(curves, remaining_s, confidence)
+    return ("optimised" if info["rollout_dominance_margin"] >= 0.0 else "greedy"), info
 
 
 @dataclass(frozen=True)

@@ -258,6 +258,7 @@ class Lawnmower:
         t: float,
         first_image_s: float,
         rng: np.random.Generator,
+        objective_rng: np.random.Generator | None = None,
     ) -> PlanResult:
         wall0 = time.perf_counter()
         lim = scenario.limits

@@ -1,10 +1,14 @@
 """Missions: alternate replanning and execution until the budget is spent.
 
 One seed fixes everything: ``SeedSequence(seed)`` is split into independent
-generators for the ground truth, the sensor noise and the planner, so every
-formulation run with the same seed maps the *same* field, with noise from the
-same generator — comparisons between formulations are paired by field (which
-cell gets which noise draw depends on the path flown).
+generators for the ground truth, the sensor noise, the planner and the objective's
+draws, so every formulation run with the same seed maps the *same* field, with noise
+from the same generator — comparisons between formulations are paired by field (which
+cell gets which noise draw depends on the path flown).  The objective's draws (the
+time-varying objective's choice, seed Alg. 1 line 3) are common random numbers too:
+replan ``k`` gets the ``k``-th child of the objective stream, whatever the optimiser
+consumed before, so two formulations at replan ``k`` at the same time face the same
+objective.
 
 Execution: the camera fires every ``1 / frequency`` seconds of mission time
 (from t = 0); each image updates the belief with a noisy measurement drawn from
@@ -144,8 +148,10 @@ def run_mission(
 def _fly(scenario, formulation, seed: int, truth, progress) -> MissionResult:
     """The body of :func:`run_mission` (arguments checked, threads limited)."""
     wall0 = time.perf_counter()
+    # the first three children are the streams of before the objective had its own
+    truth_seq, noise_seq, plan_seq, objective_seq = np.random.SeedSequence(int(seed)).spawn(4)
     truth_rng, noise_rng, plan_rng = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(3)
+        np.random.default_rng(s) for s in (truth_seq, noise_seq, plan_seq)
     )
     if truth is None:
         truth = scenario.sample_truth(truth_rng)
@@ -190,7 +196,11 @@ def _fly(scenario, formulation, seed: int, truth, progress) -> MissionResult:
         next_image = n_img * period
         wall = time.perf_counter()
         try:
-            plan = formulation.plan(scenario, grid, state, t, next_image - t, plan_rng)
+            # replan k draws its objective from child k: common across formulations
+            objective_rng = np.random.default_rng(objective_seq.spawn(1)[0])
+            plan = formulation.plan(
+                scenario, grid, state, t, next_image - t, plan_rng, objective_rng=objective_rng
+            )
             rest = plan.trajectory
         except PlanningError as exc:
             # keep flying the last plan, already checked; replan at its end

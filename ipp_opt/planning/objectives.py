@@ -5,7 +5,9 @@ entropy (bits) for :class:`Information`, the unclassified indicator for
 :class:`Classification`.  The planner scores a candidate as a **rate**, gain
 divided by the time it takes (:func:`rate`).  :class:`TimeVarying` is not a
 value itself: it picks one of its two objectives, classification with
-probability ``t / B``, drawing from the mission's generator.
+probability ``t / B``, drawing from the generator it is given (in a mission, the
+replan's ``objective_rng``: a stream of its own, so every formulation flown on a seed
+faces the same draws; :mod:`ipp_opt.planning.mission`).
 
 To write a new objective, give it ``name`` and ``cell_value(scenario)``
 returning a function of a log-odds array (float32 or float64, any shape) and,

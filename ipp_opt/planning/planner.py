@@ -80,7 +80,8 @@ class PlanResult:
     evaluations : candidate evaluations (greedy + optimiser).
     wall_s : wall-clock seconds of the replan.
     status : solver statuses: ``optimiser`` (pycma's stop reasons or "none"),
-        ``path`` ("optimised", "greedy", or a safe plan's kind: "straight",
+        ``path`` ("optimised", "greedy", a shrunk optimised plan "optimised-<a>"
+        (``Rollout(shrink=...)``), or a safe plan's kind: "straight",
         "brake", "hover"), ``timing`` ("scale", "stretch", "qp", "nlp" or "safe"),
         ``repair`` ("none", "densify-<k>" or the safe plan's kind), ``dynamics``
         ("ok"), ``toppra`` (toppra's return code), ``toppra_min_duration_s``,
@@ -188,13 +189,18 @@ class Formulation:
         t: float,
         first_image_s: float,
         rng: np.random.Generator,
+        objective_rng: np.random.Generator | None = None,
     ) -> PlanResult:
         """Plan from ``state`` at mission time ``t`` (s) with the belief ``grid``.
 
         ``first_image_s``: seconds until the camera's next image.  ``rng``: the
-        mission's planning generator (objective draws, CMA-ES samples).
+        mission's planning generator (CMA-ES samples, sampled gains, fresh draws of
+        the acceptance rule).  ``objective_rng``: the objective's draws (which objective
+        a time-varying one picks); the mission passes one per replan from its own
+        stream, so the draws are common to all formulations; ``None`` draws from ``rng``.
         """
         wall0 = time.perf_counter()
+        draws = rng if objective_rng is None else objective_rng
         lattice = self.lattice.points(scenario.field, scenario.camera)
         vps = select_viewpoints(
             scenario,
@@ -203,12 +209,12 @@ class Formulation:
             self.objective,
             state.position,
             t,
-            rng,
+            draws,
             self.horizon,
             self.n_intermediate,
             "expected" if self.gain == "sampled" else self.gain,
         )
-        scoring = self.objective.at(t, scenario.budget_s, rng)
+        scoring = self.objective.at(t, scenario.budget_s, draws)
         sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.gain, rng)
         # whole plans end at rest, so the next replan starts at rest and plans may use
         # the full limits; a plan cut short hands a moving state on: leave headroom
@@ -319,9 +325,13 @@ class Formulation:
         flown whole; the utility NaN when the greedy
         path could not be flown: there is no flown value to compare)."""
         flown = {}
-        for label, cand in (("greedy", greedy), ("optimised", best)):
-            if label == "optimised" and cand is greedy:
-                continue
+        tries = [("greedy", greedy)]
+        if best is not greedy:
+            tries.append(("optimised", best))
+            extra = getattr(self.acceptance, "extra_candidates", None)
+            for label, w in (extra(greedy.waypoints, best.waypoints) if extra else {}).items():
+                tries.append((label, ev.evaluate(w)))
+        for label, cand in tries:
             got, why = make_flyable(
                 scenario,
                 self.generator,
