@@ -217,11 +217,15 @@ def mission_figure(result, scenario, path=None, reference=None):
 
 def paired_figure(pc, baseline: str, path, title: str | None = None):
     """Mean difference of ``pc.metric`` to ``baseline`` over time, per formulation, with
-    its 95 % t-band (paired by seed, :class:`~ipp_opt.experiments.compare.PairedCurves`);
-    written to ``path`` (PNG/PDF by suffix).  Returns the figure."""
+    its pointwise 95 % t-band (shaded) and its simultaneous 95 % band over the whole
+    curve (dashed, :func:`~ipp_opt.experiments.stats.sup_t_band` from
+    ``default_rng(0)``), paired by seed
+    (:class:`~ipp_opt.experiments.compare.PairedCurves`); written to ``path`` (PNG/PDF
+    by suffix).  Returns the figure."""
+    import numpy as np
     from matplotlib.figure import Figure
 
-    from ipp_opt.experiments.stats import t_interval
+    from ipp_opt.experiments.stats import sup_t_band, t_interval
 
     fig = Figure(figsize=(7.0, 4.0), layout="constrained")
     ax = fig.add_subplot()
@@ -229,13 +233,23 @@ def paired_figure(pc, baseline: str, path, title: str | None = None):
     for name, vals in pc.values.items():
         if name == baseline:
             continue
-        mean, lo, hi, _ = t_interval(vals - pc.values[baseline], axis=0)
+        d = vals - pc.values[baseline]
+        mean, lo, hi, _ = t_interval(d, axis=0)
         (line,) = ax.plot(pc.grid, mean, lw=1.6, label=name)
         ax.fill_between(pc.grid, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+        if d.shape[0] >= 2:
+            _, slo, shi, _ = sup_t_band(d, np.random.default_rng(0))
+            for edge in (slo, shi):
+                ax.plot(pc.grid, edge, color=line.get_color(), lw=0.8, ls="--")
     unit = " [bits]" if pc.metric == "entropy_bits" else ""
     ax.set_xlabel("time [s]")
     ax.set_ylabel(f"{pc.metric} − {baseline}{unit}")
-    ax.set_title(title or f"paired by seed over {len(pc.seeds)} fields, 95 % bands")
+    ax.set_title(
+        title
+        or f"paired by seed, {len(pc.seeds)} fields: 95 % bands, pointwise (shaded) and "
+        "simultaneous (dashed)",
+        fontsize=10,
+    )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=130)
