@@ -160,6 +160,23 @@ class MLSimulation:
         Returns ``(gain, logodds)``: the gain and the (ny, nx) float32 log-odds
         after the simulated images (a fresh array).
         """
+        return self._run(poses, None)
+
+    def run_each(self, poses) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`run`, with the gain of every image: ``(gains, logodds)``, gains (K,)
+        in the objective's units, image k's drop of the map's value given images
+        0..k-1 (the same draws as :meth:`run`; they sum to its gain up to rounding, and
+        the log-odds are bit for bit its own)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        each: list = []
+        _, L = self._run(poses, each)
+        gains = np.zeros(len(poses))
+        keep = self._images(poses)[4]
+        gains[np.flatnonzero(keep)] = each
+        return gains, L
+
+    def _run(self, poses, each: list | None) -> tuple[float, np.ndarray]:
+        """:meth:`run`; with a list ``each``, appends every kept image's gain to it."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         windows, hit, miss, thr, keep = self._images(poses)
         clf = self.sensor.classifier
@@ -172,27 +189,30 @@ class MLSimulation:
         must_clip = self.max_abs + float(np.maximum(np.abs(hit), np.abs(miss)).sum()) > self.clamp
         rows = zip(windows[keep].tolist(), hit.tolist(), miss.tolist(), thr.tolist(), strict=True)
         if self.gain_model == "ml":
-            return self._ml(L, rows, must_clip), L
+            return self._ml(L, rows, must_clip, each), L
         tp, fp = clf.likelihoods(poses[keep, 2])
         if self.gain_model == "expected":
-            return self._expected(L, rows, tp.tolist(), fp.tolist(), must_clip), L
-        return self._sampled(L, rows, tp.tolist(), fp.tolist(), index, must_clip), L
+            return self._expected(L, rows, tp.tolist(), fp.tolist(), must_clip, each), L
+        return self._sampled(L, rows, tp.tolist(), fp.tolist(), index, must_clip, each), L
 
-    def _ml(self, L, rows, must_clip) -> float:
+    def _ml(self, L, rows, must_clip, each=None) -> float:
         V = self.values.copy()
         clamp, value = self.clamp, self.cell_value
         for (iy0, iy1, ix0, ix1), h, m, t in rows:
             block = L[iy0:iy1, ix0:ix1]
+            before = None if each is None else float(V[iy0:iy1, ix0:ix1].sum(dtype=np.float64))
             step = (block > t) * _DTYPE(h - m) + _DTYPE(m)  # hit where "weed" is likelier
             block += step if self.inside is None else step * self.inside[iy0:iy1, ix0:ix1]
             if must_clip:
                 np.minimum(block, clamp, out=block)
                 np.maximum(block, -clamp, out=block)
             V[iy0:iy1, ix0:ix1] = value(block)
+            if each is not None:
+                each.append(before - float(V[iy0:iy1, ix0:ix1].sum(dtype=np.float64)))
         # the value only changed inside the windows: one sum at the end
         return self.total - float(V.sum(dtype=np.float64))
 
-    def _expected(self, L, rows, tps, fps, must_clip) -> float:
+    def _expected(self, L, rows, tps, fps, must_clip, each=None) -> float:
         V = self.values.copy()
         clamp, value = self.clamp, self.cell_value
         gain = 0.0
@@ -209,13 +229,16 @@ class MLSimulation:
             v_up, v_down = value(up), value(down)
             p_weed = _p_weed(block, tp, fp)
             old = V[iy0:iy1, ix0:ix1]
-            gain += float(old.sum() - (v_down + p_weed * (v_up - v_down)).sum())
+            g = float(old.sum() - (v_down + p_weed * (v_up - v_down)).sum())
+            gain += g
+            if each is not None:
+                each.append(g)
             ml = block > t
             V[iy0:iy1, ix0:ix1] = np.where(ml, v_up, v_down)
             L[iy0:iy1, ix0:ix1] = np.where(ml, up, down)
         return gain
 
-    def _sampled(self, L, rows, tps, fps, index, must_clip) -> float:
+    def _sampled(self, L, rows, tps, fps, index, must_clip, each=None) -> float:
         U = self.uniforms(int(index[-1]) + 1)
         V = self.values.copy()
         clamp, value = self.clamp, self.cell_value
@@ -223,6 +246,7 @@ class MLSimulation:
             rows, tps, fps, index.tolist(), strict=True
         ):
             block = L[iy0:iy1, ix0:ix1]
+            before = None if each is None else float(V[iy0:iy1, ix0:ix1].sum(dtype=np.float64))
             weed = U[k, iy0:iy1, ix0:ix1] < _p_weed(block, tp, fp)
             step = weed * _DTYPE(h - m) + _DTYPE(m)
             block += step if self.inside is None else step * self.inside[iy0:iy1, ix0:ix1]
@@ -230,6 +254,8 @@ class MLSimulation:
                 np.minimum(block, clamp, out=block)
                 np.maximum(block, -clamp, out=block)
             V[iy0:iy1, ix0:ix1] = value(block)
+            if each is not None:
+                each.append(before - float(V[iy0:iy1, ix0:ix1].sum(dtype=np.float64)))
         return self.total - float(V.sum(dtype=np.float64))
 
     def uniforms(self, n_images: int) -> np.ndarray:

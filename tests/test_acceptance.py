@@ -20,7 +20,9 @@ from ipp_opt.planning.acceptance import (
     HoldOut,
     ReplanDraws,
     Rollout,
+    _dominance_margin,
     _dominant,
+    _image_margin,
     greedy_continuation,
     plan_continuation,
 )
@@ -324,4 +326,49 @@ def test_a_shrinking_formulation_flies_the_blend_it_tested(seed, t):
     elif st["path"] == "greedy" and tried_blend:
         assert st["rollout_dominance_margin_optimised-0.5"] < 0.0
     # the flown plan passes the dynamics check whichever candidate it is
+    assert check_dynamics(res.trajectory, SCEN.limits).ok
+
+
+def test_image_checks_catch_a_plan_that_is_behind_between_plan_ends():
+    """Optimised ahead at the plan's end, behind after its first image: the plan-end
+    checks let it through, the per-image checks do not."""
+    ends = np.array([0.0, 15.0, 40.0])
+    plans = {
+        "greedy": [(ends, np.array([0.0, 30.0, 60.0]))],
+        "optimised": [(ends, np.array([0.0, 35.0, 65.0]))],
+    }
+    assert _dominance_margin(plans, 40.0) == 5.0
+    greedy_images = [np.array([10.0, 20.0, 30.0])]  # cumulative value after each image
+    late = [np.array([5.0, 25.0, 35.0])]
+    assert _image_margin(greedy_images, late) == -5.0
+    assert _image_margin(greedy_images, [greedy_images[0] + 1.0]) == 1.0
+    assert _image_margin(greedy_images, [late[0][:1] + 6.0]) == 1.0  # shared images only
+    assert _image_margin([np.zeros(0)], late) == 0.0
+    two = [np.array([10.0, 20.0]), np.array([10.0, 20.0])]
+    wobbly = [np.array([12.0, 19.0]), np.array([12.0, 23.0])]  # mean ahead, draws disagree
+    assert _image_margin(two, wobbly) == 1.0
+    assert _image_margin(two, wobbly, confidence=0.95) < 0.0
+    with pytest.raises(ValueError, match="checks"):
+        Rollout(continuation="plans", dominance=True, checks="seconds")
+    with pytest.raises(ValueError, match="dominance"):
+        Rollout(continuation="plans", checks="images")
+
+
+@pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
+def test_image_checked_formulation_flies_what_its_margin_allows(seed, t):
+    base = formulations.get("information-global-dominant-nlp")
+    rule = dataclasses.replace(base.acceptance, checks="images", shrink=(0.5,))
+    f = dataclasses.replace(base, acceptance=rule)
+    grid = fresh_grid(seed)
+    res = f.plan(
+        SCEN, grid, BoundaryState(np.array([25.0, 25.0, 15.0])), t, 0.0, np.random.default_rng(seed)
+    )
+    st = res.status
+    margins = {k: v for k, v in st.items() if k.startswith("rollout_dominance_margin")}
+    assert margins  # the rule had to choose
+    if st["path"] == "greedy":
+        assert all(v < 0.0 for v in margins.values())
+    else:
+        key = "rollout_dominance_margin" + ("" if st["path"] == "optimised" else f"_{st['path']}")
+        assert margins[key] >= 0.0
     assert check_dynamics(res.trajectory, SCEN.limits).ok

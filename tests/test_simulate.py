@@ -304,3 +304,28 @@ def test_gains_each_is_one_gain_call_per_pose_bit_for_bit(
         each = sim.gains_each(poses)
         one_by_one = [sim.gain(p[None]) for p in poses]
         assert each.tolist() == one_by_one
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_images=st.integers(0, 30),
+    poses=st.lists(pose_strategy, min_size=0, max_size=12),
+    model=st.sampled_from(["ml", "expected", "sampled"]),
+    clamp=st.sampled_from([3.0, 20.0]),
+)
+def test_run_each_splits_run_into_the_gains_of_its_images(seed, n_images, poses, model, clamp):
+    """Per-image gains: the same belief as ``run`` bit for bit, summing to its gain, and
+    image k's gain is what ``run`` adds by taking image k after images 0..k-1."""
+    base = noisy_belief(seed, n_images)
+    grid = OccupancyGrid(base.logodds.shape, clamp=clamp, logodds=base.logodds)
+    poses = np.array(poses, dtype=float).reshape(-1, 3)
+    for value in (entropy_bits, unclassified_value):
+        sim = MLSimulation(SENSOR, grid, value, model, np.random.default_rng(seed))
+        gain, L = sim.run(poses)
+        each, L_each = sim.run_each(poses)
+        assert each.shape == (len(poses),)
+        assert np.array_equal(L, L_each)
+        assert each.sum() == pytest.approx(gain, rel=1e-6, abs=1e-6)
+        prefix = [sim.run(poses[:k])[0] for k in range(len(poses) + 1)]
+        np.testing.assert_allclose(each, np.diff(prefix), rtol=1e-5, atol=1e-5)

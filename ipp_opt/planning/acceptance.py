@@ -62,6 +62,7 @@ class AcceptanceContext:
 
 
 CONTINUATIONS = ("hops", "plans")
+CHECKS = ("plans", "images")
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,13 @@ class Rollout:
     dominate, the planner also offers the plans a fraction of the way from the greedy
     waypoints to the optimised ones (:meth:`extra_candidates`, labels
     ``"optimised-<fraction>"``), tried in order; the first that dominates is flown.
+
+    ``checks`` (with ``dominance``): ``"plans"`` (default) compares the curves, linear
+    between plan ends, every :data:`CHECK_EVERY_S` from when both plans have ended;
+    ``"images"`` also compares the value after each image the two plans take (each
+    image's gain from :meth:`~ipp_opt.simulate.MLSimulation.run_each`, the camera firing
+    at the same times for both): a plan that takes its gains later than greedy's is
+    then behind before it ends, and is not flown.
     """
 
     draws: int = 2
@@ -153,9 +161,14 @@ class Rollout:
     dominance: bool = False
     value: object | None = None
     shrink: tuple[float, ...] = ()
+    checks: str = "plans"
 
     def __post_init__(self):
         _check_draws(self.draws)
+        if self.checks not in CHECKS:
+            raise ValueError(f"acceptance.checks must be one of {CHECKS}, got {self.checks!r}")
+        if self.checks == "images" and not self.dominance:
+            raise ValueError("acceptance.checks='images' needs acceptance.dominance=True")
         shrink = tuple(self.shrink)
         if shrink and (not self.dominance or not all(0.0 < a < 1.0 for a in shrink)):
             raise ValueError(
@@ -193,6 +206,7 @@ class Rollout:
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
         curves: dict = {}
+        own: dict = {}  # per draw, the value after each of the plan's own images
 
         def totals(label):
             """Per draw, the candidate's gain plus its continuation's (and its curve)."""
@@ -202,8 +216,13 @@ class Rollout:
             left = context.remaining_s - flown
             per_draw = []
             for s, seq in zip(sims, seeds, strict=True):
-                gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
                 rng = np.random.default_rng(seq)
+                if self.checks == "images":  # the value after each of the plan's images
+                    each, after = s.run_each(poses) if len(poses) else (np.zeros(0), s.logodds)
+                    own.setdefault(label, []).append(np.cumsum(each))
+                    gain = float(each.sum())
+                else:
+                    gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
                 if self.continuation == "plans":
                     ends: list = []
                     later = plan_continuation(context, after, end, left, rng, ends)
@@ -224,6 +243,8 @@ class Rollout:
                 info[f"rollout_{label}"] = float(totals(label).mean())
                 pair = {"greedy": curves["greedy"], "optimised": curves[label]}
                 margin = _dominance_margin(pair, context.remaining_s, self.confidence)
+                if self.checks == "images":
+                    margin = min(margin, _image_margin(own["greedy"], own[label], self.confidence))
                 key = "" if label == "optimised" else f"_{label}"
                 info[f"rollout_dominance_margin{key}"] = margin
                 if margin >= 0.0:
@@ -310,7 +331,23 @@ def _dominance_margin(curves: dict, remaining_s: float, confidence: float | None
     def per_draw(label):
         return np.array([np.interp(checks, t, v) for t, v in curves[label]])
 
-    d = per_draw("optimised") - per_draw("greedy")  # (draws, checks)
+    return _lowest(per_draw("optimised") - per_draw("greedy"), confidence)
+
+
+def _image_margin(greedy: list, optimised: list, confidence: float | None = None) -> float:
+    """The smallest margin of the optimised plan's value over greedy's after each image
+    both plans take (per draw, the cumulative gains of their images, which the camera
+    takes at the same times), as :func:`_dominance_margin`; 0 when they share none."""
+    n = min(min(len(g) for g in greedy), min(len(o) for o in optimised))
+    if n == 0:
+        return 0.0
+    d = np.array([o[:n] - g[:n] for g, o in zip(greedy, optimised, strict=True)])
+    return _lowest(d, confidence)
+
+
+def _lowest(d: np.ndarray, confidence: float | None) -> float:
+    """The smallest over the checks (columns of ``d``, (draws, checks)) of the mean
+    difference or, with ``confidence``, of its one-sided Student-t lower bound."""
     margin = d.mean(axis=0)
     if confidence is not None:
         from scipy import stats
