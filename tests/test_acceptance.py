@@ -21,7 +21,6 @@ from ipp_opt.planning.acceptance import (
     ReplanDraws,
     Rollout,
     _dominance_margin,
-    _dominant,
     _image_margin,
     greedy_continuation,
     plan_continuation,
@@ -224,25 +223,24 @@ def test_dominance_rollout_flies_the_optimised_plan_only_when_its_curve_is_never
         "greedy": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 100.0, 400.0]))],
         "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, 390.0]))],
     }
-    label, info = _dominant(early, 90.0, {})
-    assert label == "greedy" and info["rollout_dominance_margin"] == pytest.approx(-10.0)
+    assert _dominance_margin(early, 90.0) == pytest.approx(-10.0)  # not flown
     ahead = {
         "greedy": early["greedy"],
         "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, 400.0]))],
     }
-    assert _dominant(ahead, 90.0, {})[0] == "optimised"
+    assert _dominance_margin(ahead, 90.0) >= 0.0  # flown
     # with confidence, a lead on the mean is not enough when the draws disagree
     noisy = {
         "greedy": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 100.0, v])) for v in (400, 400)],
         "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, v])) for v in (380, 440)],
     }
-    assert _dominant(noisy, 90.0, {})[0] == "optimised"  # mean lead of 10
-    assert _dominant(noisy, 90.0, {}, confidence=0.95)[0] == "greedy"
+    assert _dominance_margin(noisy, 90.0) >= 0.0  # mean lead of 10
+    assert _dominance_margin(noisy, 90.0, confidence=0.95) < 0.0
     steady = {
         "greedy": noisy["greedy"],
         "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, v])) for v in (409, 411)],
     }
-    assert _dominant(steady, 90.0, {}, confidence=0.95)[0] == "optimised"
+    assert _dominance_margin(steady, 90.0, confidence=0.95) >= 0.0
     with pytest.raises(ValueError, match="dominance"):
         Rollout(dominance=True)  # needs the plan continuation
 

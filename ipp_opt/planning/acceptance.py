@@ -357,15 +357,6 @@ def _lowest(d: np.ndarray, confidence: float | None) -> float:
     return float(margin.min())
 
 
-def _dominant(
-    curves: dict, remaining_s: float, info: dict, confidence: float | None = None
-) -> tuple[str, dict]:
-    """``"optimised"`` if its value curve is at least greedy's at every check time
-    (:func:`_dominance_margin` ≥ 0), else ``"greedy"``; the margin goes into ``info``."""
-    info["rollout_dominance_margin"] = _dominance_margin(curves, remaining_s, confidence)
-    return ("optimised" if info["rollout_dominance_margin"] >= 0.0 else "greedy"), info
-
-
 @dataclass(frozen=True)
 class _FixedValue:
     """An objective whose cell value never changes (the continuation's)."""
