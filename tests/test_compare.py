@@ -136,3 +136,25 @@ def test_never_worse_lists_the_worse_times_with_both_bands(two_sweeps, capsys):
         main(["compare", str(a), str(b), "--baseline", "lawnmower", "--never-worse-from", "5"]) == 0
     )
     assert "pointwise | simultaneous" in capsys.readouterr().out
+
+
+def test_flag_chance_is_the_level_for_one_time_and_grows_with_many():
+    """Sign-flip null: one time flags ~2.5 % (one side of a 95 % interval), 15
+    independent times ~1 - 0.975^15 = 32 % pointwise, and the simultaneous band keeps it
+    near 2.5 %; identical missions (exact zeros) never flag."""
+    rng = np.random.default_rng(5)
+    grid = np.arange(0.0, 75.0, 5.0)
+
+    def pc_of(d):
+        return compare.PairedCurves(
+            "entropy_bits", grid, tuple(range(len(d))), {"a": d, "b": 0 * d}
+        )
+
+    one = pc_of(np.repeat(rng.normal(size=(60, 1)), 15, axis=1))  # one time, 15 copies
+    assert 0.005 < compare.flag_chance(one, "a", "b", flips=2000) < 0.06
+    many = pc_of(rng.normal(size=(60, 15)))
+    assert 0.2 < compare.flag_chance(many, "a", "b", flips=1000) < 0.45
+    assert compare.flag_chance(many, "a", "b", band="simultaneous", flips=100) < 0.1
+    assert compare.flag_chance(pc_of(np.zeros((60, 15))), "a", "b") == 0.0
+    with pytest.raises(ValueError, match="band"):
+        compare.flag_chance(many, "a", "b", band="holm")

@@ -169,6 +169,39 @@ def worse_times(
     return pc.grid[sel][lo > 0.0] if lower else pc.grid[sel][hi < 0.0]
 
 
+def flag_chance(
+    pc: PairedCurves,
+    candidate: str,
+    reference: str,
+    t_from: float = 0.0,
+    band: str = "pointwise",
+    flips: int = 400,
+    rng: np.random.Generator | None = None,
+) -> float:
+    """How often :func:`worse_times` would flag some time from ``t_from`` if the two
+    formulations were equally good: the share of ``flips`` random sign flips of the
+    fields' paired difference curves (the paired randomisation null, which keeps the
+    fields' spread, their exact zeros and the correlation over time) on which the band
+    lies wholly on the losing side somewhere.  About 0.025 for one time; with many
+    times far more pointwise, about 0.025 simultaneously.  Draws from ``rng`` (default
+    ``default_rng(0)``)."""
+    if band not in BANDS:
+        raise ValueError(f"band must be one of {BANDS}, got {band!r}")
+    rng = np.random.default_rng(0) if rng is None else rng
+    sel = pc.grid >= t_from
+    d = pc.values[candidate][:, sel] - pc.values[reference][:, sel]
+    lower = LOWER_IS_BETTER.get(pc.metric, False)
+    hits = 0
+    for _ in range(flips):
+        x = d * rng.choice([-1.0, 1.0], size=(d.shape[0], 1))
+        if band == "simultaneous":
+            _, lo, hi, _ = sup_t_band(x, rng, resamples=400)
+        else:
+            _, lo, hi, _ = t_interval(x)
+        hits += bool(np.any(lo > 0.0)) if lower else bool(np.any(hi < 0.0))
+    return hits / flips
+
+
 def never_worse_markdown(pc: PairedCurves, baseline: str, t_from: float) -> str:
     """A markdown table: for each formulation, the times from ``t_from`` at which it is
     significantly worse than ``baseline``, with pointwise and with simultaneous 95 %
@@ -178,15 +211,17 @@ def never_worse_markdown(pc: PairedCurves, baseline: str, t_from: float) -> str:
     step = float(np.median(np.diff(pc.grid))) if pc.grid.size > 1 else 0.0
     lines = [
         f"times (s) from {t_from:g} s at which each is worse than {baseline} ({pc.metric}, "
-        f"{len(pc.seeds)} fields, 95 % bands)\n",
-        "| formulation | pointwise | simultaneous |",
-        "|---|---|---|",
+        f"{len(pc.seeds)} fields, 95 % bands; chance: how often the pointwise intervals "
+        "would flag some time if the two were equally good, from 400 sign flips)\n",
+        "| formulation | pointwise | simultaneous | chance of a pointwise flag |",
+        "|---|---|---|---|",
     ]
     for name in pc.values:
         if name == baseline:
             continue
         cells = [_spans(worse_times(pc, name, baseline, t_from, b), step) for b in BANDS]
-        lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
+        chance = flag_chance(pc, name, baseline, t_from)
+        lines.append(f"| {name} | {cells[0]} | {cells[1]} | {chance:.0%} |")
     return "\n".join(lines) + "\n"
 
 
