@@ -22,6 +22,7 @@ from ipp_opt.planning.acceptance import (
     Rollout,
     _dominance_margin,
     _image_margin,
+    _step_margin,
     greedy_continuation,
     plan_continuation,
 )
@@ -352,10 +353,50 @@ def test_image_checks_catch_a_plan_that_is_behind_between_plan_ends():
         Rollout(continuation="plans", checks="images")
 
 
+def test_every_image_checks_compare_steps_on_the_shared_clock():
+    t = np.array([0.0, 5.0, 10.0, 15.0, 20.0])
+    greedy = [(t, np.array([0.0, 10.0, 20.0, 30.0, 40.0]))]
+    dip = [(t, np.array([0.0, 12.0, 19.0, 35.0, 45.0]))]  # behind after the second image
+    assert _step_margin({"greedy": greedy, "optimised": dip}, 20.0) == -1.0
+    assert _step_margin({"greedy": greedy, "optimised": dip}, 8.0) == 2.0  # budget ends
+    shifted = [(t + 2.5, np.array([0.0, 10.0, 20.0, 30.0, 40.0]))]  # the same, later
+    assert _step_margin({"greedy": greedy, "optimised": shifted}, 20.0) == -10.0
+
+
+def test_plan_continuation_images_follow_the_camera_clock():
+    grid = fresh_grid(4)
+    ctx, _, start = context(grid, 300.0)
+    ctx = dataclasses.replace(ctx, generator=GEN)
+    period = SCEN.camera.period_s
+    for phase in (0.0, 1.5):
+        marks: list = []
+        total = plan_continuation(
+            ctx,
+            grid.logodds,
+            start.position,
+            45.0,
+            np.random.default_rng(3),
+            images=marks,
+            phase_s=phase,
+        )
+        times = np.array([m[0] for m in marks])
+        assert times.size >= 5 and np.all(np.diff(times) > 0)
+        np.testing.assert_allclose((times - phase) % period, 0.0, atol=1e-6)
+        assert marks[-1][1] == pytest.approx(total, rel=1e-6)
+    plain = plan_continuation(ctx, grid.logodds, start.position, 45.0, np.random.default_rng(3))
+    assert plain == pytest.approx(
+        plan_continuation(
+            ctx, grid.logodds, start.position, 45.0, np.random.default_rng(3), images=[]
+        ),
+        rel=1e-6,
+    )
+
+
+@pytest.mark.parametrize("checks", ["images", "every-image"])
 @pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
-def test_image_checked_formulation_flies_what_its_margin_allows(seed, t):
+def test_image_checked_formulation_flies_what_its_margin_allows(seed, t, checks):
     base = formulations.get("information-global-dominant-nlp")
-    rule = dataclasses.replace(base.acceptance, checks="images", shrink=(0.5,))
+    rule = dataclasses.replace(base.acceptance, checks=checks, shrink=(0.5,))
     f = dataclasses.replace(base, acceptance=rule)
     grid = fresh_grid(seed)
     res = f.plan(

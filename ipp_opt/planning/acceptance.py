@@ -62,7 +62,7 @@ class AcceptanceContext:
 
 
 CONTINUATIONS = ("hops", "plans")
-CHECKS = ("plans", "images")
+CHECKS = ("plans", "images", "every-image")
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,9 @@ class Rollout:
     ``"images"`` also compares the value after each image the two plans take (each
     image's gain from :meth:`~ipp_opt.simulate.MLSimulation.run_each`, the camera firing
     at the same times for both): a plan that takes its gains later than greedy's is
-    then behind before it ends, and is not flown.
+    then behind before it ends, and is not flown; ``"every-image"`` compares the value
+    after every image to the end of the budget, the continuation's too (its camera on
+    the mission's clock).
     """
 
     draws: int = 2
@@ -167,8 +169,8 @@ class Rollout:
         _check_draws(self.draws)
         if self.checks not in CHECKS:
             raise ValueError(f"acceptance.checks must be one of {CHECKS}, got {self.checks!r}")
-        if self.checks == "images" and not self.dominance:
-            raise ValueError("acceptance.checks='images' needs acceptance.dominance=True")
+        if self.checks != "plans" and not self.dominance:
+            raise ValueError(f"acceptance.checks={self.checks!r} needs acceptance.dominance=True")
         shrink = tuple(self.shrink)
         if shrink and (not self.dominance or not all(0.0 < a < 1.0 for a in shrink)):
             raise ValueError(
@@ -214,16 +216,26 @@ class Rollout:
             poses, flown = _poses(context, cand)
             end = cand.trajectory.waypoints[-1]
             left = context.remaining_s - flown
+            shots = context.ev.image_times(flown)  # the times of ``poses``
             per_draw = []
             for s, seq in zip(sims, seeds, strict=True):
                 rng = np.random.default_rng(seq)
-                if self.checks == "images":  # the value after each of the plan's images
+                if self.checks != "plans":  # the value after each of the plan's images
                     each, after = s.run_each(poses) if len(poses) else (np.zeros(0), s.logodds)
                     own.setdefault(label, []).append(np.cumsum(each))
                     gain = float(each.sum())
                 else:
                     gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
-                if self.continuation == "plans":
+                if self.checks == "every-image":  # and after each of the continuation's
+                    marks: list = []
+                    phase = (context.ev.first_image_s - flown) % context.scenario.camera.period_s
+                    later = plan_continuation(
+                        context, after, end, left, rng, images=marks, phase_s=phase
+                    )
+                    t_k = np.concatenate([[0.0], shots, [flown + e for e, _ in marks]])
+                    v_k = np.concatenate([[0.0], own[label][-1], [gain + v for _, v in marks]])
+                    curves.setdefault(label, []).append((t_k, v_k))
+                elif self.continuation == "plans":
                     ends: list = []
                     later = plan_continuation(context, after, end, left, rng, ends)
                     t_k = np.array([0.0, flown] + [flown + e for e, _ in ends])
@@ -242,7 +254,10 @@ class Rollout:
                     continue
                 info[f"rollout_{label}"] = float(totals(label).mean())
                 pair = {"greedy": curves["greedy"], "optimised": curves[label]}
-                margin = _dominance_margin(pair, context.remaining_s, self.confidence)
+                if self.checks == "every-image":
+                    margin = _step_margin(pair, context.remaining_s, self.confidence)
+                else:
+                    margin = _dominance_margin(pair, context.remaining_s, self.confidence)
                 if self.checks == "images":
                     margin = min(margin, _image_margin(own["greedy"], own[label], self.confidence))
                 key = "" if label == "optimised" else f"_{label}"
@@ -345,6 +360,23 @@ def _image_margin(greedy: list, optimised: list, confidence: float | None = None
     return _lowest(d, confidence)
 
 
+def _step_margin(curves: dict, remaining_s: float, confidence: float | None = None) -> float:
+    """As :func:`_dominance_margin` for curves of the value after every image (steps at
+    the image times, which both candidates share: the camera's clock), checked at every
+    image time of either up to the end of the budget."""
+    times = np.unique(np.concatenate([t for k in curves for t, _ in curves[k]]))
+    checks = times[(times > 0.0) & (times <= remaining_s + 1e-9)]
+
+    def per_draw(label):  # the value after the last image at or before each check
+        return np.array(
+            [v[np.searchsorted(t, checks + 1e-6, side="right") - 1] for t, v in curves[label]]
+        )
+
+    if checks.size == 0:
+        return 0.0
+    return _lowest(per_draw("optimised") - per_draw("greedy"), confidence)
+
+
 def _lowest(d: np.ndarray, confidence: float | None) -> float:
     """The smallest over the checks (columns of ``d``, (draws, checks)) of the mean
     difference or, with ``confidence``, of its one-sided Student-t lower bound."""
@@ -378,6 +410,8 @@ def plan_continuation(
     time_s: float,
     rng: np.random.Generator,
     ends: list | None = None,
+    images: list | None = None,
+    phase_s: float = 0.0,
 ) -> float:
     """Value the greedy *planner* collects in ``time_s`` seconds from ``position``
     ((3,), m, at rest) on the belief ``logodds``: greedy horizons of
@@ -385,7 +419,10 @@ def plan_continuation(
     minimum-snap plan from rest to rest at the limits, an image every camera period,
     observations sampled with ``rng``; as the mission flies greedy plans (without
     the segment-timing NLP).  Returns the summed value (the objective's units); with
-    a list ``ends``, appends ``(seconds, value so far)`` at the end of every plan."""
+    a list ``ends``, appends ``(seconds, value so far)`` at the end of every plan, with
+    a list ``images`` after every image.  The camera fires ``phase_s`` seconds after
+    the continuation starts and every period after (0: at the start, as when the
+    previous plan ended on the camera's clock)."""
     sc = context.scenario
     period = sc.camera.period_s
     objective = _FixedValue(context.cell_value)
@@ -409,7 +446,7 @@ def plan_continuation(
             "expected",
         )
         sim = MLSimulation(sc.sensor, grid, context.cell_value, "sampled", rng)
-        first = (-clock) % period
+        first = (phase_s - clock) % period
         ev = PathEvaluator(
             sc, sim, context.generator, BoundaryState(pos), first, 1.0, time_s - clock
         )
@@ -417,7 +454,14 @@ def plan_continuation(
         flown = min(cand.trajectory.duration, time_s - clock)
         if cand.image_times.size == 0 or flown <= 0:
             break
-        gain, logodds = sim.run(cand.trajectory(cand.image_times))
+        if images is None:
+            gain, logodds = sim.run(cand.trajectory(cand.image_times))
+        else:
+            each, logodds = sim.run_each(cand.trajectory(cand.image_times))
+            images.extend(
+                zip((clock + cand.image_times).tolist(), total + np.cumsum(each), strict=True)
+            )
+            gain = float(each.sum())
         total += gain
         clock += flown
         pos = cand.trajectory.waypoints[-1]
