@@ -17,7 +17,9 @@ optimised plan flown only when a paired test on its rollout value says it beats 
 trust region, with a quarter of the evaluations), ``<objective>-<local|global>-dominant-nlp``
 (the same, the optimised plan flown only when its rollout curve of entropy reduction, the
 mission's metric, dominates greedy's: ``Rollout(continuation="plans", dominance=True,
-value=Information())``; ``-dominant-safe-nlp`` asks it at 95 % over 4 draws),
+value=Information())``; ``-dominant-safe-nlp`` asks it at 95 % over 4 draws;
+``-dominant-every-nlp`` also tries plans 1/2 and 1/4 of the way from greedy's and checks
+the curves after every image, ``Rollout(..., shrink=(0.5, 0.25), checks="every-image")``),
 ``<objective>-lattice-nlp`` (CMA-ES over sequences of lattice points,
 :class:`~ipp_opt.planning.lattice.LatticeDecoder`), plus ``lawnmower``.  Register your own
 with :func:`register`.
@@ -153,6 +155,20 @@ for _obj in ("information", "time-varying"):
             "the optimised plan flown only if its entropy-reduction curve to the end of the "
             "budget, with greedy plans after it, is never below the greedy plan's",
             acceptance=Rollout(continuation="plans", dominance=True, value=Information()),
+        )
+        _variant(
+            f"{_obj}-{_opt}-dominant-nlp",
+            f"{_obj}-{_opt}-dominant-every-nlp",
+            "with the plans 1/2 and 1/4 of the way from greedy's as further candidates, the "
+            "first that dominates flown; the curves compared after every image to the end of "
+            "the budget",
+            acceptance=Rollout(
+                continuation="plans",
+                dominance=True,
+                value=Information(),
+                shrink=(0.5, 0.25),
+                checks="every-image",
+            ),
         )
         _variant(
             _trust,

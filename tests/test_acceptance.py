@@ -11,6 +11,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import formulations
 from ipp_opt import OccupancyGrid, Scenario
@@ -21,7 +23,6 @@ from ipp_opt.planning.acceptance import (
     ReplanDraws,
     Rollout,
     _dominance_margin,
-    _image_margin,
     _step_margin,
     greedy_continuation,
     plan_continuation,
@@ -328,8 +329,8 @@ def test_a_shrinking_formulation_flies_the_blend_it_tested(seed, t):
     assert check_dynamics(res.trajectory, SCEN.limits).ok
 
 
-def test_image_checks_catch_a_plan_that_is_behind_between_plan_ends():
-    """Optimised ahead at the plan's end, behind after its first image: the plan-end
+def test_every_image_checks_catch_a_plan_that_is_behind_between_plan_ends():
+    """Optimised ahead at the plan ends, behind after one image in between: the plan-end
     checks let it through, the per-image checks do not."""
     ends = np.array([0.0, 15.0, 40.0])
     plans = {
@@ -337,20 +338,23 @@ def test_image_checks_catch_a_plan_that_is_behind_between_plan_ends():
         "optimised": [(ends, np.array([0.0, 35.0, 65.0]))],
     }
     assert _dominance_margin(plans, 40.0) == 5.0
-    greedy_images = [np.array([10.0, 20.0, 30.0])]  # cumulative value after each image
-    late = [np.array([5.0, 25.0, 35.0])]
-    assert _image_margin(greedy_images, late) == -5.0
-    assert _image_margin(greedy_images, [greedy_images[0] + 1.0]) == 1.0
-    assert _image_margin(greedy_images, [late[0][:1] + 6.0]) == 1.0  # shared images only
-    assert _image_margin([np.zeros(0)], late) == 0.0
-    two = [np.array([10.0, 20.0]), np.array([10.0, 20.0])]
-    wobbly = [np.array([12.0, 19.0]), np.array([12.0, 23.0])]  # mean ahead, draws disagree
-    assert _image_margin(two, wobbly) == 1.0
-    assert _image_margin(two, wobbly, confidence=0.95) < 0.0
+    shots = np.array([0.0, 5.0, 10.0, 15.0, 40.0])
+    images = {
+        "greedy": [(shots, np.array([0.0, 10.0, 20.0, 30.0, 60.0]))],
+        "optimised": [(shots, np.array([0.0, 5.0, 25.0, 35.0, 65.0]))],
+    }
+    assert _step_margin(images, 40.0) == -5.0
+    two = [(shots, np.array([0.0, 10.0, 20.0, 30.0, 60.0]))] * 2
+    wobbly = [
+        (shots, np.array([0.0, 12.0, 21.0, 31.0, 61.0])),
+        (shots, np.array([0.0, 12.0, 19.0, 35.0, 63.0])),
+    ]  # mean ahead, draws disagree
+    assert _step_margin({"greedy": two, "optimised": wobbly}, 40.0) == 0.0
+    assert _step_margin({"greedy": two, "optimised": wobbly}, 40.0, confidence=0.95) < 0.0
     with pytest.raises(ValueError, match="checks"):
-        Rollout(continuation="plans", dominance=True, checks="seconds")
+        Rollout(continuation="plans", dominance=True, checks="images")
     with pytest.raises(ValueError, match="dominance"):
-        Rollout(continuation="plans", checks="images")
+        Rollout(continuation="plans", checks="every-image")
 
 
 def test_every_image_checks_compare_steps_on_the_shared_clock():
@@ -392,12 +396,9 @@ def test_plan_continuation_images_follow_the_camera_clock():
     )
 
 
-@pytest.mark.parametrize("checks", ["images", "every-image"])
 @pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
-def test_image_checked_formulation_flies_what_its_margin_allows(seed, t, checks):
-    base = formulations.get("information-global-dominant-nlp")
-    rule = dataclasses.replace(base.acceptance, checks=checks, shrink=(0.5,))
-    f = dataclasses.replace(base, acceptance=rule)
+def test_every_image_formulation_flies_what_its_margin_allows(seed, t):
+    f = formulations.get("information-global-dominant-every-nlp")
     grid = fresh_grid(seed)
     res = f.plan(
         SCEN, grid, BoundaryState(np.array([25.0, 25.0, 15.0])), t, 0.0, np.random.default_rng(seed)
@@ -411,3 +412,36 @@ def test_image_checked_formulation_flies_what_its_margin_allows(seed, t, checks)
         key = "rollout_dominance_margin" + ("" if st["path"] == "optimised" else f"_{st['path']}")
         assert margins[key] >= 0.0
     assert check_dynamics(res.trajectory, SCEN.limits).ok
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), draws=st.integers(1, 3), confidence=st.booleans())
+def test_own_image_margin_bounds_the_full_margin_from_above(seed, draws, confidence):
+    """The every-image rule skips a candidate's continuation when it is behind during its
+    own images. That is the same decision only if the margin over its own image times
+    (before its end) is never below the margin over every image: checked on random
+    curves whose continuation starts at the plan's end, as plan_continuation's do."""
+    rng = np.random.default_rng(seed)
+    period, remaining = 5.0, 100.0
+
+    def curve(flown, first):
+        own_t = first + period * np.arange(int((flown - first) // period) + 1)
+        cont_t = flown + ((first - flown) % period) + period * np.arange(30)
+        t = np.concatenate([[0.0], own_t, cont_t])
+        v = np.concatenate([[0.0], np.cumsum(rng.uniform(0, 20, t.size - 1))])
+        return own_t, t, v
+
+    first = rng.uniform(0.0, period)
+    g = [curve(rng.uniform(10, 40), first)[1:] for _ in range(draws)]
+    flown = rng.uniform(10, 40)
+    full, own, shots = [], [], None
+    for _ in range(draws):
+        shots, t, v = curve(flown, first)
+        full.append((t, v))
+        n = shots.size + 1
+        own.append((t[:n], v[:n]))
+    conf = 0.9 if confidence and draws > 1 else None
+    whole = _step_margin({"greedy": g, "optimised": full}, remaining, conf)
+    checks = shots[(shots > 0.0) & (shots < flown - 1e-6)]
+    early = _step_margin({"greedy": g, "optimised": own}, remaining, conf, checks)
+    assert early >= whole - 1e-9

@@ -62,7 +62,7 @@ class AcceptanceContext:
 
 
 CONTINUATIONS = ("hops", "plans")
-CHECKS = ("plans", "images", "every-image")
+CHECKS = ("plans", "every-image")
 
 
 @dataclass(frozen=True)
@@ -149,12 +149,12 @@ class Rollout:
 
     ``checks`` (with ``dominance``): ``"plans"`` (default) compares the curves, linear
     between plan ends, every :data:`CHECK_EVERY_S` from when both plans have ended;
-    ``"images"`` also compares the value after each image the two plans take (each
-    image's gain from :meth:`~ipp_opt.simulate.MLSimulation.run_each`, the camera firing
-    at the same times for both): a plan that takes its gains later than greedy's is
-    then behind before it ends, and is not flown; ``"every-image"`` compares the value
-    after every image to the end of the budget, the continuation's too (its camera on
-    the mission's clock).
+    ``"every-image"`` compares the value after every image, from the plan's first to
+    the end of the budget (each image's gain from
+    :meth:`~ipp_opt.simulate.MLSimulation.run_each`, the continuation's camera on the
+    mission's clock, so both candidates' images fall at the same times): a plan that
+    takes its gains later than greedy's, or leaves the next plan a slower start, is
+    then behind somewhere, and is not flown.
     """
 
     draws: int = 2
@@ -208,7 +208,6 @@ class Rollout:
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
         curves: dict = {}
-        own: dict = {}  # per draw, the value after each of the plan's own images
 
         def totals(label):
             """Per draw, the candidate's gain plus its continuation's (and its curve)."""
@@ -220,22 +219,21 @@ class Rollout:
             per_draw = []
             for s, seq in zip(sims, seeds, strict=True):
                 rng = np.random.default_rng(seq)
-                if self.checks != "plans":  # the value after each of the plan's images
+                if self.checks == "every-image":  # the value after every image
                     each, after = s.run_each(poses) if len(poses) else (np.zeros(0), s.logodds)
-                    own.setdefault(label, []).append(np.cumsum(each))
                     gain = float(each.sum())
-                else:
-                    gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
-                if self.checks == "every-image":  # and after each of the continuation's
                     marks: list = []
                     phase = (context.ev.first_image_s - flown) % context.scenario.camera.period_s
                     later = plan_continuation(
                         context, after, end, left, rng, images=marks, phase_s=phase
                     )
                     t_k = np.concatenate([[0.0], shots, [flown + e for e, _ in marks]])
-                    v_k = np.concatenate([[0.0], own[label][-1], [gain + v for _, v in marks]])
+                    v_k = np.concatenate([[0.0], np.cumsum(each), [gain + v for _, v in marks]])
                     curves.setdefault(label, []).append((t_k, v_k))
-                elif self.continuation == "plans":
+                    per_draw.append(gain + later)
+                    continue
+                gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
+                if self.continuation == "plans":
                     ends: list = []
                     later = plan_continuation(context, after, end, left, rng, ends)
                     t_k = np.array([0.0, flown] + [flown + e for e, _ in ends])
@@ -246,21 +244,38 @@ class Rollout:
                 per_draw.append(gain + later)
             return np.array(per_draw)
 
+        def own_margin(label):
+            """The margin over greedy's curve at the candidate's own image times before
+            its end, where its full curve is its own images' (the continuation's start at
+            its end): a lower bound is all it gives, so only a negative one decides."""
+            poses, flown = _poses(context, candidates[label])
+            shots = context.ev.image_times(flown)
+            each = [s.run_each(poses)[0] if len(poses) else np.zeros(0) for s in sims]
+            own = [(np.append(0.0, shots), np.append(0.0, np.cumsum(e))) for e in each]
+            checks = shots[(shots > 0.0) & (shots < flown - 1e-6)]
+            pair = {"greedy": curves["greedy"], "optimised": own}
+            return _step_margin(pair, context.remaining_s, self.confidence, checks)
+
         if self.dominance and "greedy" in candidates and len(candidates) > 1:
             # the optimised plan, then the shrunk ones in order, until one dominates
             info = {"rollout_greedy": float(totals("greedy").mean())}
             for label in candidates:
                 if label == "greedy":
                     continue
+                key = "" if label == "optimised" else f"_{label}"
+                if self.checks == "every-image":
+                    # behind already during its own images: it fails whatever its
+                    # continuation does, so that is not rolled out (the same decision)
+                    early = own_margin(label)
+                    if early < 0.0:
+                        info[f"rollout_dominance_margin{key}"] = early
+                        continue
                 info[f"rollout_{label}"] = float(totals(label).mean())
                 pair = {"greedy": curves["greedy"], "optimised": curves[label]}
                 if self.checks == "every-image":
                     margin = _step_margin(pair, context.remaining_s, self.confidence)
                 else:
                     margin = _dominance_margin(pair, context.remaining_s, self.confidence)
-                if self.checks == "images":
-                    margin = min(margin, _image_margin(own["greedy"], own[label], self.confidence))
-                key = "" if label == "optimised" else f"_{label}"
                 info[f"rollout_dominance_margin{key}"] = margin
                 if margin >= 0.0:
                     return label, info
@@ -349,23 +364,15 @@ def _dominance_margin(curves: dict, remaining_s: float, confidence: float | None
     return _lowest(per_draw("optimised") - per_draw("greedy"), confidence)
 
 
-def _image_margin(greedy: list, optimised: list, confidence: float | None = None) -> float:
-    """The smallest margin of the optimised plan's value over greedy's after each image
-    both plans take (per draw, the cumulative gains of their images, which the camera
-    takes at the same times), as :func:`_dominance_margin`; 0 when they share none."""
-    n = min(min(len(g) for g in greedy), min(len(o) for o in optimised))
-    if n == 0:
-        return 0.0
-    d = np.array([o[:n] - g[:n] for g, o in zip(greedy, optimised, strict=True)])
-    return _lowest(d, confidence)
-
-
-def _step_margin(curves: dict, remaining_s: float, confidence: float | None = None) -> float:
+def _step_margin(
+    curves: dict, remaining_s: float, confidence: float | None = None, checks=None
+) -> float:
     """As :func:`_dominance_margin` for curves of the value after every image (steps at
     the image times, which both candidates share: the camera's clock), checked at every
-    image time of either up to the end of the budget."""
-    times = np.unique(np.concatenate([t for k in curves for t, _ in curves[k]]))
-    checks = times[(times > 0.0) & (times <= remaining_s + 1e-9)]
+    image time of either up to the end of the budget (or at the times ``checks``)."""
+    if checks is None:
+        times = np.unique(np.concatenate([t for k in curves for t, _ in curves[k]]))
+        checks = times[(times > 0.0) & (times <= remaining_s + 1e-9)]
 
     def per_draw(label):  # the value after the last image at or before each check
         return np.array(
