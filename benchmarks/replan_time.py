@@ -24,8 +24,8 @@ from ipp_opt import Scenario  # noqa: E402
 from ipp_opt.planning.mission import run_mission  # noqa: E402
 
 DEFAULT = (
-    "information-none-nlp,information-local-trust-nlp,information-local-dominant-nlp,"
-    "information-local-dominant-safe-nlp"
+    "information-none-nlp,information-global-dominant-nlp,information-global-dominant-every-nlp,"
+    "time-varying-global-dominant-every-nlp"
 )
 
 
