@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.experiments.stats import curves, sup_t_band, t_interval, time_grid
+from ipp_opt.experiments.stats import BAND_RESAMPLES, curves, sup_t_band, t_interval, time_grid
 from ipp_opt.experiments.sweep import read_settings, read_trials
 
 LOWER_IS_BETTER = {"entropy_bits": True}  # other metrics (rates, F-scores): higher is better
@@ -157,16 +157,8 @@ def worse_times(
     """The grid times from ``t_from`` (s) at which ``candidate`` is significantly worse
     than ``reference``: the band (see :func:`never_worse`) lies wholly on the losing
     side."""
-    if band not in BANDS:
-        raise ValueError(f"band must be one of {BANDS}, got {band!r}")
-    sel = pc.grid >= t_from
-    d = pc.values[candidate][:, sel] - pc.values[reference][:, sel]
-    if band == "simultaneous":
-        _, lo, hi, _ = sup_t_band(d, np.random.default_rng(0) if rng is None else rng)
-    else:
-        _, lo, hi, _ = t_interval(d)
-    lower = LOWER_IS_BETTER.get(pc.metric, False)
-    return pc.grid[sel][lo > 0.0] if lower else pc.grid[sel][hi < 0.0]
+    t, d = _difference(pc, candidate, reference, t_from, band)
+    return t[_losing(d, pc.metric, band, np.random.default_rng(0) if rng is None else rng)]
 
 
 def flag_chance(
@@ -185,21 +177,30 @@ def flag_chance(
     lies wholly on the losing side somewhere.  About 0.025 for one time; with many
     times far more pointwise, about 0.025 simultaneously.  Draws from ``rng`` (default
     ``default_rng(0)``)."""
+    _, d = _difference(pc, candidate, reference, t_from, band)
+    rng = np.random.default_rng(0) if rng is None else rng
+    signs = (rng.choice([-1.0, 1.0], size=(d.shape[0], 1)) for _ in range(flips))
+    hits = sum(bool(_losing(d * f, pc.metric, band, rng, 400).any()) for f in signs)
+    return hits / flips
+
+
+def _difference(pc: PairedCurves, candidate: str, reference: str, t_from: float, band: str):
+    """``(times, d)``: the grid times from ``t_from`` and the paired differences there,
+    (fields, times); ``band`` is checked."""
     if band not in BANDS:
         raise ValueError(f"band must be one of {BANDS}, got {band!r}")
-    rng = np.random.default_rng(0) if rng is None else rng
     sel = pc.grid >= t_from
-    d = pc.values[candidate][:, sel] - pc.values[reference][:, sel]
-    lower = LOWER_IS_BETTER.get(pc.metric, False)
-    hits = 0
-    for _ in range(flips):
-        x = d * rng.choice([-1.0, 1.0], size=(d.shape[0], 1))
-        if band == "simultaneous":
-            _, lo, hi, _ = sup_t_band(x, rng, resamples=400)
-        else:
-            _, lo, hi, _ = t_interval(x)
-        hits += bool(np.any(lo > 0.0)) if lower else bool(np.any(hi < 0.0))
-    return hits / flips
+    return pc.grid[sel], pc.values[candidate][:, sel] - pc.values[reference][:, sel]
+
+
+def _losing(d, metric: str, band: str, rng, resamples: int = BAND_RESAMPLES) -> np.ndarray:
+    """(times,) bool: where the 95 % band of the mean of ``d`` lies wholly on the losing
+    side (above 0 for entropy, below 0 for the other metrics)."""
+    if band == "simultaneous":
+        _, lo, hi, _ = sup_t_band(d, rng, resamples=resamples)
+    else:
+        _, lo, hi, _ = t_interval(d)
+    return lo > 0.0 if LOWER_IS_BETTER.get(metric, False) else hi < 0.0
 
 
 def never_worse_markdown(pc: PairedCurves, baseline: str, t_from: float) -> str:
