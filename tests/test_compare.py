@@ -158,3 +158,17 @@ def test_flag_chance_is_the_level_for_one_time_and_grows_with_many():
     assert compare.flag_chance(pc_of(np.zeros((60, 15))), "a", "b") == 0.0
     with pytest.raises(ValueError, match="band"):
         compare.flag_chance(many, "a", "b", band="holm")
+
+
+def test_simultaneous_band_is_never_narrower_than_the_t_interval_and_one_field_has_none():
+    from scipy import stats as sps
+
+    x = np.random.default_rng(2).normal(size=(5, 1))  # 5 fields: the bootstrap alone is short
+    crit = stats.sup_t_band(x, np.random.default_rng(0))[3]
+    assert crit >= sps.t.ppf(0.975, 4)
+    grid = np.arange(0.0, 20.0, 5.0)
+    one = compare.PairedCurves(
+        "entropy_bits", grid, (0,), {"a": np.ones((1, 4)), "b": np.zeros((1, 4))}
+    )
+    assert compare.worse_times(one, "a", "b", band="simultaneous").size == 0
+    assert "| a | none | none |" in compare.never_worse_markdown(one, "b", 0.0)

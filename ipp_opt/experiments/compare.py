@@ -141,8 +141,8 @@ def never_worse(
     300 s mission, so a chance flag somewhere is likely even with no difference);
     ``"simultaneous"``: the sup-t band over those times
     (:func:`~ipp_opt.experiments.stats.sup_t_band`, bootstrap draws from ``rng``,
-    default ``default_rng(0)``), which flags some time by chance at most 5 % of the
-    time."""
+    default ``default_rng(0)``), which flags some time by chance about 5 % of the
+    time (with many fields; fewer than 2 are never flagged)."""
     return not worse_times(pc, candidate, reference, t_from, band, rng).size
 
 
@@ -197,6 +197,8 @@ def _losing(d, metric: str, band: str, rng, resamples: int = BAND_RESAMPLES) -> 
     """(times,) bool: where the 95 % band of the mean of ``d`` lies wholly on the losing
     side (above 0 for entropy, below 0 for the other metrics)."""
     if band == "simultaneous":
+        if d.shape[0] < 2:  # no spread to band: no flag, as the t-interval's NaN
+            return np.zeros(d.shape[1], dtype=bool)
         _, lo, hi, _ = sup_t_band(d, rng, resamples=resamples)
     else:
         _, lo, hi, _ = t_interval(d)

@@ -87,9 +87,11 @@ def sup_t_band(
     ``crit`` is the ``confidence`` quantile of ``max_k |m*_k - m_k| / se_k`` over
     bootstrap resamples of the rows, drawn from ``rng``).  A pointwise 95 % interval
     at each of many times flags some time by chance far more often than 5 %; this band
-    does so at most 5 % of the time.  Columns without spread (se = 0, e.g. t = 0, where
-    every mission starts from the same map) have zero width and do not count in the
-    maximum.  ``samples`` must be finite and have n >= 2 rows."""
+    does so about 5 % of the time (with many rows: the bootstrap is a large-sample
+    method; ``crit`` is never below the pointwise t quantile).  Columns without spread
+    (se = 0, e.g. t = 0, where every mission starts from the same map) have zero width
+    and do not count in the maximum.  ``samples`` must be finite and have n >= 2
+    rows."""
     x = np.asarray(samples, float)
     if x.ndim != 2 or x.shape[0] < 2 or not np.all(np.isfinite(x)):
         raise ValueError(f"samples must be a finite (n >= 2, K) array, got shape {x.shape}")
@@ -106,7 +108,11 @@ def sup_t_band(
         b = min(a + chunk, resamples)
         boot = xl[rng.integers(0, n, size=(b - a, n))].mean(axis=1)  # (b - a, K live)
         sup[a:b] = np.max(np.abs(boot - ml) / sl, axis=1)
-    crit = float(np.quantile(sup, confidence))
+    # never narrower than the pointwise t-interval: with few rows the bootstrap's
+    # quantile falls below Student's and the band would flag too often
+    from scipy import stats
+
+    crit = max(float(np.quantile(sup, confidence)), float(stats.t.ppf(0.5 + confidence / 2, n - 1)))
     return mean, mean - crit * se, mean + crit * se, crit
 
 

@@ -246,8 +246,9 @@ class Rollout:
 
         def own_margin(label):
             """The margin over greedy's curve at the candidate's own image times before
-            its end, where its full curve is its own images' (the continuation's start at
-            its end): a lower bound is all it gives, so only a negative one decides."""
+            its end, where its full curve is its own images' (the continuation starts at
+            its end): an upper bound of the every-image margin, so only a negative one
+            decides."""
             poses, flown = _poses(context, candidates[label])
             shots = context.ev.image_times(flown)
             each = [s.run_each(poses)[0] if len(poses) else np.zeros(0) for s in sims]
@@ -428,8 +429,10 @@ def plan_continuation(
     the segment-timing NLP).  Returns the summed value (the objective's units); with
     a list ``ends``, appends ``(seconds, value so far)`` at the end of every plan, with
     a list ``images`` after every image.  The camera fires ``phase_s`` seconds after
-    the continuation starts and every period after (0: at the start, as when the
-    previous plan ended on the camera's clock)."""
+    the continuation starts and every period after (0: at its start).  Two
+    approximations: a plan that ends exactly on an image time gets that image again at
+    the continuation's start, and the continuation stops when less than a period is
+    left, even if the camera would still fire before the budget ends."""
     sc = context.scenario
     period = sc.camera.period_s
     objective = _FixedValue(context.cell_value)

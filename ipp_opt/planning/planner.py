@@ -318,12 +318,13 @@ class Formulation:
         return ev.evaluate(ref.waypoints) if ref.accepted else best
 
     def _flown(self, scenario, state, ev, greedy, best, accept, status):
-        """The plan to fly: the greedy and the optimised paths made flyable (exact timing,
-        repairs, checks), one chosen by the acceptance rule; if neither can be flown, a
-        safe plan.  Returns ``(candidate, knot_of, greedy utility)`` (knot_of: the
-        trajectory knot of the start and of each viewpoint, ``None`` for a safe plan
-        flown whole; the utility NaN when the greedy
-        path could not be flown: there is no flown value to compare)."""
+        """The plan to fly: the greedy and the optimised paths (and the acceptance rule's
+        ``extra_candidates``, if it has them) made flyable (exact timing, repairs,
+        checks), one chosen by the acceptance rule; if none can be flown, a safe plan.
+        Returns ``(candidate, knot_of, greedy utility)`` (knot_of: the trajectory knot of
+        the start and of each viewpoint, ``None`` for a safe plan flown whole; the
+        utility NaN when the greedy path could not be flown: there is no flown value to
+        compare)."""
         flown = {}
         tries = [("greedy", greedy)]
         if best is not greedy:
