@@ -445,3 +445,28 @@ def test_own_image_margin_bounds_the_full_margin_from_above(seed, draws, confide
     checks = shots[(shots > 0.0) & (shots < flown - 1e-6)]
     early = _step_margin({"greedy": g, "optimised": own}, remaining, conf, checks)
     assert early >= whole - 1e-9
+
+
+def test_the_every_image_shortcut_changes_no_decision(monkeypatch):
+    """Skipping the continuation of a candidate already behind during its own images is
+    exact: with and without it the replans fly the same plan."""
+    import ipp_opt.planning.acceptance as acceptance
+
+    f = formulations.get("information-global-dominant-every-nlp")
+    start = BoundaryState(np.array([25.0, 25.0, 15.0]))
+    skipped = 0
+    for seed, t in [(5, 0.0), (8, 150.0), (2, 50.0), (9, 100.0)]:
+        runs = {}
+        for skip in (True, False):
+            monkeypatch.setattr(acceptance, "SKIP_BEHIND", skip)
+            runs[skip] = f.plan(SCEN, fresh_grid(seed), start, t, 0.0, np.random.default_rng(seed))
+        fast, full = runs[True], runs[False]
+        assert fast.status["path"] == full.status["path"]
+        assert np.array_equal(fast.waypoints, full.waypoints)
+        tried = [k for k in full.status if k.startswith("rollout_dominance_margin")]
+        skipped += sum(
+            f"rollout_{k[25:].lstrip('_') or 'optimised'}" not in fast.status for k in tried
+        )
+        for k in tried:  # a skipped candidate's recorded margin bounds its full one
+            assert fast.status[k] >= full.status[k] - 1e-9
+    assert skipped > 0  # the shortcut was taken at least once

@@ -264,7 +264,7 @@ class Rollout:
                 if label == "greedy":
                     continue
                 key = "" if label == "optimised" else f"_{label}"
-                if self.checks == "every-image":
+                if self.checks == "every-image" and SKIP_BEHIND:
                     # behind already during its own images: it fails whatever its
                     # continuation does, so that is not rolled out (the same decision)
                     early = own_margin(label)
@@ -348,6 +348,9 @@ def greedy_continuation(
 
 
 CHECK_EVERY_S = 25.0  # the dominance test compares the value curves this often
+# the every-image rule skips the continuation of a candidate behind during its own images
+# (an exact shortcut: the same decisions; tests turn it off to check that)
+SKIP_BEHIND = True
 
 
 def _dominance_margin(curves: dict, remaining_s: float, confidence: float | None = None) -> float:
