@@ -10,12 +10,19 @@ writing the same target do not share one.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_target", "atomic_write_bytes", "atomic_write_text", "check_output_path"]
+__all__ = [
+    "atomic_target",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_output_path",
+    "exclusive_lock",
+]
 
 
 def check_output_path(path, option: str = "path") -> Path:
@@ -78,3 +85,30 @@ def atomic_write_bytes(path, data: bytes) -> Path:
 def atomic_write_text(path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+@contextlib.contextmanager
+def exclusive_lock(path, what: str) -> Iterator[Path]:
+    """Hold an exclusive advisory lock (``flock``) on the file ``path`` for the block.
+
+    The file is created if it does not exist and left in place afterwards (an empty lock
+    file, never the data). A second holder, in this process or another, is refused at once
+    with a ``ValueError`` that names ``what`` (e.g. ``"--out 'study'"``) and says another
+    run holds it; the lock ends with the process, so a killed run never leaves it held.
+    """
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise _named(exc, path) from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(
+                f"{what} is in use by another ipp-opt run (lock {str(path)!r}); wait for it "
+                "to finish or choose another folder"
+            ) from None
+        yield path
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock

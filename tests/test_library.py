@@ -158,3 +158,16 @@ def test_the_progress_bar_is_shown_only_on_a_terminal(tmp_path, capsys, monkeypa
     monkeypatch.setattr(sys.stderr, "isatty", lambda: terminal)
     assert main(_short_mission(tmp_path)) == 0
     assert ("mission time" in capsys.readouterr().err) == terminal
+
+
+def test_exclusive_lock_refuses_a_second_holder_and_releases(tmp_path):
+    from ipp_opt._files import exclusive_lock
+
+    lock = tmp_path / ".lock"
+    with exclusive_lock(lock, "--out 'x'"):
+        with pytest.raises(ValueError, match="--out 'x' is in use"):
+            with exclusive_lock(lock, "--out 'x'"):
+                pass
+    with exclusive_lock(lock, "--out 'x'"):  # released at the end of the block
+        pass
+    assert lock.is_file() and lock.read_bytes() == b""
