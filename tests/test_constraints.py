@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import goldens
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -37,31 +38,18 @@ from ipp_opt.trajectory import (
 )
 
 # Recorded with the code before the constraint objects existed (commit b971faf): the
-# default rectangle must give the same numbers, bit for bit.  The two time-varying
-# missions were re-recorded when the objective's draws got their own stream (common
-# random numbers across formulations, ipp_opt/planning/mission.py); the others did not
-# change with it.
-GOLDEN_60S = [
-    ("information-none", 3, 6701.659568283606, 0.22596153846153844, 2),
-    ("information-global", 5, 5670.347484415664, 0.19444444444444445, 1),
-    ("classification-local", 7, 5708.29813376359, 0.16173570019723862, 1),
-    ("time-varying-global-rollout", 11, 5570.468375068845, 0.20192307692307693, 1),
-    ("information-global-nlp", 2, 6318.516680449091, 0.17653631284916202, 2),
-    ("lawnmower", 4, 8477.315136592571, 0.1347517730496454, 1),
-]
-GOLDEN_150S = [
-    ("information-none", 8, 2204.060425467096, 0.43621399176954734, 4),
-    ("time-varying-none-nlp", 9, 2578.0426492718443, 0.3597883597883597, 4),
-]
+# default rectangle must take the same decisions and give the same numbers (within the
+# cross-machine tolerance of tests/goldens.py). The two time-varying missions were
+# re-recorded when the objective's draws got their own stream (common random numbers
+# across formulations, ipp_opt/planning/mission.py); the others did not change with it.
+RECTANGLE = [k for k in goldens.CASES if k != "lawnmower/0/300"]
 
 
-@pytest.mark.parametrize(
-    "budget, case", [(60.0, c) for c in GOLDEN_60S] + [(150.0, c) for c in GOLDEN_150S]
-)
-def test_rectangle_missions_give_the_numbers_they_gave_before(budget, case):
-    name, seed, entropy, f1, replans = case
+@pytest.mark.parametrize("key", RECTANGLE)
+def test_rectangle_missions_give_the_numbers_they_gave_before(key):
+    name, seed, budget = goldens.CASES[key]
     r = run_mission(dataclasses.replace(Scenario(), budget_s=budget), formulations.get(name), seed)
-    assert (r.final.entropy_bits, r.final.f1, len(r.replans)) == (entropy, f1, replans)
+    goldens.assert_matches(r, key)
 
 
 def _random_trajectory(rng, n=5, spread=20.0, times=1.5):

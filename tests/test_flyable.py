@@ -190,13 +190,8 @@ def scenarios(draw):
     return sc if weeds is None else dataclasses.replace(sc, weeds=weeds)
 
 
-@settings(
-    max_examples=3,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
-@given(scenario=scenarios(), seed=st.integers(0, 2**16))
-def test_random_valid_scenarios_finish_for_every_formulation(scenario, seed):
+@pytest.mark.parametrize("examples", [1, pytest.param(4, marks=pytest.mark.slow)])
+def test_random_valid_scenarios_finish_for_every_formulation(examples):
     # every seed formulation, and one of each added part (they share the rest)
     names = [n for n in formulations.names() if not n.endswith(("-rollout", "-refined", "-nlp"))]
     extra = [
@@ -206,12 +201,22 @@ def test_random_valid_scenarios_finish_for_every_formulation(scenario, seed):
         formulations.get("information-none-nlp"),
         dataclasses.replace(formulations.get("information-none"), terminal=NextImage),
     ]
-    for f in [*(formulations.get(n) for n in names), *extra]:
-        name = f.name
-        result = run_mission(scenario, f, seed=seed)
-        if name != "lawnmower":  # the lawnmower may finish its coverage early
-            assert result.trajectory.duration == pytest.approx(scenario.budget_s), name
-        dense_check(result.trajectory, scenario)
+
+    @settings(
+        max_examples=examples,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+    @given(scenario=scenarios(), seed=st.integers(0, 2**16))
+    def every_formulation_finishes(scenario, seed):
+        for f in [*(formulations.get(n) for n in names), *extra]:
+            name = f.name
+            result = run_mission(scenario, f, seed=seed)
+            if name != "lawnmower":  # the lawnmower may finish its coverage early
+                assert result.trajectory.duration == pytest.approx(scenario.budget_s), name
+            dense_check(result.trajectory, scenario)
+
+    every_formulation_finishes()
 
 
 def test_nlp_timing_flies_faster_and_still_meets_the_limits():

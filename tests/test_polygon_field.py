@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 
+import goldens
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -338,7 +339,7 @@ def test_lawnmower_on_the_rectangle_is_unchanged():
     old = []
     for j, y in enumerate(lanes):
         old += [(lo, y, 8.66), (hi, y, 8.66)] if j % 2 == 0 else [(hi, y, 8.66), (lo, y, 8.66)]
-    assert corners.tolist() == [list(p) for p in old]
+    # the same corners up to the last bits of a tangent (SIMD libm differ by an ulp)
+    np.testing.assert_allclose(corners, old, rtol=0, atol=1e-9)
     result = run_mission(Scenario(), formulations.get("lawnmower"), seed=0)
-    assert result.final.entropy_bits == 2286.2783513614286
-    assert result.final.classification_rate == 0.9649
+    goldens.assert_matches(result, "lawnmower/0/300")

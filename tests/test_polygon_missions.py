@@ -70,7 +70,12 @@ def l_field_scenario(budget_s=80.0) -> Scenario:
 
 
 @pytest.mark.parametrize(
-    "name", ["information-none", "information-global", "time-varying-local-rollout"]
+    "name",
+    [
+        "information-none",
+        "information-global",
+        pytest.param("time-varying-local-rollout", marks=pytest.mark.slow),
+    ],
 )
 def test_missions_on_an_l_shaped_field_with_two_zones_keep_every_constraint(name):
     sc = l_field_scenario()
@@ -121,24 +126,28 @@ def polygon_fields(draw):
     return Scenario(field=field, budget_s=40.0, start=StartState(np.array([*start, z])))
 
 
-@settings(
-    max_examples=4,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
-@given(scenario=polygon_fields(), seed=st.integers(0, 2**16))
-def test_random_polygon_fields_and_zones_are_never_violated(scenario, seed):
-    for f in (
-        formulations.get("information-none"),
-        dataclasses.replace(formulations.get("classification-global"), name="cls-global"),
-        formulations.get("information-none-nlp"),
-    ):
-        result = run_mission(scenario, f, seed=seed)
-        traj = result.trajectory
-        assert traj.duration == pytest.approx(scenario.budget_s), f.name
-        assert check(traj, for_scenario(scenario)).ok, f.name
-        assert check_dynamics(traj, scenario.limits).ok
-        dense_oracle(traj, scenario)
+@pytest.mark.parametrize("examples", [1, pytest.param(4, marks=pytest.mark.slow)])
+def test_random_polygon_fields_and_zones_are_never_violated(examples):
+    @settings(
+        max_examples=examples,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+    @given(scenario=polygon_fields(), seed=st.integers(0, 2**16))
+    def never_violated(scenario, seed):
+        for f in (
+            formulations.get("information-none"),
+            dataclasses.replace(formulations.get("classification-global"), name="cls-global"),
+            formulations.get("information-none-nlp"),
+        ):
+            result = run_mission(scenario, f, seed=seed)
+            traj = result.trajectory
+            assert traj.duration == pytest.approx(scenario.budget_s), f.name
+            assert check(traj, for_scenario(scenario)).ok, f.name
+            assert check_dynamics(traj, scenario.limits).ok
+            dense_oracle(traj, scenario)
+
+    never_violated()
 
 
 @pytest.mark.parametrize("gain", ["ml", "expected", "sampled"])

@@ -90,8 +90,8 @@ def test_basis_derivatives_match_numpy(allocator, gen):
         np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
 
 
-def test_canonical_problem(allocator, gen):
-    logging.disable(logging.WARNING)  # toppra logs failed attempts
+def test_canonical_problem(allocator, gen, caplog):
+    caplog.set_level(logging.ERROR, logger="toppra")  # toppra logs failed attempts (restored)
     w = canonical_waypoints()
     res = allocator.allocate(gen, w)
     assert res.status == "nlp", res.ipopt_status
