@@ -1,34 +1,43 @@
-"""Golden missions that hold on any machine: the *decisions* exactly, the numbers within
-a stated tolerance.
+"""Golden missions that hold on any machine: decisions exactly, numbers within a stated
+tolerance.
 
 A golden pinned to the last bit fails on the next CPU or BLAS kernel: a dot product summed
-in another order (AVX2 against AVX-512, one OpenBLAS thread against two) moves the last
-bits of every float, and through thousands of simulated images the final entropy by a few
-1e-12 relative. What a golden is for is that the planner *decides* the same: the same
-number of replans, each with the same optimiser exit, path choice, repair, timing and
-dynamics verdicts and the same number of fitness evaluations, and the same number of
-images. Those are compared exactly; the numbers (final metrics, replan times) within
-:data:`METRIC_RTOL`.
+in another order (AVX2 against AVX-512, another OpenBLAS kernel) moves the last bits of a
+float. How far that travels depends on the formulation, measured under four numerical
+setups (docs/robustness.md, "Tests on other machines"):
+
+- **smooth** formulations (the information objective with the velocity-ramp timing, and the
+  lawnmower) stay within 1e-11 relative: their decisions (per replan: optimiser exit, path
+  chosen, repair, timing and dynamics verdicts, fitness evaluations) are compared exactly
+  and their numbers within :data:`METRIC_RTOL`;
+- **chaotic** formulations (a classification term, whose cell counts jump when a log-odds
+  crosses a threshold, or IPOPT's iterative segment timing) can take another viewpoint
+  once the last bits differ and then fly a different but equally good mission: 0.4-0.6 %
+  of the final entropy on one setup each. For them the golden compares at a coarser level:
+  the first replan's decisions exactly (it starts from the same state everywhere), the
+  number of replans within one, the number of images exactly, and the numbers within
+  :data:`COARSE`.
 
 Recording (after a change that is meant to alter the missions, with the reason in the
-commit): ``python tests/goldens.py`` rewrites ``tests/data/goldens.json`` from the cases
-listed in the test modules that use it.
+commit): ``python tests/goldens.py`` rewrites ``tests/data/goldens.json``.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import pytest
 
 GOLDENS = Path(__file__).with_name("data") / "goldens.json"
-# Relative tolerance on recorded metrics. Seen across machines: 1e-12 (reordered sums) up
-# to 9e-8 (a CMA-ES sample that moved in its 8th digit and took the same decisions); a
-# real change of behaviour moves the entropy by bits (>= 1e-4 relative) and changes
-# decisions. 1e-6 sits between the two.
+# Relative tolerance on a smooth golden's metrics: seen across setups 1e-16 to 1e-11
+# (reordered sums); a change of behaviour moves the entropy by bits (>= 1e-4 relative).
 METRIC_RTOL = 1e-6
+# A chaotic golden's tolerances, (relative, absolute) per metric: about 4x the largest
+# deviation seen (entropy 0.55 %, classification rate 0.014, F1 0.016).
+COARSE = {"entropy_bits": (0.02, 0.0), "classification_rate": (0.0, 0.03), "f1": (0.0, 0.05)}
 METRICS = ("entropy_bits", "classification_rate", "f1")
 
 
@@ -46,7 +55,7 @@ def decisions(result) -> dict:
 
 
 def numbers(result) -> dict:
-    """The float part of a mission, compared within :data:`METRIC_RTOL`."""
+    """The float part of a mission."""
     out = {k: float(getattr(result.final, k)) for k in METRICS}
     out["replan_t"] = [float(r.t) for r in result.replans]
     return out
@@ -63,21 +72,32 @@ def load(key: str) -> dict:
     return table[key]
 
 
+def _close(have: float, want: float, rtol: float, atol: float) -> bool:
+    return math.isclose(have, want, rel_tol=rtol, abs_tol=atol)
+
+
 def assert_matches(result, key: str) -> None:
-    """``result`` takes the recorded decisions exactly and gives the recorded numbers
-    within :data:`METRIC_RTOL`."""
-    golden = load(key)
-    assert decisions(result) == golden["decisions"], key
+    """``result`` takes the recorded decisions and gives the recorded numbers, at the
+    level of its case (smooth or chaotic, see the module docstring)."""
+    golden, (_, _, _, kind) = load(key), CASES[key]
+    want, have = golden["decisions"], decisions(result)
     got = numbers(result)
-    for name, want in golden["numbers"].items():
-        have = got[name]
-        if isinstance(want, list):
-            assert len(have) == len(want), (key, name)
-            pairs = zip(have, want, strict=True)
-        else:
-            pairs = [(have, want)]
-        for h, w in pairs:
-            assert math.isclose(h, w, rel_tol=METRIC_RTOL, abs_tol=METRIC_RTOL), (key, name, h, w)
+    if kind == "smooth":
+        assert have == want, key
+        for name in METRICS:
+            assert _close(got[name], golden["numbers"][name], METRIC_RTOL, 0.0), (key, name)
+        for h, w in zip(got["replan_t"], golden["numbers"]["replan_t"], strict=True):
+            assert _close(h, w, METRIC_RTOL, METRIC_RTOL), (key, "replan_t", h, w)
+        return
+    assert have["images"] == want["images"], key
+    assert have["replans"][0] == want["replans"][0], key
+    assert abs(len(have["replans"]) - len(want["replans"])) <= 1, key
+    for name, (rtol, atol) in COARSE.items():
+        assert _close(got[name], golden["numbers"][name], rtol, atol), (key, name, got[name])
+    if have != want or any(
+        not _close(got[n], golden["numbers"][n], METRIC_RTOL, 0.0) for n in METRICS
+    ):
+        warnings.warn(f"golden {key}: a different but close mission on this machine", stacklevel=2)
 
 
 def _record() -> None:
@@ -90,7 +110,7 @@ def _record() -> None:
     from ipp_opt.scenario import Scenario
 
     table = {}
-    for key, (name, seed, budget) in CASES.items():
+    for key, (name, seed, budget, _kind) in CASES.items():
         scenario = dataclasses.replace(Scenario(), budget_s=budget)
         result = run_mission(scenario, formulations.get(name), seed)
         table[key] = fingerprint(result)
@@ -98,17 +118,17 @@ def _record() -> None:
     GOLDENS.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
 
 
-# The golden missions on the default rectangle: key -> (formulation, seed, budget_s).
+# The golden missions on the default rectangle: key -> (formulation, seed, budget_s, kind).
 CASES = {
-    "information-none/3/60": ("information-none", 3, 60.0),
-    "information-global/5/60": ("information-global", 5, 60.0),
-    "classification-local/7/60": ("classification-local", 7, 60.0),
-    "time-varying-global-rollout/11/60": ("time-varying-global-rollout", 11, 60.0),
-    "information-global-nlp/2/60": ("information-global-nlp", 2, 60.0),
-    "lawnmower/4/60": ("lawnmower", 4, 60.0),
-    "information-none/8/150": ("information-none", 8, 150.0),
-    "time-varying-none-nlp/9/150": ("time-varying-none-nlp", 9, 150.0),
-    "lawnmower/0/300": ("lawnmower", 0, 300.0),
+    "information-none/3/60": ("information-none", 3, 60.0, "smooth"),
+    "information-global/5/60": ("information-global", 5, 60.0, "smooth"),
+    "classification-local/7/60": ("classification-local", 7, 60.0, "chaotic"),
+    "time-varying-global-rollout/11/60": ("time-varying-global-rollout", 11, 60.0, "chaotic"),
+    "information-global-nlp/2/60": ("information-global-nlp", 2, 60.0, "chaotic"),
+    "lawnmower/4/60": ("lawnmower", 4, 60.0, "smooth"),
+    "information-none/8/150": ("information-none", 8, 150.0, "smooth"),
+    "time-varying-none-nlp/9/150": ("time-varying-none-nlp", 9, 150.0, "chaotic"),
+    "lawnmower/0/300": ("lawnmower", 0, 300.0, "smooth"),
 }
 
 if __name__ == "__main__":

@@ -47,7 +47,7 @@ RECTANGLE = [k for k in goldens.CASES if k != "lawnmower/0/300"]
 
 @pytest.mark.parametrize("key", RECTANGLE)
 def test_rectangle_missions_give_the_numbers_they_gave_before(key):
-    name, seed, budget = goldens.CASES[key]
+    name, seed, budget, _ = goldens.CASES[key]
     r = run_mission(dataclasses.replace(Scenario(), budget_s=budget), formulations.get(name), seed)
     goldens.assert_matches(r, key)
 
