@@ -17,6 +17,9 @@ Every number is checked against the ranges in :data:`RANGES` and every size (way
 output rows) against its limit before any work starts; docs/cli.md lists them. For
 ``closed-form`` and ``qp`` the TOPP-RA minimum duration is a report: if it cannot be
 computed, ``toppra_min_duration_s`` is ``null`` and ``toppra_error`` says why.
+
+``--out`` follows symbolic links and writes through a device, a FIFO or ``/dev/stdout``
+(see :mod:`ipp_opt._files`).
 """
 
 from __future__ import annotations
@@ -108,7 +111,11 @@ def register(subparsers) -> None:
         f"(default {DEFAULT_MAX_ALTITUDE:g} m)",
     )
     p.add_argument(
-        "--out", required=True, metavar="TRAJ.csv", help="output CSV file (not the input)"
+        "--out",
+        required=True,
+        metavar="TRAJ.csv",
+        help="output CSV file (not the input); a symbolic link is followed, a device or "
+        "FIFO (/dev/stdout) is written through",
     )
     p.set_defaults(func=run)
 
@@ -231,7 +238,7 @@ def run(args) -> int:
             f"--min-altitude {zlo:g} m, between waypoints (see min_z in the summary)",
             file=sys.stderr,
         )
-    write_trajectory_csv(out, traj, rate, max_rows=MAX_TRAJECTORY_ROWS)
+    write_trajectory_csv(out, traj, rate, max_rows=MAX_TRAJECTORY_ROWS, option="--out")
     summary = {
         "method": args.method,
         "status": status,

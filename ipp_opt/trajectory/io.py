@@ -124,13 +124,19 @@ def trajectory_rows(duration_s: float, rate_hz: float) -> int:
 
 
 def write_trajectory_csv(
-    path, trajectory: Trajectory, rate_hz: float = 50.0, *, max_rows: int = MAX_TRAJECTORY_ROWS
+    path,
+    trajectory: Trajectory,
+    rate_hz: float = 50.0,
+    *,
+    max_rows: int = MAX_TRAJECTORY_ROWS,
+    option: str | None = None,
 ) -> int:
     """Sample ``trajectory`` at ``rate_hz`` and write :data:`TRAJECTORY_COLUMNS` rows.
 
     The file is written atomically (a temporary sibling renamed over ``path``), so an
-    existing file is always complete; rows are sampled and written in chunks, so
-    memory does not grow with the row count.
+    existing file is always complete; a symbolic link is followed, a device, FIFO or
+    ``/dev/stdout`` is written through (:func:`ipp_opt._files.atomic_target`). Rows are
+    sampled and written in chunks, so memory does not grow with the row count.
 
     Parameters
     ----------
@@ -140,6 +146,8 @@ def write_trajectory_csv(
         Samples per second; the final time is always included.
     max_rows : int
         Refuse (``ValueError``, before sampling) when duration × rate needs more rows.
+    option : str, optional
+        The setting that named ``path`` (e.g. ``"--out"``), for error messages.
 
     Returns
     -------
@@ -154,7 +162,7 @@ def write_trajectory_csv(
             f"more than the limit {max_rows:,}; lower the rate"
         )
     t = _sample_times(trajectory, rate)
-    with atomic_target(path) as tmp, tmp.open("w", encoding="utf-8", newline="\n") as fh:
+    with atomic_target(path, option) as tmp, tmp.open("w", encoding="utf-8", newline="\n") as fh:
         fh.write(",".join(TRAJECTORY_COLUMNS) + "\n")
         for i in range(0, t.size, _CHUNK_ROWS):
             tc = t[i : i + _CHUNK_ROWS]

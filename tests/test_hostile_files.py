@@ -1,0 +1,229 @@
+"""Hostile output paths, folders and numbers (issue #18): the table of refusals, run
+through ``tests/hostile.py`` (exit status, one-line message naming the option and the
+value, every file as it was), and the cases a table row cannot express (devices, FIFOs,
+symbolic links followed, folders that change during a flight, stale temporary files).
+
+Processes and signals (a second run on the same folder, SIGHUP, kill -9) are in
+``tests/test_interrupts.py``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import socket
+import stat
+import threading
+from pathlib import Path
+
+import pytest
+from hostile import FILES, Case, T, run_case
+
+from ipp_opt.cli import main
+
+TABLE_FILES = dict(FILES)
+
+
+def _device(tmp: Path, name: str, kind: int, major: int, minor: int, fallback: str | None):
+    """A device node ``name`` in ``tmp`` (as root), else the path ``fallback``."""
+    try:
+        os.mknod(tmp / name, kind | 0o666, os.makedev(major, minor))
+        return str(tmp / name)
+    except (PermissionError, OSError):
+        if fallback is None:
+            pytest.skip("cannot create a device node here")
+        return fallback
+
+
+def _symlink(name, target):
+    return lambda tmp, stack: os.symlink(target, tmp / name)
+
+
+def _fifo(name):
+    return lambda tmp, stack: os.mkfifo(tmp / name)
+
+
+def _socket(name):
+    def setup(tmp, stack):
+        s = stack.enter_context(socket.socket(socket.AF_UNIX))
+        s.bind(str(tmp / name))
+
+    return setup
+
+
+def _block_device(tmp, stack):
+    # a block node of a device number no disk has: even a bug could not reach a disk
+    _device(tmp, "disk", stat.S_IFBLK, 7, 250, None)
+
+
+def _dev_full(tmp, stack):
+    os.symlink(_device(tmp, "full-node", stat.S_IFCHR, 1, 7, "/dev/full"), tmp / "full")
+
+
+CASES = [
+    # --- trajectory --out: special files, links (refused before any work)
+    Case(
+        "t-out-block-device",
+        T("wps.csv", "--out", "disk"),
+        words=("--out", "disk", "block device"),
+        fast=True,
+        extra={"setup": _block_device},
+    ),
+    Case(
+        "t-out-socket",
+        T("wps.csv", "--out", "sock"),
+        words=("--out", "sock", "socket"),
+        fast=True,
+        extra={"setup": _socket("sock")},
+    ),
+    Case(
+        "t-out-link-loop",
+        T("wps.csv", "--out", "loop.csv"),
+        words=("--out", "loop.csv", "symbolic links"),
+        fast=True,
+        extra={"setup": _symlink("loop.csv", "loop.csv")},
+    ),
+    Case(
+        "t-out-link-to-folder",
+        T("wps.csv", "--out", "dirlink"),
+        words=("--out", "dirlink", "directory"),
+        fast=True,
+        extra={"setup": _symlink("dirlink", "earlier")},
+    ),
+    Case(
+        "t-out-link-to-input",
+        T("wps.csv", "--out", "wlink.csv"),
+        words=("--out", "wlink.csv", "input"),
+        fast=True,
+        extra={"setup": _symlink("wlink.csv", "wps.csv")},
+    ),
+    Case(
+        "t-out-fifo-no-reader",
+        T("wps.csv", "--out", "pipe"),
+        words=("--out", "pipe", "FIFO", "no reader"),
+        extra={"setup": _fifo("pipe")},
+    ),
+    Case(
+        "t-out-dev-full",  # written through the device (replaced, it would "succeed")
+        T("wps.csv", "--out", "full"),
+        words=("full", "No space left"),
+        extra={"setup": _dev_full},
+    ),
+    Case(
+        "t-out-dangling-link-no-folder",
+        T("wps.csv", "--out", "dangle.csv"),
+        words=("dangle.csv", "No such file"),
+        extra={"setup": _symlink("dangle.csv", "no/such/dir/x.csv")},
+    ),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_hostile_output(case, tmp_path, capsys, monkeypatch):
+    with contextlib.ExitStack() as stack:
+        if "setup" in case.extra:
+            case.extra["setup"](tmp_path, stack)
+        run_case(case, tmp_path, capsys, monkeypatch, files=TABLE_FILES)
+
+
+# ------------------------------------------------------------ trajectory --out, written
+
+
+WPS = FILES["wps.csv"]
+
+
+def _trajectory(tmp: Path, out, *extra) -> int:
+    (tmp / "wps.csv").write_bytes(WPS)
+    return main(["trajectory", str(tmp / "wps.csv"), "--rate", "5", *extra, "--out", str(out)])
+
+
+def _hidden(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+def test_a_character_device_is_written_through_not_replaced(tmp_path, capsys):
+    node = Path(_device(tmp_path, "null", stat.S_IFCHR, 1, 3, "/dev/null"))
+    assert _trajectory(tmp_path, node) == 0
+    assert json.loads(capsys.readouterr().out)["n_waypoints"] == 4
+    assert stat.S_ISCHR(os.lstat(node).st_mode)  # still the device
+    assert _hidden(node.parent) == [] or node.parent == Path("/dev")
+
+
+def test_a_fifo_with_a_reader_receives_the_whole_file(tmp_path, capsys):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+
+    def read():
+        with open(fifo, "rb") as fh:
+            got.append(fh.read())
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    try:
+        code = _trajectory(tmp_path, fifo)
+    finally:
+        if not got:  # unblock the reader if the run failed before opening the FIFO
+            with contextlib.suppress(OSError):
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        reader.join(10)
+    assert code == 0, capsys.readouterr().err
+    text = got[0].decode()
+    assert text.startswith("t,x,y,z,") and text.endswith("\n")
+    duration = json.loads(capsys.readouterr().out)["duration_s"]
+    assert float(text.splitlines()[-1].split(",")[0]) == pytest.approx(duration)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and _hidden(tmp_path) == []
+
+
+def test_dev_stdout_writes_the_file_before_the_summary(tmp_path, capfd):
+    assert _trajectory(tmp_path, "/dev/stdout") == 0
+    lines = capfd.readouterr().out.splitlines()
+    assert lines[0].startswith("t,x,y,z,") and json.loads(lines[-1])["n_waypoints"] == 4
+    assert len(lines) > 10
+
+
+def test_a_symlink_chain_is_followed_and_its_target_replaced(tmp_path, capsys):
+    real = tmp_path / "data" / "t.csv"
+    real.parent.mkdir()
+    real.write_bytes(b"an earlier trajectory\n")
+    (tmp_path / "links").mkdir()
+    os.symlink("../data/t.csv", tmp_path / "links" / "first")  # relative to its folder
+    os.symlink(tmp_path / "links" / "first", tmp_path / "second")
+    assert _trajectory(tmp_path, tmp_path / "second") == 0
+    assert real.read_text().startswith("t,x,y,z,")  # the target got the new file
+    assert os.readlink(tmp_path / "second") == str(tmp_path / "links" / "first")
+    assert os.readlink(tmp_path / "links" / "first") == "../data/t.csv"
+    assert sorted(p.name for p in real.parent.iterdir()) == ["t.csv"]  # no temp left
+
+
+def test_a_dangling_symlink_creates_its_target(tmp_path, capsys):
+    os.symlink("made.csv", tmp_path / "link.csv")
+    assert _trajectory(tmp_path, tmp_path / "link.csv") == 0
+    assert (tmp_path / "link.csv").is_symlink()
+    assert (tmp_path / "made.csv").read_text().startswith("t,x,y,z,")
+
+
+def test_stale_temporary_files_of_dead_writers_are_removed(tmp_path, capsys):
+    dead = tmp_path / ".t.csv.999999999.deadbeef.tmp"  # above any pid_max: never alive
+    alive = tmp_path / ".t.csv.1.deadbeef.tmp"  # pid 1 is always alive
+    other = tmp_path / ".other.csv.999999999.deadbeef.tmp"  # another target's
+    for p in (dead, alive, other):
+        p.write_bytes(b"partial")
+    assert _trajectory(tmp_path, tmp_path / "t.csv") == 0
+    assert not dead.exists() and alive.exists() and other.exists()
+
+
+def test_atomic_writes_through_the_api_follow_links_and_devices(tmp_path):
+    from ipp_opt._files import atomic_write_text
+
+    node = Path(_device(tmp_path, "null", stat.S_IFCHR, 1, 3, "/dev/null"))
+    atomic_write_text(node, "into the device\n")
+    assert stat.S_ISCHR(os.lstat(node).st_mode)
+    (tmp_path / "real.md").write_text("old\n")
+    os.symlink("real.md", tmp_path / "table.md")
+    atomic_write_text(tmp_path / "table.md", "new\n")
+    assert (tmp_path / "table.md").is_symlink() and (tmp_path / "real.md").read_text() == "new\n"
+    with pytest.raises(ValueError, match="no reader"):
+        os.mkfifo(tmp_path / "fifo")
+        atomic_write_text(tmp_path / "fifo", "x")
