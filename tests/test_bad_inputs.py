@@ -371,7 +371,7 @@ def test_toppra_report_failure_is_null_and_the_run_succeeds(tmp_path, capsys):
     src = tmp_path / "w.csv"
     np.savetxt(src, w, delimiter=",", header="x,y,z", comments="", fmt="%.4f")
     out = tmp_path / "t.csv"
-    code = main(["trajectory", str(src), "--rate", "1", "--out", str(out)])
+    code = main(["trajectory", str(src), "--rate", "1", "--allow-infeasible", "--out", str(out)])
     cap = capsys.readouterr()
     assert code == 0, cap.err
     summary = json.loads(cap.out)

@@ -22,7 +22,13 @@ from hostile import FILES, Case, T, run_case
 
 from ipp_opt.cli import main
 
-TABLE_FILES = dict(FILES)
+MORE_FILES: dict[str, bytes] = {
+    # minimum snap overshoots between these waypoints: z from -5.29 m, up to 16.29 m
+    "dip.csv": b"x,y,z\n0,0,10\n1,0,1\n20,0,1\n",
+    "rise.csv": b"x,y,z\n0,0,1\n1,0,10\n20,0,10\n",
+}
+TABLE_FILES = {**FILES, **MORE_FILES}
+DIP_Z, RISE_Z = "-5.28948", "16.2895"  # the extremes of dip.csv and rise.csv, as printed
 
 
 def _device(tmp: Path, name: str, kind: int, major: int, minor: int, fallback: str | None):
@@ -116,6 +122,22 @@ CASES = [
         words=("dangle.csv", "No such file"),
         extra={"setup": _symlink("dangle.csv", "no/such/dir/x.csv")},
     ),
+    # --- trajectory: leaving the altitude range between waypoints (nothing written)
+    Case(
+        "t-dips-below-min-altitude",
+        T("dip.csv", "--out", "new.csv"),
+        words=("--min-altitude", DIP_Z, "--allow-infeasible"),
+    ),
+    Case(
+        "t-rises-above-max-altitude",
+        T("rise.csv", "--max-altitude", "12", "--out", "new.csv"),
+        words=("--max-altitude", RISE_Z, "12", "--allow-infeasible"),
+    ),
+    Case(
+        "t-dips-keeps-the-earlier-file",
+        T("dip.csv", "--min-altitude", "0.5", "--out", "out.csv"),
+        words=("--min-altitude", "0.5", DIP_Z),
+    ),
 ]
 
 
@@ -202,6 +224,28 @@ def test_a_dangling_symlink_creates_its_target(tmp_path, capsys):
     assert _trajectory(tmp_path, tmp_path / "link.csv") == 0
     assert (tmp_path / "link.csv").is_symlink()
     assert (tmp_path / "made.csv").read_text().startswith("t,x,y,z,")
+
+
+def test_allow_infeasible_writes_and_warns(tmp_path, capsys):
+    (tmp_path / "dip.csv").write_bytes(MORE_FILES["dip.csv"])
+    out = tmp_path / "t.csv"
+    argv = ["trajectory", str(tmp_path / "dip.csv"), "--out", str(out), "--allow-infeasible"]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["min_z"] == pytest.approx(float(DIP_Z), abs=1e-4)
+    warning = cap.err.strip()
+    assert len(warning.splitlines()) == 1 and warning.startswith("ipp-opt trajectory: warning:")
+    assert "--min-altitude" in warning and DIP_Z in warning and out.is_file()
+
+
+def test_the_ceiling_itself_is_not_an_excursion(tmp_path, capsys):
+    # a waypoint at exactly --max-altitude: the polynomial's maximum is 10 m + rounding
+    (tmp_path / "w.csv").write_text("x,y,z\n0,0,1\n20,0,1\n21,0,10\n")
+    argv = ["trajectory", str(tmp_path / "w.csv"), "--min-altitude", "0", "--max-altitude"]
+    out = ["--out", str(tmp_path / "t.csv")]
+    assert main([*argv, "10", *out, "--allow-infeasible"]) == 0
+    cap = capsys.readouterr()
+    assert "--max-altitude" not in cap.err  # only the dip below the ground is reported
 
 
 def test_stale_temporary_files_of_dead_writers_are_removed(tmp_path, capsys):

@@ -18,8 +18,10 @@ output rows) against its limit before any work starts; docs/cli.md lists them. F
 ``closed-form`` and ``qp`` the TOPP-RA minimum duration is a report: if it cannot be
 computed, ``toppra_min_duration_s`` is ``null`` and ``toppra_error`` says why.
 
-``--out`` follows symbolic links and writes through a device, a FIFO or ``/dev/stdout``
-(see :mod:`ipp_opt._files`).
+A trajectory that leaves the altitude range between waypoints (minimum snap overshoots)
+is an error (exit 2, nothing written) unless ``--allow-infeasible`` is given; then it is
+written with a warning. ``--out`` follows symbolic links and writes through a device, a
+FIFO or ``/dev/stdout`` (see :mod:`ipp_opt._files`).
 """
 
 from __future__ import annotations
@@ -49,6 +51,10 @@ makes no sense, and flight times and file sizes run away)."""
 DEFAULT_MAX_ALTITUDE = 120.0
 """Default ``--max-altitude``, m: the usual legal ceiling for small UAVs (EU open
 category, FAA part 107: 120 m / 400 ft). Raise it with the option."""
+
+ALTITUDE_TOL = 1e-6
+"""m: how far the trajectory may pass the altitude range before it is refused (rounding
+of the polynomial's extremes, e.g. 10.000000000001 m at a waypoint at the ceiling)."""
 
 MAX_WAYPOINTS = {"closed-form": 10_000, "qp": 100, "toppra": 1_000}
 """Most waypoints per method: the closed form is banded (10,000 in ≈0.2 s); OSQP's solve
@@ -111,6 +117,12 @@ def register(subparsers) -> None:
         f"(default {DEFAULT_MAX_ALTITUDE:g} m)",
     )
     p.add_argument(
+        "--allow-infeasible",
+        action="store_true",
+        help="write a trajectory that leaves the altitude range between waypoints (a "
+        "warning instead of the error, exit 0)",
+    )
+    p.add_argument(
         "--out",
         required=True,
         metavar="TRAJ.csv",
@@ -147,6 +159,18 @@ def check_waypoints(waypoints, source: str, min_altitude: float, max_altitude: f
             i = int(bad.argmax())
             where = "below the ground" if z[i] < 0 else f"beyond {option} {bound:g} m"
             raise ValueError(f"{source}: waypoint {i} has z = {z[i]:g} m, {where}")
+
+
+def altitude_excursion(min_z: float, max_z: float, zlo: float, zhi: float) -> str:
+    """How a trajectory with extremes ``min_z``, ``max_z`` (m) leaves the range
+    [``zlo``, ``zhi``] by more than :data:`ALTITUDE_TOL` (minimum snap overshoots between
+    waypoints), as one phrase naming the option and the value; ``""`` when it stays in."""
+    parts = []
+    if min_z < zlo - ALTITUDE_TOL:
+        parts.append(f"dips to z = {min_z:.6g} m, below --min-altitude {zlo:g} m")
+    if max_z > zhi + ALTITUDE_TOL:
+        parts.append(f"rises to z = {max_z:.6g} m, above --max-altitude {zhi:g} m")
+    return f"the trajectory {' and '.join(parts)}, between waypoints" if parts else ""
 
 
 def _same_file(a: str, b: str) -> bool:
@@ -232,10 +256,16 @@ def run(args) -> int:
         )
     check_rows(traj.duration, "duration")
     lo, hi = traj.extent()
-    if lo[2] < zlo and not getattr(args, "quiet", False):  # an overshoot between waypoints
+    outside = altitude_excursion(float(lo[2]), float(hi[2]), zlo, zhi)
+    if outside and not args.allow_infeasible:
+        raise ValueError(
+            f"{outside}; nothing was written: add waypoints or move the low or high ones "
+            "inward, widen the range, or pass --allow-infeasible to write it anyway"
+        )
+    if outside and not getattr(args, "quiet", False):
         print(
-            f"ipp-opt trajectory: warning: the trajectory dips to z = {lo[2]:.6g} m, below "
-            f"--min-altitude {zlo:g} m, between waypoints (see min_z in the summary)",
+            f"ipp-opt trajectory: warning: {outside} (written because of --allow-infeasible; "
+            "see min_z and max_z in the summary)",
             file=sys.stderr,
         )
     write_trajectory_csv(out, traj, rate, max_rows=MAX_TRAJECTORY_ROWS, option="--out")
