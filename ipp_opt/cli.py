@@ -12,6 +12,13 @@ file and the value, and exit status 2 (docs/cli.md):
   rerun with ``--debug``, which prints the traceback as well;
 * SIGINT (Ctrl-C) exits 130 and SIGTERM 143, with one line, no traceback.
 
+Option values that look like numbers are values, also when they start with ``-``:
+``--origin -33.87,151.21,40``, ``--heading -90``, ``--budget -1e3`` (refused by the
+command, with its own message), in every subcommand (:data:`NUMBER_LIKE`). argparse
+alone takes only ``-5`` and ``-0.5`` for numbers and ``-1e3`` or ``-33.8,151.2`` for an
+unknown option. A real option is never taken for a value: a token is a number only when
+no option of the parser matches it.
+
 Global options (before or after the command name): ``-v``/``--verbose`` shows the
 library's log records on stderr (once: INFO, one line per replan; twice: DEBUG),
 ``--quiet`` shows errors only and no progress bar, ``--version`` prints the version.
@@ -24,6 +31,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import re
 import signal
 import sys
 import traceback
@@ -40,6 +48,13 @@ LIBRARY_LOGGER = "ipp_opt"  # every module of the library logs below this name
 VERBOSITY_LEVELS = (logging.WARNING, logging.INFO, logging.DEBUG)  # no -v, -v, -vv
 
 
+_NUMBER = r"(?:(?:\d+(?:\.\d*)?|\.\d+)(?:e[-+]?\d+)?|inf(?:inity)?|nan)"
+NUMBER_LIKE = re.compile(rf"-{_NUMBER}(?:,\s*(?:[-+]?{_NUMBER})?)*", re.IGNORECASE)
+"""A command-line token that is a value, not an option, although it starts with ``-``:
+a number (``-5``, ``-.5``, ``-1e-3``, ``-inf``) or a comma list of numbers whose first
+is negative (``-33.87,151.21,40``). Matched whole."""
+
+
 class UsageError(Exception):
     """A problem with the command line or an input file, reported in one line."""
 
@@ -48,8 +63,25 @@ class Terminated(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an 
     """Raised in the main process by the SIGTERM handler that :func:`main` installs."""
 
 
+class _FullMatch:
+    """``match`` that matches the whole string (argparse calls ``match``)."""
+
+    def __init__(self, pattern: re.Pattern):
+        self.pattern = pattern
+
+    def match(self, text: str):
+        return self.pattern.fullmatch(text)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, but its errors are one line (no usage block) and exit 2."""
+    """argparse, but its errors are one line (no usage block) and exit 2, and a token
+    that is :data:`NUMBER_LIKE` is a value wherever argparse asks whether a token
+    starting with ``-`` is a negative number (argparse asks only after no option of the
+    parser matched the token)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _FullMatch(NUMBER_LIKE)
 
     def error(self, message: str):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")

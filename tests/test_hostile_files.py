@@ -18,9 +18,9 @@ import threading
 from pathlib import Path
 
 import pytest
-from hostile import FILES, Case, T, run_case
+from hostile import FILES, Case, M, T, run_case
 
-from ipp_opt.cli import main
+from ipp_opt.cli import build_parser, main
 
 MORE_FILES: dict[str, bytes] = {
     # minimum snap overshoots between these waypoints: z from -5.29 m, up to 16.29 m
@@ -137,6 +137,46 @@ CASES = [
         "t-dips-keeps-the-earlier-file",
         T("dip.csv", "--min-altitude", "0.5", "--out", "out.csv"),
         words=("--min-altitude", "0.5", DIP_Z),
+    ),
+    # --- numbers that start with "-" are values; real options stay options
+    Case(
+        "t-min-altitude-negative-exponent",
+        T("wps.csv", "--min-altitude", "-1e3", "--out", "new.csv"),
+        words=("--min-altitude", "'-1e3'"),
+        fast=True,
+    ),
+    Case(
+        "t-vmax-negative-list",
+        T("wps.csv", "--vmax", "-3,4", "--out", "new.csv"),
+        words=("--vmax", "'-3,4'", "number"),
+        fast=True,
+    ),
+    Case(
+        "t-dash-word-is-no-value",
+        T("wps.csv", "--vmax", "-fast", "--out", "new.csv"),
+        words=("--vmax", "expected one argument"),
+    ),
+    Case(
+        "t-option-is-never-a-value",
+        T("wps.csv", "--out", "--vmax", "3"),
+        words=("--out", "expected one argument"),
+    ),
+    Case("t-unknown-option", T("wps.csv", "--oops", "-5", "--out", "new.csv"), words=("--oops",)),
+    Case(
+        "m-budget-negative-exponent",
+        M("--budget", "-1e3", "--out", "run"),
+        words=("--budget", "-1000"),
+        fast=True,
+    ),
+    Case(
+        "x-origin-negative-latitude-out-of-range",
+        ["export", "earlier", "--origin", "-95.5,151.2", "--out", "x.plan"],
+        words=("--origin", "-95.5,151.2"),
+    ),
+    Case(
+        "x-origin-is-not-swallowing-an-option",
+        ["export", "earlier", "--origin", "--heading", "-90", "--out", "x.plan"],
+        words=("--origin", "expected one argument"),
     ),
 ]
 
@@ -271,3 +311,43 @@ def test_atomic_writes_through_the_api_follow_links_and_devices(tmp_path):
     with pytest.raises(ValueError, match="no reader"):
         os.mkfifo(tmp_path / "fifo")
         atomic_write_text(tmp_path / "fifo", "x")
+
+
+# ----------------------------------------------------- numbers that start with "-"
+
+
+@pytest.mark.parametrize(
+    "argv, attr, value",
+    [
+        (["export", "m", "--origin", "-33.87,151.21,40", "--out", "x"], "origin",
+         "-33.87,151.21,40"),
+        (["export", "m", "--origin", "47,8", "--heading", "-90", "--out", "x"], "heading", "-90"),
+        (["export", "m", "--origin", "47,8", "--yaw", "-1.5e1", "--out", "x"], "yaw", "-1.5e1"),
+        (["export", "m", "--origin", "-.5,-8", "--out", "x"], "origin", "-.5,-8"),
+        (["mission", "--budget", "-1e3"], "budget", -1000.0),
+        (["mission", "--budget", "-inf"], "budget", float("-inf")),
+        (["compare", "d", "--baseline", "b", "--times", "-5,10"], "times", "-5,10"),
+        (["compare", "d", "--baseline", "b", "--never-worse-from", "-2.5"], "never_worse_from",
+         -2.5),
+        (["trajectory", "w.csv", "--min-altitude", "-1E-3", "--out", "x"], "min_altitude",
+         "-1E-3"),
+    ],
+)  # fmt: skip
+def test_negative_numbers_are_values_in_every_subcommand(argv, attr, value):
+    assert getattr(build_parser().parse_args(argv), attr) == value
+
+
+def test_options_stay_options_next_to_negative_numbers(capsys):
+    args = build_parser().parse_args(["mission", "--budget", "-5", "--force", "-v"])
+    assert args.budget == -5.0 and args.force and args.verbose_after == 1
+    for argv in (
+        ["mission", "--oops"],
+        ["mission", "--budget", "--force"],
+        ["export", "m", "--origin", "-v", "--out", "x"],
+    ):
+        with pytest.raises(SystemExit) as info:
+            build_parser().parse_args(argv)
+        assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--oops" in err and "argument --budget: expected one argument" in err
+    assert "argument --origin: expected one argument" in err
