@@ -10,7 +10,9 @@ file and the value, and exit status 2 (docs/cli.md):
   :class:`UsageError`, ``ValueError`` or ``OSError`` and printed as they are;
 * anything else is a bug: one line with the exception's type and message, and a hint to
   rerun with ``--debug``, which prints the traceback as well;
-* SIGINT (Ctrl-C) exits 130 and SIGTERM 143, with one line, no traceback.
+* SIGINT (Ctrl-C) exits 130, SIGTERM 143 and SIGHUP (the terminal closed) 129, with one
+  line, no traceback, after the same cleanup (no temporary file or folder is left); a
+  SIGHUP that was ignored when the command started (``nohup``) stays ignored.
 
 Option values that look like numbers are values, also when they start with ``-``:
 ``--origin -33.87,151.21,40``, ``--heading -90``, ``--budget -1e3`` (refused by the
@@ -42,6 +44,8 @@ from ipp_opt.commands import SUBCOMMANDS
 EXIT_USAGE = 2  # every failure, as argparse does for its own errors
 EXIT_SIGINT = 128 + signal.SIGINT  # 130, the shell's convention for a signal's death
 EXIT_SIGTERM = 128 + signal.SIGTERM  # 143
+EXIT_SIGHUP = 128 + signal.SIGHUP  # 129: the terminal was closed
+ENDING_SIGNALS = (signal.SIGTERM, signal.SIGHUP)  # end the run like Ctrl-C, with cleanup
 EXIT_SIGPIPE = 128 + signal.SIGPIPE  # 141: stdout closed early (e.g. piped into head)
 MAX_MESSAGE_CHARS = 400  # an error line longer than this is cut (e.g. a huge bad value)
 LIBRARY_LOGGER = "ipp_opt"  # every module of the library logs below this name
@@ -60,7 +64,12 @@ class UsageError(Exception):
 
 
 class Terminated(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an error
-    """Raised in the main process by the SIGTERM handler that :func:`main` installs."""
+    """Raised in the main process by the SIGTERM and SIGHUP handler that :func:`main`
+    installs; ``signum`` is the signal."""
+
+    def __init__(self, signum: int = signal.SIGTERM):
+        super().__init__(signum)
+        self.signum = signum
 
 
 class _FullMatch:
@@ -136,8 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="ipp-opt",
         description="Online informative path planning for active classification on UAVs. "
-        "Errors are one line on stderr and exit 2; Ctrl-C exits 130, SIGTERM 143 "
-        "(see docs/cli.md).",
+        "Errors are one line on stderr and exit 2; Ctrl-C exits 130, SIGTERM 143, SIGHUP "
+        "129 (see docs/cli.md).",
     )
     _add_global_options(parser)
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
@@ -170,17 +179,21 @@ def main(argv: list[str] | None = None) -> int:
     debug = args.debug
     main_pid = os.getpid()
 
-    def on_sigterm(signum, frame):
+    def on_signal(signum, frame):
         if os.getpid() != main_pid:  # a forked worker: die as it would have
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            os.kill(os.getpid(), signal.SIGTERM)
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
             return
-        raise Terminated()
+        raise Terminated(signum)
 
-    try:
-        previous = signal.signal(signal.SIGTERM, on_sigterm)
-    except ValueError:  # not the main thread (main() called from a thread): leave it
-        previous = None
+    previous = {}
+    for signum in ENDING_SIGNALS:
+        try:
+            if signum == signal.SIGHUP and signal.getsignal(signum) == signal.SIG_IGN:
+                continue  # started under nohup: keep running when the terminal closes
+            previous[signum] = signal.signal(signum, on_signal)
+        except ValueError:  # not the main thread (main() called from a thread): leave it
+            break
     restore_logging = _configure_logging(prog, args.verbose, args.quiet)
     try:
         with warnings.catch_warnings():
@@ -189,8 +202,8 @@ def main(argv: list[str] | None = None) -> int:
             return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return _fail(prog, "interrupted (SIGINT)", EXIT_SIGINT, debug)
-    except Terminated:
-        return _fail(prog, "terminated (SIGTERM)", EXIT_SIGTERM, debug)
+    except Terminated as exc:
+        return _terminated(prog, exc, debug)
     except BrokenPipeError:
         # stdout went away: nothing more can be shown; keep Python from complaining at exit
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -206,15 +219,21 @@ def main(argv: list[str] | None = None) -> int:
             return (
                 _fail(prog, "interrupted (SIGINT)", EXIT_SIGINT, debug)
                 if isinstance(signalled, KeyboardInterrupt)
-                else _fail(prog, "terminated (SIGTERM)", EXIT_SIGTERM, debug)
+                else _terminated(prog, signalled, debug)
             )
         hint = "" if debug else " (rerun with --debug for the traceback)"
         message = f"internal error: {type(exc).__name__}: {exc}"
         return _fail(prog, one_line(message)[: MAX_MESSAGE_CHARS - len(hint)] + hint, 2, debug)
     finally:
         restore_logging()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _terminated(prog: str, exc: Terminated, debug: bool) -> int:
+    """The line and exit status (128 + the signal) of a run ended by SIGTERM or SIGHUP."""
+    name = signal.Signals(exc.signum).name
+    return _fail(prog, f"terminated ({name})", 128 + exc.signum, debug)
 
 
 def _signal_inside(exc: BaseException) -> BaseException | None:
@@ -265,9 +284,15 @@ def _configure_logging(prog: str, verbose: int, quiet: bool):
 
 
 def _fail(prog: str, message: str, code: int, debug: bool) -> int:
-    if debug:
-        traceback.print_exc()
-    print(f"{prog}: {one_line(message)}", file=sys.stderr)
+    """Print ``message`` as one line on stderr (and the traceback with ``debug``) and
+    return ``code``; a stderr that is gone (a closed terminal after SIGHUP) is skipped."""
+    try:
+        if debug:
+            traceback.print_exc()
+        print(f"{prog}: {one_line(message)}", file=sys.stderr)
+        sys.stderr.flush()
+    except (OSError, ValueError):  # EIO from a hung-up terminal, or stderr closed
+        pass
     return code
 
 

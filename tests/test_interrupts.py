@@ -1,6 +1,6 @@
-"""Interrupts and output folders: SIGINT / SIGTERM exit 130 / 143 with one line and no
-traceback, and a mission's ``--out`` is all-or-nothing (an earlier result survives an
-interrupt or a failure byte for byte; no temporary folder is left behind)."""
+"""Interrupts and output folders: SIGINT / SIGTERM / SIGHUP exit 130 / 143 / 129 with one
+line and no traceback, and a mission's ``--out`` is all-or-nothing (an earlier result
+survives an interrupt or a failure byte for byte; no temporary folder is left behind)."""
 
 from __future__ import annotations
 
@@ -73,7 +73,12 @@ def _wait_for_staging(proc, parent: Path, name: str) -> None:
 
 
 @pytest.mark.parametrize(
-    "sig, code, word", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")]
+    "sig, code, word",
+    [
+        (signal.SIGINT, 130, "SIGINT"),
+        (signal.SIGTERM, 143, "SIGTERM"),
+        (signal.SIGHUP, 129, "SIGHUP"),
+    ],
 )
 def test_interrupted_mission_keeps_the_earlier_result(tmp_path, sig, code, word):
     out = tmp_path / "run"
@@ -193,3 +198,25 @@ def test_a_signal_python_wrapped_in_another_error_still_exits_as_a_signal():
     except ValueError as exc:
         assert isinstance(_signal_inside(exc), Terminated)
     assert _signal_inside(RuntimeError("a bug")) is None
+
+
+def test_sighup_is_ignored_under_nohup(tmp_path):
+    def ignore_hup():
+        _default_sigint()
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)  # what nohup does
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [EXE, "mission", "--formulation", "information-global", "--budget", "300",
+         "--out", str(out), "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+        preexec_fn=ignore_hup,
+    )  # fmt: skip
+    _wait_for_staging(proc, tmp_path, "run")
+    proc.send_signal(signal.SIGHUP)
+    time.sleep(1.0)
+    still_running = proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=EXIT_TIMEOUT_S)
+    assert still_running, stderr
+    assert proc.returncode == 143 and _staging(tmp_path, "run") == []

@@ -180,10 +180,10 @@ def staging(out: Path):
 def publish(tmp: Path, out: Path) -> None:
     """Rename the complete folder ``tmp`` to ``out``, replacing an earlier ``out``.
 
-    SIGINT and SIGTERM are held until the renames are done, so an interrupt cannot leave
-    the old result moved aside and the new one not yet in place.
+    SIGINT, SIGTERM and SIGHUP are held until the renames are done, so an interrupt cannot
+    leave the old result moved aside and the new one not yet in place.
     """
-    blocked = {signal.SIGINT, signal.SIGTERM}
+    blocked = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
     old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
     old = None
     try:
