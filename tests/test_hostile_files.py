@@ -21,11 +21,23 @@ import pytest
 from hostile import FILES, Case, M, T, run_case
 
 from ipp_opt.cli import build_parser, main
+from ipp_opt.commands.mission import MARKER, RESULT_FILES, clean_stale, discard, marker_text
 
+MARKED = marker_text().encode()
 MORE_FILES: dict[str, bytes] = {
     # minimum snap overshoots between these waypoints: z from -5.29 m, up to 16.29 m
     "dip.csv": b"x,y,z\n0,0,10\n1,0,1\n20,0,1\n",
     "rise.csv": b"x,y,z\n0,0,1\n1,0,10\n20,0,10\n",
+    "marked-extra/" + MARKER: MARKED,
+    "marked-extra/summary.json": b"{}\n",
+    "marked-extra/notes.txt": b"the user's notes\n",
+    "marked-sub/" + MARKER: MARKED,
+    "marked-sub/summary.json": b"{}\n",
+    "marked-sub/mission.png/data.bin": b"\x00\x01",  # a folder where a file belongs
+    "fake-marker/" + MARKER: b"{}\n",
+    "fake-marker/summary.json": b"{}\n",
+    "junk-marker/" + MARKER: b"\xff\xfe not json",
+    "junk-marker/summary.json": b"{}\n",
 }
 TABLE_FILES = {**FILES, **MORE_FILES}
 DIP_Z, RISE_Z = "-5.28948", "16.2895"  # the extremes of dip.csv and rise.csv, as printed
@@ -65,6 +77,15 @@ def _block_device(tmp, stack):
 
 def _dev_full(tmp, stack):
     os.symlink(_device(tmp, "full-node", stat.S_IFCHR, 1, 7, "/dev/full"), tmp / "full")
+
+
+def _lock_held(name):
+    def setup(tmp, stack):
+        from ipp_opt._files import exclusive_lock
+
+        stack.enter_context(exclusive_lock(tmp / f".{name}.lock", "another run"))
+
+    return setup
 
 
 CASES = [
@@ -178,7 +199,72 @@ CASES = [
         ["export", "earlier", "--origin", "--heading", "-90", "--out", "x.plan"],
         words=("--origin", "expected one argument"),
     ),
+    # --- mission --out: --force needs the marker, links followed, locks
+    Case(
+        "m-force-no-marker",
+        M("--budget", "5", "--out", "earlier", "--force"),
+        words=("--out", "earlier", MARKER, "--force", "by hand"),
+    ),
+    Case(
+        "m-force-marker-and-a-user-file",
+        M("--budget", "5", "--out", "marked-extra", "--force"),
+        words=("--out", "marked-extra", "notes.txt", "did not write"),
+    ),
+    Case(
+        "m-force-marker-and-a-subfolder",
+        M("--budget", "5", "--out", "marked-sub", "--force"),
+        words=("--out", "marked-sub", "mission.png", "not a plain file"),
+    ),
+    Case(
+        "m-force-marker-not-ours",
+        M("--budget", "5", "--out", "fake-marker", "--force"),
+        words=("--out", "fake-marker", MARKER),
+    ),
+    Case(
+        "m-force-marker-not-json",
+        M("--budget", "5", "--out", "junk-marker", "--force"),
+        words=("--out", "junk-marker", MARKER),
+    ),
+    Case(
+        "m-out-link-to-a-file",
+        M("--budget", "5", "--out", "mlink"),
+        words=("--out", "mlink", "not a folder"),
+        extra={"setup": _symlink("mlink", "out.csv")},
+    ),
+    Case(
+        "m-out-link-to-a-result-without-force",
+        M("--budget", "5", "--out", "elink"),
+        words=("--out", "elink", "not empty", "--force"),
+        extra={"setup": _symlink("elink", "earlier")},
+    ),
+    Case(
+        "m-out-link-loop",
+        M("--budget", "5", "--out", "mloop"),
+        words=("--out", "mloop", "symbolic links"),
+        extra={"setup": _symlink("mloop", "mloop")},
+    ),
+    Case(
+        "m-out-fifo",
+        M("--budget", "5", "--out", "mpipe"),
+        words=("--out", "mpipe", "not a folder"),
+        extra={"setup": _fifo("mpipe")},
+    ),
+    Case(
+        "m-out-current-folder",
+        M("--budget", "5", "--out", ".", "--force"),
+        words=("--out", "'.'", "current folder"),
+    ),
+    Case(
+        "m-out-locked-by-another-run",
+        M("--budget", "5", "--out", "run"),
+        words=("--out", "'run'", "in use by another ipp-opt run"),
+        extra={"setup": _lock_held("run")},
+    ),
 ]
+
+
+def test_the_table_is_large_enough():
+    assert len(CASES) >= 15 and len({c.id for c in CASES}) == len(CASES)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
@@ -311,6 +397,130 @@ def test_atomic_writes_through_the_api_follow_links_and_devices(tmp_path):
     with pytest.raises(ValueError, match="no reader"):
         os.mkfifo(tmp_path / "fifo")
         atomic_write_text(tmp_path / "fifo", "x")
+
+
+# ------------------------------------------------------------------ mission --out
+
+
+def _fly(out, *extra) -> int:
+    return main(
+        ["mission", "--formulation", "information-none", "--budget", "5", "--rate", "2",
+         "--no-progress", "--no-reference", "--out", str(out), *extra]
+    )  # fmt: skip
+
+
+def _adding_during_flight(monkeypatch, action):
+    """Patch the mission so that ``action()`` runs right after the flight."""
+    import ipp_opt.planning.mission as planning
+
+    real = planning.run_mission
+
+    def run_mission(*args, **kwargs):
+        result = real(*args, **kwargs)
+        action()
+        return result
+
+    monkeypatch.setattr(planning, "run_mission", run_mission)
+
+
+def _kept(tmp: Path, name: str) -> list[Path]:
+    return [p for p in tmp.iterdir() if p.name.startswith(f"{name}.result-")]
+
+
+def test_a_file_that_appears_during_the_flight_is_kept_and_so_is_the_result(
+    tmp_path, capsys, monkeypatch
+):
+    out = tmp_path / "run"
+    notes = out / "notes.txt"
+
+    def add():
+        out.mkdir()
+        notes.write_text("written while the mission flew\n")
+
+    _adding_during_flight(monkeypatch, add)
+    assert _fly(out) == 2
+    cap = capsys.readouterr()
+    err = cap.err.strip()
+    assert cap.out == "" and len(err.splitlines()) == 1
+    assert "changed during the flight" in err and "notes.txt" in err
+    assert sorted(os.listdir(out)) == ["notes.txt"]
+    assert notes.read_text() == "written while the mission flew\n"
+    (kept,) = _kept(tmp_path, "run")
+    assert str(kept) in err
+    assert sorted(os.listdir(kept)) == sorted((*RESULT_FILES, MARKER))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", kept.name]  # no lock, no temp
+
+
+def test_force_refuses_at_the_end_if_the_marker_went_during_the_flight(
+    tmp_path, capsys, monkeypatch
+):
+    out = tmp_path / "run"
+    assert _fly(out) == 0
+    capsys.readouterr()
+    _adding_during_flight(monkeypatch, lambda: (out / MARKER).unlink())
+    assert _fly(out, "--force") == 2
+    err = capsys.readouterr().err
+    assert "changed during the flight" in err and MARKER in err
+    assert sorted(os.listdir(out)) == sorted(RESULT_FILES)  # untouched
+    assert len(_kept(tmp_path, "run")) == 1
+
+
+def test_force_replaces_a_marked_result_through_a_symlink(tmp_path, capsys):
+    real = tmp_path / "results" / "run"
+    real.parent.mkdir()
+    link = tmp_path / "latest"
+    os.symlink(real, link)  # dangling: the first run creates the folder
+    assert _fly(link) == 0
+    assert link.is_symlink() and (real / MARKER).is_file()
+    first = (real / "summary.json").read_bytes()
+    assert _fly(link, "--force", "--seed", "3") == 0
+    capsys.readouterr()
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert (real / "summary.json").read_bytes() != first
+    assert sorted(os.listdir(real.parent)) == ["run"]  # no lock, no temp, no .old
+
+
+def test_a_symlink_to_an_empty_folder_is_followed(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    os.symlink("empty", tmp_path / "link")
+    assert _fly(tmp_path / "link") == 0
+    assert "wrote " + str(tmp_path / "link") in capsys.readouterr().out
+    assert (tmp_path / "link").is_symlink()
+    assert sorted(os.listdir(tmp_path / "empty")) == sorted((*RESULT_FILES, MARKER))
+
+
+def test_a_replaced_result_keeps_what_it_did_not_write(tmp_path, caplog):
+    out = tmp_path / "run"
+    old = tmp_path / ".run.999999999.deadbeef.old"
+    old.mkdir()
+    (old / MARKER).write_bytes(MARKED)
+    for name in RESULT_FILES:
+        (old / name).write_bytes(b"old")
+    (old / "notes.txt").write_text("appeared in the swap\n")
+    out.mkdir()
+    discard(old, out)
+    (kept,) = [p for p in tmp_path.iterdir() if p.name.startswith("run.kept-")]
+    assert sorted(os.listdir(kept)) == ["notes.txt"] and "kept" in caplog.text
+
+
+def test_stale_folders_of_killed_runs_are_cleaned_and_an_earlier_result_put_back(tmp_path):
+    out = tmp_path / "run"
+    dead_tmp = tmp_path / ".run.999999999.0badf00d.tmp"
+    live_tmp = tmp_path / ".run.1.0badf00d.tmp"
+    moved = tmp_path / ".run.999999999.0badf00d.old"
+    for p in (dead_tmp, live_tmp, moved):
+        p.mkdir()
+    (dead_tmp / "trajectory.csv").write_bytes(b"partial")
+    (moved / MARKER).write_bytes(MARKED)
+    (moved / "summary.json").write_bytes(b'{"earlier": true}\n')
+    clean_stale(out)  # killed between moving the earlier result aside and the new one in
+    assert not dead_tmp.exists() and live_tmp.is_dir() and not moved.exists()
+    assert (out / "summary.json").read_bytes() == b'{"earlier": true}\n'
+    moved.mkdir()  # killed after the new result took its place: the old one is discarded
+    (moved / MARKER).write_bytes(MARKED)
+    (moved / "summary.json").write_bytes(b"{}\n")
+    clean_stale(out)
+    assert not moved.exists() and (out / "summary.json").read_bytes() == b'{"earlier": true}\n'
 
 
 # ----------------------------------------------------- numbers that start with "-"

@@ -1,6 +1,7 @@
 """Interrupts and output folders: SIGINT / SIGTERM / SIGHUP exit 130 / 143 / 129 with one
 line and no traceback, and a mission's ``--out`` is all-or-nothing (an earlier result
-survives an interrupt or a failure byte for byte; no temporary folder is left behind)."""
+survives an interrupt or a failure byte for byte; no temporary folder or lock file is
+left behind), locked against a second run, and cleaned up after a killed run."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from ipp_opt.cli import main
-from ipp_opt.commands.mission import RESULT_FILES
+from ipp_opt.commands.mission import MARKER, RESULT_FILES, marker_text
 
 EXE = str(Path(sys.executable).with_name("ipp-opt"))
 START_TIMEOUT_S = 120.0  # imports and scenario set-up on a loaded 2-core machine
@@ -25,6 +26,7 @@ EARLIER = {
     "summary.json": b'{"formulation": "earlier", "seed": 7}\n',
     "metrics.csv": b"t,entropy_bits\n0,10000\n",
     "mission.png": b"\x89PNG earlier figure",
+    MARKER: marker_text().encode(),  # written by ipp-opt mission: --force may replace it
 }
 
 
@@ -96,7 +98,7 @@ def test_interrupted_mission_keeps_the_earlier_result(tmp_path, sig, code, word)
     )
     assert "Traceback" not in stderr and stdout == ""
     assert _snapshot(out) == EARLIER  # byte-identical, nothing added
-    assert _staging(tmp_path, "run") == []  # the temporary folder is gone
+    assert _staging(tmp_path, "run") == []  # the temporary folder and the lock are gone
 
 
 def test_interrupted_mission_into_a_new_folder_leaves_nothing(tmp_path):
@@ -176,7 +178,7 @@ def test_force_replaces_an_earlier_result_whole(tmp_path, capsys):
     assert "--force" in capsys.readouterr().err and _snapshot(out) == EARLIER
     assert _fly(out, "--force") == 0
     capsys.readouterr()
-    assert sorted(p.name for p in out.iterdir()) == sorted(RESULT_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted((*RESULT_FILES, MARKER))
     assert json.loads((out / "summary.json").read_text())["formulation"] == "information-none"
     assert _staging(tmp_path, "run") == []
 
@@ -200,6 +202,26 @@ def test_a_signal_python_wrapped_in_another_error_still_exits_as_a_signal():
     assert _signal_inside(RuntimeError("a bug")) is None
 
 
+def test_a_second_run_on_the_same_folder_is_refused_while_the_first_flies(tmp_path, capsys):
+    out = tmp_path / "run"
+    proc = _start_mission(out)
+    try:
+        _wait_for_staging(proc, tmp_path, "run")
+        t0 = time.monotonic()
+        assert _fly(out) == 2  # the same folder: refused at once, before flying
+        err = capsys.readouterr().err.strip()
+        assert time.monotonic() - t0 < 5.0
+        assert len(err.splitlines()) == 1 and "in use by another ipp-opt run" in err, err
+        os.symlink(out, tmp_path / "alias")  # another name for the same folder: the same lock
+        assert _fly(tmp_path / "alias") == 2 and "in use" in capsys.readouterr().err
+        os.unlink(tmp_path / "alias")
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=EXIT_TIMEOUT_S)
+    assert proc.returncode == 143
+    assert not out.exists() and list(tmp_path.iterdir()) == []  # no lock file left
+
+
 def test_sighup_is_ignored_under_nohup(tmp_path):
     def ignore_hup():
         _default_sigint()
@@ -220,3 +242,17 @@ def test_sighup_is_ignored_under_nohup(tmp_path):
     _, stderr = proc.communicate(timeout=EXIT_TIMEOUT_S)
     assert still_running, stderr
     assert proc.returncode == 143 and _staging(tmp_path, "run") == []
+
+
+def test_after_kill_9_the_next_run_cleans_up_and_succeeds(tmp_path, capsys):
+    out = tmp_path / "run"
+    proc = _start_mission(out)
+    _wait_for_staging(proc, tmp_path, "run")
+    proc.kill()  # SIGKILL: no cleanup at all
+    proc.communicate(timeout=EXIT_TIMEOUT_S)
+    left = _staging(tmp_path, "run")
+    assert proc.returncode == -signal.SIGKILL
+    assert sorted(p.name.rsplit(".", 1)[-1] for p in left) == ["lock", "tmp"]
+    assert _fly(out) == 0, capsys.readouterr().err  # the dead run's lock is not held
+    assert sorted(os.listdir(out)) == sorted((*RESULT_FILES, MARKER))
+    assert _staging(tmp_path, "run") == []  # its temporary folder removed, no lock file

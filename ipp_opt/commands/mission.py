@@ -1,29 +1,60 @@
 """``ipp-opt mission``: fly one mission (the default scenario, or ``--scenario FILE``)
 and write its results.
 
-The output folder is all-or-nothing: the files are written into a temporary sibling
-(``.NAME.*.tmp``) that is renamed to ``--out`` only once all of them are complete. An
-existing non-empty ``--out`` is refused unless ``--force`` is given, and ``--force``
-replaces only a folder that holds a mission result (a ``summary.json`` and plain files).
+The output folder is all-or-nothing, and nothing a user put in it is ever deleted:
+
+* the files are written into a temporary sibling (``.NAME.<pid>.<hex>.tmp``) that is
+  renamed to ``--out`` only once all of them are complete, the marker file
+  :data:`MARKER` (listing them) last;
+* ``--out`` is locked for the whole run (the file ``.NAME.lock`` beside it, removed at
+  the end), so a second run on the same folder is refused at once;
+* an existing non-empty ``--out`` is refused unless ``--force`` is given, and ``--force``
+  replaces only a folder this command wrote: it holds the marker, and only plain files
+  the marker lists (an older result without a marker is refused);
+* just before the rename ``--out`` is checked again: if it changed during the flight
+  (a file appeared in it, its marker went), it is left as it is, the finished result is
+  kept beside it under a visible name (``NAME.result-<pid>``) and the error says where;
+* a symbolic link at ``--out`` is followed: its target is written, the link stays;
+* what killed runs left beside ``--out`` (their pid is dead) is cleaned up by the next
+  run: temporary folders are removed, an earlier result moved aside (``.old``) is put
+  back if no new result took its place.
+
 A failure or an interrupt removes the temporary folder and leaves ``--out`` as it was.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import json
+import logging
 import math
 import os
 import secrets
 import shutil
 import signal
+import stat
 import sys
 from dataclasses import replace
 from pathlib import Path
+
+from ipp_opt._files import (
+    atomic_write_text,
+    exclusive_lock,
+    follow_symlinks,
+    stale_siblings,
+    temporary_sibling,
+)
 
 RESULT_FILES = ("trajectory.csv", "trajectory.npz", "metrics.csv", "summary.json", "mission.png")
 RATE_RANGE = (1e-3, 1e3)  # Hz: trajectory.csv sampling; the row cap bounds rate x budget
 BAR_FORMAT = "{l_bar}{bar}| {n:.0f}/{total:.0f} s mission time [{elapsed}<{remaining}]"
 MAX_SEED = 2**63 - 1  # seeds are SeedSequence entropy; a 64-bit bound keeps them portable
+MARKER = ".ipp-opt-mission"  # in every result folder: JSON listing the files written
+MARKER_WRITER = "ipp-opt mission"  # its "written_by"
+MAX_MARKER_BYTES = 65_536  # a larger "marker" is not one of ours
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers):
@@ -64,12 +95,14 @@ def register(subparsers):
     p.add_argument(
         "--out",
         default="out/mission",
-        help="output folder; must be new or empty unless --force (default %(default)s)",
+        help="output folder, new or empty unless --force; a symbolic link is followed; "
+        "locked while the mission runs (default %(default)s)",
     )
     p.add_argument(
         "--force",
         action="store_true",
-        help="replace an existing result folder at --out (one holding summary.json)",
+        help="replace an earlier result of this command at --out (a folder holding its "
+        f"{MARKER} marker and only the files that lists)",
     )
     p.add_argument(
         "--rate",
@@ -133,70 +166,235 @@ def build_scenario(args):
     return scenario
 
 
+def marker_text() -> str:
+    """The marker file's text: JSON naming this command, its version and the files it
+    wrote."""
+    from ipp_opt.cli import version
+
+    data = {"written_by": MARKER_WRITER, "version": version(), "files": list(RESULT_FILES)}
+    return json.dumps(data, indent=2) + "\n"
+
+
+def marker_files(folder: Path) -> list[str] | None:
+    """The file names listed by the marker in ``folder``, or None when it has no valid
+    marker (none, not a plain file, over 64 kB, not JSON, or not written by this
+    command)."""
+    try:
+        if not stat.S_ISREG(os.lstat(folder / MARKER).st_mode):
+            return None
+        with open(folder / MARKER, "rb") as fh:
+            raw = fh.read(MAX_MARKER_BYTES + 1)
+        data = json.loads(raw.decode("utf-8"))
+    except (OSError, ValueError):  # also a UnicodeDecodeError or a JSONDecodeError
+        return None
+    if len(raw) > MAX_MARKER_BYTES or not isinstance(data, dict):
+        return None
+    files = data.get("files") if data.get("written_by") == MARKER_WRITER else None
+    if not isinstance(files, list) or not all(
+        isinstance(f, str) and f not in ("", ".", "..") and "/" not in f for f in files
+    ):
+        return None
+    return files
+
+
+def _listing(names: list[str]) -> str:
+    """At most three of ``names``, hidden ones (the marker) last."""
+    names = sorted(names, key=lambda n: (n.startswith("."), n))
+    return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+
+
+def out_problem(out: Path, force: bool) -> tuple[str, str] | None:
+    """Why the folder ``out`` cannot take a new result now, as (what is wrong, what to
+    do), or None: it is missing or empty, or (with ``force``) an earlier result of this
+    command and nothing else."""
+    try:
+        if not stat.S_ISDIR(os.stat(out).st_mode):
+            return "exists and is not a folder", "choose a folder name"
+        entries = sorted(os.listdir(out))
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror})", "choose another folder"
+    if not entries:
+        return None
+    if not force:
+        return (
+            f"is not empty (holds {_listing(entries)})",
+            "choose a new or empty folder, or pass --force to replace an earlier result "
+            "of ipp-opt mission",
+        )
+    listed = marker_files(out)
+    if listed is None and MARKER in entries:
+        return (
+            f"holds a {MARKER} file that is not a marker written by ipp-opt mission",
+            "--force replaces only a folder that ipp-opt mission wrote",
+        )
+    if listed is None:
+        return (
+            f"holds {_listing(entries)} but no {MARKER} marker",
+            "--force replaces only a folder written by ipp-opt mission"
+            + (
+                " (older versions wrote no marker: move or delete that result by hand)"
+                if "summary.json" in entries
+                else ""
+            ),
+        )
+    ours = {*listed, MARKER}
+    for name in entries:
+        if name not in ours:
+            return (
+                f"holds {name!r}, which ipp-opt mission did not write",
+                f"--force replaces only what it wrote: move {name!r} out first, or choose "
+                "another folder",
+            )
+        if not stat.S_ISREG(os.lstat(out / name).st_mode):
+            return (
+                f"holds {name!r}, which is not a plain file",
+                "--force replaces only the plain files ipp-opt mission wrote",
+            )
+    return None
+
+
 def check_out(out_text: str, force: bool) -> Path:
-    """The ``--out`` folder, refused if it exists as a file, or holds files without
-    ``--force``, or (with ``--force``) holds something other than a mission result."""
+    """The folder ``--out`` names, symbolic links followed (an absolute path); a
+    ``ValueError`` if it cannot take this run's result: see :func:`out_problem`, and
+    the root, the current folder or one above it are refused too."""
     if not out_text.strip():
         raise ValueError(f"--out must name a folder, got {out_text!r}")
-    out = Path(out_text)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out_text!r} exists and is not a folder")
-    if out.is_dir():
-        entries = sorted(p.name for p in out.iterdir())
-        if entries and not force:
+    try:
+        out = follow_symlinks(out_text)
+    except OSError as exc:
+        raise ValueError(f"--out {out_text!r}: {exc.strerror}") from None
+    if not out.name:
+        raise ValueError(f"--out {out_text!r} is the root folder; name a folder below it")
+    with contextlib.suppress(OSError):  # the current folder may be gone
+        here = Path.cwd().resolve()
+        if out == here or out in here.parents:
             raise ValueError(
-                f"--out {out_text!r} is not empty (holds {', '.join(entries[:3])}"
-                f"{', ...' if len(entries) > 3 else ''}); pass --force to replace an earlier "
-                "result, or choose a new folder"
+                f"--out {out_text!r} is the current folder or holds it; name a folder below it"
             )
-        if entries and force:
-            odd = [p.name for p in out.iterdir() if not p.is_file() or p.is_symlink()]
-            if "summary.json" not in entries or odd:
-                raise ValueError(
-                    f"--force replaces only a mission result folder (summary.json and plain "
-                    f"files); --out {out_text!r} holds "
-                    + (f"{odd[0]!r}, which is not a plain file" if odd else "no summary.json")
-                )
+    problem = out_problem(out, force)
+    if problem is not None:
+        raise ValueError(f"--out {out_text!r} {problem[0]}; {problem[1]}")
     return out
 
 
 @contextlib.contextmanager
-def staging(out: Path):
-    """A temporary sibling of ``out`` to write into; removed unless :func:`publish`
-    moved it into place."""
-    parent = out.parent if str(out.parent) else Path(".")
-    tmp = parent / f".{out.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+def locked(out: Path, out_text: str):
+    """Hold the lock of the folder ``out`` (``.NAME.lock`` beside it, created with the
+    folders above ``out`` and removed at the end); a second holder is refused with a
+    ``ValueError`` naming ``--out``."""
     try:
-        parent.mkdir(parents=True, exist_ok=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, out_text) from None
+    with exclusive_lock(out.with_name(f".{out.name}.lock"), f"--out {out_text!r}", remove=True):
+        yield
+
+
+def _free_name(out: Path, label: str) -> Path:
+    """A visible sibling ``NAME.LABEL-<pid>`` of ``out`` that does not exist yet."""
+    name = out.with_name(f"{out.name}.{label}-{os.getpid()}")
+    while os.path.lexists(name):
+        name = out.with_name(f"{out.name}.{label}-{os.getpid()}-{secrets.token_hex(2)}")
+    return name
+
+
+def discard(old: Path, out: Path) -> None:
+    """Delete ``old``, the earlier result of ``out`` that a new one replaced: the plain
+    files its marker lists, the marker (last), then the folder. Anything else in it is
+    kept, and so is the folder, renamed to a visible ``NAME.kept-<pid>`` beside ``out``,
+    with a warning."""
+    listed = marker_files(old)
+    if listed is not None:
+        for name in listed:
+            with contextlib.suppress(OSError):
+                if stat.S_ISREG(os.lstat(old / name).st_mode):
+                    os.unlink(old / name)
+        with contextlib.suppress(OSError):
+            os.unlink(old / MARKER)
+    try:
+        os.rmdir(old)
+    except OSError:
+        keep = _free_name(out, "kept")
+        with contextlib.suppress(OSError):
+            os.rename(old, keep)
+            old = keep
+        log.warning(
+            "the replaced result %s held files ipp-opt mission did not write; kept them there",
+            old,
+        )
+
+
+def clean_stale(out: Path) -> None:
+    """Clean up what killed runs left beside ``out`` (call it with the lock held):
+    their temporary folders are removed; an earlier result one had moved aside
+    (``.old``) is discarded if a new result took its place, else put back at ``out``."""
+    for p in stale_siblings(out):
+        try:
+            if not stat.S_ISDIR(os.lstat(p).st_mode):
+                continue
+            if p.name.endswith(".tmp"):
+                shutil.rmtree(p)
+                log.info("removed %s, left by a killed run", p)
+            elif os.path.lexists(out):
+                discard(p, out)
+            else:
+                os.rename(p, out)
+                log.warning("put back the earlier result %s that a killed run had moved aside", out)
+        except OSError as exc:
+            log.warning("could not clean up %s, left by a killed run: %s", p, exc)
+
+
+@contextlib.contextmanager
+def staging(out: Path, out_text: str | None = None):
+    """A temporary sibling of ``out`` to write into; removed unless :func:`publish`
+    moved it away (into place, or aside to keep it)."""
+    tmp = temporary_sibling(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
         os.mkdir(tmp, 0o777)  # the umask applies, as to the folder made by hand
     except OSError as exc:
-        raise OSError(exc.errno, exc.strerror, str(out)) from None
+        raise OSError(exc.errno, exc.strerror, out_text or str(out)) from None
     try:
         yield tmp
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def publish(tmp: Path, out: Path) -> None:
-    """Rename the complete folder ``tmp`` to ``out``, replacing an earlier ``out``.
+def publish(tmp: Path, out: Path, out_text: str | None = None, force: bool = True) -> None:
+    """Rename the complete folder ``tmp`` to ``out`` if ``out`` can still take it
+    (:func:`out_problem`, checked again now): onto nothing or an empty folder in one
+    rename, which the system refuses if a file appeared in the meantime; with ``force``,
+    an earlier result is moved aside first and discarded after (:func:`discard`).
 
-    SIGINT, SIGTERM and SIGHUP are held until the renames are done, so an interrupt cannot
-    leave the old result moved aside and the new one not yet in place.
+    If ``out`` changed during the flight it is left as it is, ``tmp`` is renamed to a
+    visible ``NAME.result-<pid>`` beside it and a ``ValueError`` names both. SIGINT,
+    SIGTERM and SIGHUP are held until the renames are done, so an interrupt cannot leave
+    the old result moved aside and the new one not yet in place.
     """
+    out_text = str(out) if out_text is None else out_text
     blocked = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
     old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
-    old = None
+    old = kept = None
     try:
-        if out.exists():
-            old = out.with_name(f"{tmp.name[:-4]}.old")
-            os.rename(out, old)
-        try:
-            os.rename(tmp, out)
-        except OSError:
-            if old is not None:
-                os.rename(old, out)  # put the earlier result back
-                old = None
-            raise
+        problem = out_problem(out, force)
+        if problem is None:
+            if force and os.path.isdir(out) and os.listdir(out):
+                old = temporary_sibling(out, "old")
+                os.rename(out, old)
+            try:
+                os.rename(tmp, out)
+            except OSError as exc:
+                if old is not None:
+                    os.rename(old, out)  # put the earlier result back
+                    old = None
+                if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR):
+                    raise
+                problem = out_problem(out, force) or ("is in the way", "")
+        if problem is not None:
+            kept = _free_name(out, "result")
+            os.rename(tmp, kept)
         with contextlib.suppress(OSError):  # make the renames durable
             fd = os.open(out.parent if str(out.parent) else ".", os.O_RDONLY)
             try:
@@ -205,8 +403,13 @@ def publish(tmp: Path, out: Path) -> None:
                 os.close(fd)
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+    if kept is not None:
+        raise ValueError(
+            f"--out {out_text!r} changed during the flight: it {problem[0]}. It was left as "
+            f"it is; the finished result is in {str(kept)!r} (move it where you want it)"
+        )
     if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        discard(old, out)
 
 
 def run(args) -> int:
@@ -250,24 +453,29 @@ def run(args) -> int:
 
             return run_mission(scenario, f, seed=args.seed, progress=progress)
 
-    with staging(out) as tmp:
-        result = mission(formulation, formulation.name)
-        reference = None
-        if not args.no_reference and formulation.name != "lawnmower":
-            reference = mission(formulations.get("lawnmower"), "lawnmower (reference)")
-        writers = (
-            lambda p: write_trajectory_csv(p, result.trajectory, args.rate),
-            lambda p: result.trajectory.save(p),
-            lambda p: write_metrics_csv(p, result),
-            lambda p: write_summary_json(p, result, reference, scenario),
-            lambda p: mission_figure(result, scenario, p, reference),
-        )
-        for name, write in zip(RESULT_FILES, writers, strict=True):
-            try:
-                write(tmp / name)
-            except OSError as exc:  # name the file the user asked for, not the staging one
-                raise OSError(exc.errno, exc.strerror, str(out / name)) from None
-        publish(tmp, out)
+    shown = Path(args.out)  # name files as the user did, not by the followed path
+    with locked(out, args.out):
+        clean_stale(out)
+        check_out(args.out, args.force)  # again, now that no other run can change it
+        with staging(out, args.out) as tmp:
+            result = mission(formulation, formulation.name)
+            reference = None
+            if not args.no_reference and formulation.name != "lawnmower":
+                reference = mission(formulations.get("lawnmower"), "lawnmower (reference)")
+            writers = (
+                lambda p: write_trajectory_csv(p, result.trajectory, args.rate),
+                lambda p: result.trajectory.save(p),
+                lambda p: write_metrics_csv(p, result),
+                lambda p: write_summary_json(p, result, reference, scenario),
+                lambda p: mission_figure(result, scenario, p, reference),
+                lambda p: atomic_write_text(p, marker_text()),  # last: the folder is complete
+            )
+            for name, write in zip((*RESULT_FILES, MARKER), writers, strict=True):
+                try:
+                    write(tmp / name)
+                except OSError as exc:  # name the file the user asked for, not the staging one
+                    raise OSError(exc.errno, exc.strerror, str(shown / name)) from None
+            publish(tmp, out, args.out, args.force)
     s = summary(result, reference, scenario)
     fin = s["final"]
     print(
@@ -281,5 +489,5 @@ def run(args) -> int:
             else ""
         )
     )
-    print(f"wrote {out}/{', '.join(RESULT_FILES)}")
+    print(f"wrote {shown}/{', '.join(RESULT_FILES)}")
     return 0
