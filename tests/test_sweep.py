@@ -3,6 +3,7 @@ recomputed, failed missions recorded, clear errors; statistics checked by hand."
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -284,3 +285,276 @@ def test_entropy_cdf_by_hand():
     rows = stats.entropy_cdf(spec, trials, levels=3)
     at10 = [(e, c) for f, t, e, c in rows if t == 10.0]
     assert at10 == [(0.0, 0.5), (5000.0, 0.5), (10000.0, 1.0)]
+
+
+# ------------------------------------------------------- reproducibility and safety
+
+ROOT = Path(__file__).resolve().parents[1]
+ORPHAN_TIMEOUT_S = 15.0  # s: workers look at their parent every 0.5 s (or die at once)
+WORKERS_UP_TIMEOUT_S = 120.0  # s: two spawned workers import numpy, scipy, casadi
+
+
+def _copy(reference, tmp_path, name="copy"):
+    out = tmp_path / name
+    shutil.copytree(reference, out)
+    return out
+
+
+def _argv(out, *extra):
+    return ["sweep", "--formulations", ",".join(NAMES), "--seeds", "0-2", "--budget",
+            str(BUDGET_S), "--jobs", "1", "--no-progress", "--out", str(out), *extra]  # fmt: skip
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def test_the_lock_file_pins_every_runtime_dependency_and_no_dev_tool():
+    import tomllib
+    from importlib import metadata
+
+    from packaging.requirements import Requirement
+
+    pins = {}
+    for line in (ROOT / "requirements-lock.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, _, version = line.partition("==")
+            pins[name.lower()] = version
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    for text in project["dependencies"]:
+        req = Requirement(text)
+        assert req.name.lower() in pins, req.name
+        assert req.specifier.contains(pins[req.name.lower()]), (req, pins[req.name.lower()])
+    for dev in ("pytest", "hypothesis", "ruff", "dask", "distributed", "minsnap-trajectories"):
+        assert dev not in pins, dev
+    # the packages a sweep records are pinned at the versions installed here (make's venv)
+    for name in sweep.VERSION_PACKAGES:
+        if name != "ipp-opt":
+            assert pins[name] == metadata.version(name), name
+
+
+def test_resuming_with_other_versions_is_refused_unless_asked(reference, tmp_path, capsys):
+    out = _copy(reference, tmp_path)
+    settings = json.loads((out / "sweep.json").read_text())
+    settings["versions"]["numpy"] = "0.0.1"
+    (out / "sweep.json").write_text(json.dumps(settings))
+    sweep.trial_path(out, "lawnmower", 2).unlink()  # one trial left to run
+    before = _files(out)
+    assert main(_argv(out)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("ipp-opt sweep: error:"), err
+    installed = sweep.versions()["numpy"]
+    for word in ("numpy 0.0.1", f"numpy {installed}", "--allow-version-change",
+                 "requirements-lock.txt", "new --out"):  # fmt: skip
+        assert word in err, word
+    assert _files(out) == before
+    # asked for: resumed, and the mix is recorded (sweep.json, summary.md, stderr)
+    assert main(_argv(out, "--allow-version-change")) == 0
+    err = capsys.readouterr().err
+    assert f"numpy 0.0.1 recorded, {installed} runs the 1 remaining trials" in err
+    resumed = json.loads((out / "sweep.json").read_text())["resumed_with"]
+    assert len(resumed) == 1 and resumed[0]["trials_done_before"] == 5
+    assert resumed[0]["changed"] == {"numpy": {"recorded": "0.0.1", "installed": installed}}
+    assert (
+        f"**Mixed versions**: resumed after 5 of 6 trials with numpy 0.0.1 → {installed}"
+        in (out / "summary.md").read_text()
+    )
+    # the latest run's versions are the reference now: no flag needed to rerun
+    assert main(_argv(out)) == 0
+
+
+def test_a_second_sweep_into_the_same_folder_is_refused(reference, tmp_path, capsys):
+    from ipp_opt._files import exclusive_lock
+
+    out = _copy(reference, tmp_path)
+    sweep.trial_path(out, "lawnmower", 2).unlink()
+    before = _files(out)
+    with exclusive_lock(out / sweep.LOCK_NAME, "the first sweep"):  # another run holds it
+        assert main(_argv(out)) == 2
+        err = capsys.readouterr().err
+        assert "in use by another ipp-opt run" in err and err.count("\n") == 1, err
+        assert main(["sweep", "--summarise", str(out)]) == 2
+        assert "in use" in capsys.readouterr().err
+        with pytest.raises(ValueError, match="in use"):
+            sweep.run_sweep(out, _spec(), sweep.Backend("local", 1), progress=False)
+    assert _files(out) == before
+    assert main(_argv(out)) == 0  # once it is free
+
+
+def test_a_sweep_holds_its_lock_while_it_runs_and_summarises(tmp_path, monkeypatch):
+    from ipp_opt._files import exclusive_lock
+
+    out = tmp_path / "held"
+    seen = []
+
+    def held(what):
+        with pytest.raises(ValueError, match="in use"), exclusive_lock(out / "sweep.lock", "x"):
+            pass
+        seen.append(what)
+
+    real = stats.summarise
+    monkeypatch.setattr(stats, "summarise", lambda d: (held("summarise"), real(d))[1])
+    spec = _spec(seeds=(0,), names=("lawnmower",))
+    backend = sweep.Backend("local", 1)
+    sweep.run_sweep(out, spec, backend, progress=False, on_record=lambda r: held("record"))
+    assert seen == ["record", "summarise"]
+    with exclusive_lock(out / "sweep.lock", "x"):  # released at the end
+        pass
+
+
+def test_out_must_be_new_empty_or_a_sweep(tmp_path, capsys):
+    (tmp_path / "photos").mkdir()
+    (tmp_path / "photos" / "a.jpg").write_bytes(b"mine")
+    assert main(_argv(tmp_path / "photos")) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "holds no sweep.json (holds a.jpg)" in err, err
+    assert _files(tmp_path) == {"photos/a.jpg": b"mine"}
+    # an empty folder, or one with only a lock file or a killed write's temp file, is fine
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / ".sweep.json.123.abcd.tmp").write_text("{")
+    spec = _spec(seeds=(0,), names=("lawnmower",))
+    assert sweep.check_out(tmp_path / "empty") == tmp_path / "empty"
+    sweep.run_sweep(tmp_path / "empty", spec, sweep.Backend("local", 1), progress=False)
+    with pytest.raises(ValueError, match="trials/lawnmower of the sweep folder"):
+        sweep.check_out(tmp_path / "empty" / "trials" / "lawnmower")
+
+
+def test_summarise_names_the_corrupt_and_missing_trials(reference, tmp_path, capsys):
+    out = _copy(reference, tmp_path)
+    sweep.trial_path(out, "information-local", 0).write_text("{truncated")
+    sweep.trial_path(out, "lawnmower", 2).unlink()
+    assert main(["sweep", "--summarise", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert cap.err.count("\n") == 1 and cap.err.startswith("ipp-opt sweep: warning:"), cap.err
+    assert (
+        "2 trials left out: 1 corrupt (information-local seed 0) and 1 missing (lawnmower seed 2)"
+        in cap.err
+    )
+    md = (out / "summary.md").read_text()
+    assert "| formulation | seeds | n (used) | failed | corrupt | missing |" in md
+    assert "| information-local | 3 | 2 | 0 | 1 | 0 |" in md
+    assert "| lawnmower | 3 | 2 | 0 | 0 | 1 |" in md
+    assert "2 trials left out" in md
+    assert (
+        ",entropy_bits,".join(["", ""])
+        and "information-local,20," in (out / "summary.csv").read_text()
+    )
+    n_used = {
+        (ln.split(",")[0], ln.split(",")[-1])
+        for ln in (out / "summary.csv").read_text().splitlines()[1:]
+        if ",entropy_bits," in ln and ln.split(",")[1] == "20"
+    }
+    assert n_used == {("information-local", "2"), ("lawnmower", "2")}
+    # many: the first few names, then "..."
+    assert stats.problems_text([], [("a", s) for s in range(5)]) == (
+        "5 trials left out: 5 missing (a seed 0, a seed 1, a seed 2, ...)"
+    )
+
+
+def test_sizes_are_refused_before_anything_is_allocated():
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="more than 100,000 seeds"):
+        sweep.parse_seeds("0-99999999")
+    with pytest.raises(ValueError, match="more than 100,000 seeds"):
+        sweep.parse_seeds("0-60000,70000-130000")
+    with pytest.raises(ValueError, match=r"2\^63 - 1"):
+        sweep.parse_seeds(str(2**64))
+    with pytest.raises(ValueError, match="= 120,000 trials, more than the limit 100,000"):
+        sweep.SweepSpec.create(Scenario(), ("lawnmower", "information-none"), range(60_000))
+    with pytest.raises(ValueError, match="jobs must be at most 1,024"):
+        sweep.Backend("local", 5000)
+    assert time.perf_counter() - t0 < 1.0
+    assert len(sweep.parse_seeds("0-99999")) == sweep.MAX_SEEDS  # the limit itself is fine
+
+
+def _live_in_group(pgid: int) -> list[int]:
+    """Pids of the processes of process group ``pgid`` that are not zombies (/proc)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        state, _ppid, pgrp = stat[stat.rindex(")") + 2 :].split()[:3]
+        if int(pgrp) == pgid and state != "Z":
+            pids.append(int(d.name))
+    return pids
+
+
+def _threads(pid: int) -> int:
+    try:
+        return len(os.listdir(f"/proc/{pid}/task"))
+    except OSError:
+        return 0
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_kill_9_of_the_parent_leaves_no_worker_behind(tmp_path):
+    cmd = [sys.executable, "-m", "ipp_opt.cli", "sweep", "--formulations", "information-local",
+           "--seeds", "0-39", "--budget", "60", "--jobs", "2", "--no-progress",
+           "--out", str(tmp_path / "o")]  # fmt: skip
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    pgid = proc.pid  # its own session and process group: every child is in it
+    try:
+        deadline = time.monotonic() + WORKERS_UP_TIMEOUT_S
+        while True:  # both workers past their initializer (main thread + the watchdog)
+            workers = [
+                p
+                for p in _live_in_group(pgid)
+                if p != proc.pid and b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()
+            ]
+            if len(workers) == 2 and all(_threads(p) >= 2 for p in workers):
+                break
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline, "the workers did not start"
+            time.sleep(0.05)
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + ORPHAN_TIMEOUT_S
+        while left := _live_in_group(pgid):
+            assert time.monotonic() < deadline, f"left behind: {left}"
+            time.sleep(0.1)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(pgid, signal.SIGKILL)  # this test's own processes only
+        proc.wait()
+
+
+def test_dask_local_is_quiet_and_binds_no_dashboard(tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    out = tmp_path / "dask"
+    cmd = [sys.executable, "-m", "ipp_opt.cli", "sweep", "--formulations", "lawnmower",
+           "--seeds", "0", "--budget", "5", "--dask-local", "1", "--no-progress",
+           "--out", str(out)]  # fmt: skip
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sweep: 1 formulations x 1 seeds"), lines
+    # the cluster's arguments: no dashboard, no well-known port, unless asked
+    import distributed
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake(**kwargs):
+        seen.append(kwargs)
+        raise Stop
+
+    monkeypatch.setattr(distributed, "LocalCluster", fake)
+    task = [(_spec().scenario_toml, "lawnmower", 0)]
+    for dashboard in (None, "localhost:8799"):
+        with pytest.raises(Stop):
+            list(sweep.Backend("dask-local", 1, dashboard=dashboard).run(task))
+    assert seen[0]["dashboard_address"] == "127.0.0.1:0"
+    assert seen[0]["scheduler_kwargs"] == {"dashboard": False}
+    assert seen[1]["dashboard_address"] == "localhost:8799"
+    assert seen[1]["scheduler_kwargs"] == {"dashboard": True}
+    assert main(["sweep", "--dask-dashboard", ":8787", "--out", str(tmp_path / "x")]) == 2

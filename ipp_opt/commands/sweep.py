@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import sys
 
+from ipp_opt.experiments.sweep import MAX_JOBS, MAX_SEEDS, MAX_TRIALS
+
 
 def register(subparsers):
     p = subparsers.add_parser(
@@ -14,7 +16,9 @@ def register(subparsers):
         "trial under trials/, written when it finishes; rerunning resumes, skipping finished "
         "trials. Then writes summary.csv (formulation,t,metric,mean,ci_low,ci_high,n), "
         "entropy_cdf.csv and summary.md. With --summarise DIR, only rebuilds those from the "
-        "trial files. See docs/experiments.md.",
+        "trial files. --out must be new, empty or a sweep folder; one run at a time holds it. "
+        f"Limits: {MAX_SEEDS:,} seeds, {MAX_TRIALS:,} trials (formulations x seeds), "
+        f"{MAX_JOBS:,} workers. See docs/experiments.md.",
     )
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the seed's)")
     p.add_argument(
@@ -37,6 +41,18 @@ def register(subparsers):
         "--dask-local", type=int, metavar="N", help="start a local Dask cluster of N workers"
     )
     workers.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask scheduler")
+    p.add_argument(
+        "--dask-dashboard",
+        metavar="ADDRESS",
+        help="with --dask-local: serve the Dask dashboard there, e.g. localhost:8787 "
+        "(default: no dashboard; Dask's log lines only with -v)",
+    )
+    p.add_argument(
+        "--allow-version-change",
+        action="store_true",
+        help="resume a sweep recorded with other package versions (the mix is recorded in "
+        "sweep.json and summary.md); default: refused",
+    )
     p.add_argument("--out", metavar="DIR", help="sweep folder (required unless --summarise)")
     p.add_argument(
         "--summarise",
@@ -51,17 +67,22 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def _positive_int(name: str, value) -> int:
+def _positive_int(name: str, value, limit: int | None = None) -> int:
     if value is None:
         return None
     if value < 1:
         raise ValueError(f"{name} must be >= 1, got {value}")
+    if limit is not None and value > limit:
+        raise ValueError(f"{name} must be at most {limit:,}, got {value}")
     return value
 
 
 def run(args) -> int:
+    import logging
+
+    from ipp_opt._files import exclusive_lock
     from ipp_opt.experiments import sweep
-    from ipp_opt.experiments.stats import summarise
+    from ipp_opt.experiments.stats import problems_text, summarise_report
 
     if args.summarise:
         conflicting = [
@@ -73,45 +94,85 @@ def run(args) -> int:
                 ("--seeds", args.seeds),
                 ("--trials", args.trials),
                 ("--budget", args.budget),
+                ("--jobs", args.jobs),
+                ("--dask-local", args.dask_local),
+                ("--scheduler", args.scheduler),
+                ("--dask-dashboard", args.dask_dashboard),
+                ("--retry-failed", args.retry_failed or None),
+                ("--allow-version-change", args.allow_version_change or None),
             )
             if v is not None
         ]
         if conflicting:
             raise ValueError(f"--summarise takes only DIR, not {', '.join(conflicting)}")
-        path = summarise(args.summarise)
+        src = args.summarise
+        sweep.read_settings(src)  # a clear error, and no lock file, if DIR is not a sweep
+        with exclusive_lock(f"{src}/{sweep.LOCK_NAME}", f"--summarise {src!r}"):
+            path, corrupt, missing = summarise_report(src)
+        note = problems_text(corrupt, missing)
+        if note:
+            logging.getLogger("ipp_opt.experiments.sweep").warning(
+                "%s; summary.md says n per formulation (rerun the sweep to compute them)", note
+            )
         print(f"wrote {path}, {path.parent / 'entropy_cdf.csv'}, {path.parent / 'summary.md'}")
         return 0
     if not args.out:
         raise ValueError("--out DIR is required (or --summarise DIR)")
+    if args.dask_dashboard is not None and args.dask_local is None:
+        raise ValueError(
+            f"--dask-dashboard {args.dask_dashboard!r} needs --dask-local (a cluster this run "
+            "starts)"
+        )
+    if args.dask_dashboard is not None and not args.dask_dashboard.strip():
+        raise ValueError("--dask-dashboard must be an address like localhost:8787, got ''")
     import dataclasses
 
     from ipp_opt.scenario import Scenario
 
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
-    if args.budget is not None:
-        if not math.isfinite(args.budget) or args.budget <= 0:
-            raise ValueError(f"--budget must be a positive number of seconds, got {args.budget}")
-        scenario = dataclasses.replace(scenario, budget_s=args.budget)
     names = sweep.parse_formulations(args.formulations or ",".join(sweep.DEFAULT_FORMULATIONS))
     if args.seeds is not None:
         seeds = sweep.parse_seeds(args.seeds)
     else:
-        seeds = tuple(range(_positive_int("--trials", args.trials) or sweep.DEFAULT_TRIALS))
+        n = _positive_int("--trials", args.trials, MAX_SEEDS) or sweep.DEFAULT_TRIALS
+        seeds = range(n)
+    sweep.check_trial_count(len(names), len(seeds))
     if args.scheduler:
-        backend = sweep.Backend("dask", address=args.scheduler)
+        backend = sweep.Backend("dask", address=args.scheduler, verbose=args.verbose > 0)
     elif args.dask_local is not None:
-        backend = sweep.Backend("dask-local", _positive_int("--dask-local", args.dask_local))
-    else:
-        backend = sweep.Backend("local", _positive_int("--jobs", args.jobs))
-    spec = sweep.SweepSpec.create(scenario, names, seeds)
-    if not getattr(args, "quiet", False):
-        print(
-            f"sweep: {len(names)} formulations x {len(seeds)} seeds, budget "
-            f"{scenario.budget_s:g} s, on {backend.describe()} -> {args.out}",
-            file=sys.stderr,
+        backend = sweep.Backend(
+            "dask-local",
+            _positive_int("--dask-local", args.dask_local, MAX_JOBS),
+            dashboard=args.dask_dashboard,
+            verbose=args.verbose > 0,
         )
+    else:
+        backend = sweep.Backend("local", _positive_int("--jobs", args.jobs, MAX_JOBS))
+    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    if args.budget is not None:
+        if not math.isfinite(args.budget) or args.budget <= 0:
+            raise ValueError(f"--budget must be a positive number of seconds, got {args.budget}")
+        try:
+            scenario = dataclasses.replace(scenario, budget_s=args.budget)
+        except ValueError as exc:
+            raise ValueError(f"--budget {args.budget:g}: {exc}") from None
+    spec = sweep.SweepSpec.create(scenario, names, seeds)
+
+    def started():  # every check passed, the folder's lock held: nothing more to refuse
+        if not getattr(args, "quiet", False):
+            print(
+                f"sweep: {len(names)} formulations x {len(seeds)} seeds, budget "
+                f"{scenario.budget_s:g} s, on {backend.describe()} -> {args.out}",
+                file=sys.stderr,
+            )
+
     report = sweep.run_sweep(
-        args.out, spec, backend, progress=args.progress, retry_failed=args.retry_failed
+        args.out,
+        spec,
+        backend,
+        progress=args.progress,
+        retry_failed=args.retry_failed,
+        allow_version_change=args.allow_version_change,
+        on_start=started,
     )
     print(
         f"{report.total} trials: {report.computed} run, {report.skipped} already done, "

@@ -31,6 +31,8 @@ DPI = 150  # raster resolution of the PNGs: sharp on screen, small files
 REFERENCE = "lawnmower"
 FIG3 = ("information-local", "classification-local", "time-varying-local", REFERENCE)
 FIG4 = ("time-varying-none", "time-varying-local", "time-varying-global", REFERENCE)
+# the files ``ipp-opt figures`` writes, each as every one of FORMATS
+STEMS = ("fig1_paths", "fig3_objectives", "fig4_optimisers", "all_formulations", "entropy_cdf")
 PANELS = (
     ("entropy_bits", "map entropy [bits]"),
     ("classification_rate", "classification rate"),

@@ -14,7 +14,9 @@ Files: ``summary.csv`` (exactly ``formulation,t,metric,mean,ci_low,ci_high,n``),
 ``entropy_cdf.csv`` (``formulation,t,entropy_bits,cdf``: the seed paper's CDF of
 entropy over a time histogram, the fraction of trials whose entropy at ``t`` is at
 most the level) and ``summary.md`` (tables at three times, replan wall times,
-failures and the planner's status counts).
+failures, the trials used per formulation, version mixes and the planner's status
+counts).  :func:`trial_problems` names the trials left out because their file is
+missing or corrupt.
 """
 
 from __future__ import annotations
@@ -241,7 +243,40 @@ def _status_counts(records) -> Counter:
     return counts
 
 
-def summary_markdown(spec, trials, rows) -> str:
+def trial_problems(out, spec, trials) -> tuple[list, list]:
+    """``(corrupt, missing)``: the (formulation, seed) trials of ``spec`` without a valid
+    record in ``trials``, split by whether ``out`` holds a file for them (corrupt,
+    truncated, or another sweep's) or none (not run yet, or deleted)."""
+    from ipp_opt.experiments.sweep import trial_path
+
+    corrupt, missing = [], []
+    for f, s in spec.trials():
+        if (f, s) not in trials:
+            (corrupt if trial_path(out, f, s).exists() else missing).append((f, s))
+    return corrupt, missing
+
+
+PROBLEM_NAMES = 3  # trials named in a line about missing or corrupt ones
+
+
+def problems_text(corrupt, missing, names: int = PROBLEM_NAMES) -> str:
+    """One line: ``"2 trials corrupt (lawnmower seed 1, ...) and 1 missing (...)"``, or ""."""
+
+    def part(what, keys):
+        shown = ", ".join(f"{f} seed {s}" for f, s in keys[:names])
+        return f"{len(keys)} {what} ({shown}{', ...' if len(keys) > names else ''})"
+
+    parts = [part(w, k) for w, k in (("corrupt", corrupt), ("missing", missing)) if k]
+    if not parts:
+        return ""
+    n = len(corrupt) + len(missing)
+    return f"{n} trial{'s' if n > 1 else ''} left out: " + " and ".join(parts)
+
+
+def summary_markdown(spec, trials, rows, problems=None, resumed=()) -> str:
+    """summary.md's text.  ``problems``: :func:`trial_problems`' ``(corrupt, missing)``
+    (default: every trial without a record counts as missing); ``resumed``: the
+    ``resumed_with`` entries of sweep.json (runs with other package versions)."""
     scenario = spec.scenario
     times = _report_times(scenario.budget_s)
     index = {(f, m, t): (mean, lo, hi, n) for f, t, m, mean, lo, hi, n in rows}
@@ -254,7 +289,37 @@ def summary_markdown(spec, trials, rows) -> str:
         f"{scenario.budget_s:g} s; mean and {CONFIDENCE:.0%} t-interval over the trials "
         f"(ratios: per field, to the {REFERENCE} on the same seed). Rebuilt from the trial "
         "files by `ipp-opt sweep --summarise`.",
+        "",
+        "## Trials used",
+        "",
+        "n: the ok trials in the statistics (failed, corrupt and missing ones are left out).",
+        "",
+        "| formulation | seeds | n (used) | failed | corrupt | missing |",
+        "|---|---|---|---|---|---|",
     ]
+    if problems is None:
+        problems = ([], [(f, s) for f, s in spec.trials() if (f, s) not in trials])
+    corrupt, missing = problems
+    for f in spec.formulations:
+        n_fail = sum(1 for s in spec.seeds if trials.get((f, s), {}).get("status") == "failed")
+        n_bad = sum(1 for g, _ in corrupt if g == f)
+        n_missing = sum(1 for g, _ in missing if g == f)
+        lines.append(
+            f"| {f} | {len(spec.seeds)} | {len(ok[f])} | {n_fail} | {n_bad} | {n_missing} |"
+        )
+    note = problems_text(corrupt, missing)
+    if note:
+        lines += ["", f"{note}; rerun the sweep to compute them."]
+    for entry in resumed:
+        changed = ", ".join(
+            f"{k} {v['recorded']} → {v['installed']}" for k, v in entry["changed"].items()
+        )
+        lines += [
+            "",
+            f"**Mixed versions**: resumed after {entry['trials_done_before']} of "
+            f"{entry['trials_total']} trials with {changed} (`--allow-version-change`; "
+            "see sweep.json's `resumed_with`).",
+        ]
     cols = [
         ("entropy_bits", "entropy [bits]", ".0f"),
         ("entropy_bits" + RATIO_SUFFIX, f"entropy / {REFERENCE}", ".3f"),
@@ -312,23 +377,30 @@ def summary_markdown(spec, trials, rows) -> str:
         for f, s in spec.trials()
         if trials.get((f, s), {}).get("status") == "failed"
     ]
-    missing = [(f, s) for f, s in spec.trials() if (f, s) not in trials]
     if failures:
         lines += ["", "## Failed trials", ""]
         lines += [f"- {f} seed {s}: {err}" for f, s, err in failures]
-    if missing:
-        lines += ["", f"{len(missing)} trials have no (valid) file yet; rerun the sweep."]
     return "\n".join(lines) + "\n"
 
 
 def summarise(out) -> Path:
     """Rebuild ``summary.csv``, ``entropy_cdf.csv`` and ``summary.md`` in the sweep
-    folder ``out`` from its ``sweep.json`` and trial files; returns summary.csv's path."""
-    from ipp_opt.experiments.sweep import read_settings, read_trials
+    folder ``out`` from its ``sweep.json`` and trial files; returns summary.csv's path
+    (:func:`summarise_report` also says which trials were left out).  Takes no lock:
+    ``ipp-opt sweep --summarise`` and ``run_sweep`` hold the folder's."""
+    return summarise_report(out)[0]
+
+
+def summarise_report(out) -> tuple[Path, list, list]:
+    """:func:`summarise`, returning ``(summary.csv's path, corrupt, missing)`` (the
+    trials left out, see :func:`trial_problems`)."""
+    from ipp_opt.experiments.sweep import read_settings, read_settings_json, read_trials
 
     out = Path(out)
     spec = read_settings(out)
     trials = read_trials(out, spec)
+    problems = trial_problems(out, spec, trials)
+    resumed = read_settings_json(out).get("resumed_with") or []
     _, rows = summary_rows(spec, trials)
     text = [",".join(SUMMARY_COLUMNS)]
     text += [
@@ -339,5 +411,5 @@ def summarise(out) -> Path:
     cdf = ["formulation,t,entropy_bits,cdf"]
     cdf += [f"{f},{_num(t)},{_num(e)},{_num(c)}" for f, t, e, c in entropy_cdf(spec, trials)]
     atomic_write_text(out / "entropy_cdf.csv", "\n".join(cdf) + "\n")
-    atomic_write_text(out / "summary.md", summary_markdown(spec, trials, rows))
-    return path
+    atomic_write_text(out / "summary.md", summary_markdown(spec, trials, rows, problems, resumed))
+    return path, *problems

@@ -10,8 +10,16 @@ A sweep folder ``DIR`` holds
   ``summary.json`` object, its metrics series, its images, and a SHA-256 checksum of
   the rest.  A file that is missing, truncated, corrupt or from another scenario is
   recomputed, never used; a finished one is never recomputed.
-- ``summary.csv`` and ``summary.md`` (:mod:`ipp_opt.experiments.stats`), rebuilt from
-  the trial files alone.
+- ``summary.csv``, ``entropy_cdf.csv`` and ``summary.md``
+  (:mod:`ipp_opt.experiments.stats`), rebuilt from the trial files alone.
+- ``sweep.lock``: an empty lock file; a run holds it (``flock``) from its first check to
+  its summary, so a second run into the same folder is refused at once.
+
+``--out`` must be new, empty or a sweep folder; resuming with other package versions than
+the ones recorded is refused unless asked for (``allow_version_change``), and then the mix
+is recorded in ``sweep.json`` and ``summary.md``.  Sizes are bounded up front
+(:data:`MAX_SEEDS`, :data:`MAX_TRIALS`, :data:`MAX_JOBS`), and the worker processes of
+``--jobs N`` exit when the coordinating process dies, even by SIGKILL.
 
 A trial is ``run_mission(scenario, formulations.get(name), seed)``: its record depends
 only on (scenario, formulation, seed), never on the backend, the worker count or the
@@ -22,17 +30,20 @@ on.  Each trial runs with one BLAS thread (threadpoolctl), whatever the environm
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import logging
 import os
 import sys
+import threading
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-from ipp_opt._files import atomic_write_text
+from ipp_opt._files import atomic_write_text, exclusive_lock
 
 TRIAL_SCHEMA = "ipp-opt.trial/1"  # bump when a trial file's layout changes
 SWEEP_SCHEMA = "ipp-opt.sweep/1"  # bump when sweep.json's layout changes
@@ -49,14 +60,30 @@ DEFAULT_FORMULATIONS = (
 )
 VERSION_PACKAGES = ("ipp-opt", "numpy", "scipy", "cma", "toppra", "osqp", "casadi")
 _BLAS_THREADS = 1  # missions are many small solves: extra BLAS threads only fight for cores
+# bounds checked before anything is allocated or run: a typo such as --seeds 0-99999999
+# would otherwise build a list of 10^8 trials and run for years
+MAX_SEEDS = 100_000  # seeds of one sweep (the seed paper: 260)
+MAX_TRIALS = 100_000  # formulations x seeds (about 5 CPU-days at the local CMA-ES's ~4 s)
+MAX_SEED = 2**63 - 1  # as ipp-opt mission's --seed: SeedSequence entropy, 64-bit portable
+MAX_JOBS = 1024  # worker processes or Dask workers started by one sweep
+LOCK_NAME = "sweep.lock"
+# the files a sweep folder's owner writes (trials/ as a whole, figures/ by ipp-opt figures)
+SWEEP_FILES = ("sweep.json", "summary.csv", "summary.md", "entropy_cdf.csv", LOCK_NAME)
+TRIALS_DIR = "trials"
+FIGURES_DIR = "figures"  # ipp-opt figures' default output folder
+_WATCHDOG_S = 0.5  # s between a worker's looks at whether its parent is still alive
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 # ------------------------------------------------------------------------- settings
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
-    """Seeds from ``"0-259"``, ``"3"`` or ``"0,2,5-9"`` (ranges inclusive)."""
-    seeds: list[int] = []
+    """Seeds from ``"0-259"``, ``"3"`` or ``"0,2,5-9"`` (ranges inclusive); at most
+    :data:`MAX_SEEDS` of them, each at most :data:`MAX_SEED` (checked before any list is
+    built)."""
+    parts: list[tuple[int, int, str]] = []
+    count = 0
     for part in str(text).split(","):
         part = part.strip()
         lo, sep, hi = part.partition("-")
@@ -69,7 +96,15 @@ def parse_seeds(text: str) -> tuple[int, ...]:
             ) from None
         if a < 0 or b < a:
             raise ValueError(f"--seeds range {part!r} must satisfy 0 <= first <= last")
-        seeds.extend(range(a, b + 1))
+        if b > MAX_SEED:
+            raise ValueError(f"--seeds {part!r}: seeds must lie in [0, 2^63 - 1]")
+        count += b - a + 1
+        if count > MAX_SEEDS:
+            raise ValueError(
+                f"--seeds {text!r} lists more than {MAX_SEEDS:,} seeds, the limit of one sweep"
+            )
+        parts.append((a, b, part))
+    seeds = [s for a, b, _ in parts for s in range(a, b + 1)]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds lists a seed twice: {text!r}")
     return tuple(seeds)
@@ -103,11 +138,16 @@ class SweepSpec:
     @classmethod
     def create(cls, scenario, formulations: Sequence[str], seeds: Sequence[int]) -> SweepSpec:
         names = parse_formulations(formulations)
+        if len(seeds) > MAX_SEEDS:
+            raise ValueError(f"seeds: {len(seeds):,} seeds, more than the limit {MAX_SEEDS:,}")
         seeds = tuple(int(s) for s in seeds)
         if not seeds:
             raise ValueError("a sweep needs at least one seed")
-        if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-            raise ValueError(f"seeds must be distinct non-negative integers, got {seeds}")
+        if any(not 0 <= s <= MAX_SEED for s in seeds) or len(set(seeds)) != len(seeds):
+            raise ValueError(
+                f"seeds must be distinct integers in [0, 2^63 - 1], got {_seed_text(seeds)}"
+            )
+        check_trial_count(len(names), len(seeds))
         return cls(scenario.to_toml(inline_mask=True), names, seeds)
 
     @property
@@ -125,6 +165,16 @@ class SweepSpec:
         return [(f, s) for s in self.seeds for f in self.formulations]
 
 
+def check_trial_count(n_formulations: int, n_seeds: int) -> None:
+    """Refuse more than :data:`MAX_TRIALS` trials (formulations x seeds)."""
+    total = n_formulations * n_seeds
+    if total > MAX_TRIALS:
+        raise ValueError(
+            f"{n_formulations} formulations x {n_seeds:,} seeds = {total:,} trials, more than "
+            f"the limit {MAX_TRIALS:,} of one sweep; split the study into several --out folders"
+        )
+
+
 def versions() -> dict[str, str]:
     out = {"python": sys.version.split()[0]}
     for name in VERSION_PACKAGES:
@@ -135,34 +185,136 @@ def versions() -> dict[str, str]:
     return out
 
 
-def prepare(out, spec: SweepSpec) -> SweepSpec:
-    """Create ``out/sweep.json`` for ``spec``, or check that the one there matches.
+def check_out(out) -> Path:
+    """``out`` as a :class:`Path` if a sweep may write there, else ``ValueError``.
+
+    It must be a new or empty folder, or a sweep folder (``sweep.json``) to resume; an
+    existing file, a non-empty folder of something else and a path that belongs to
+    another sweep folder (:func:`sweep_owner`) are refused.  Nothing is written.
+    """
+    text = os.fspath(out)
+    if not str(text).strip():
+        raise ValueError(f"--out must name a folder, got {text!r}")
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {text!r} exists and is not a folder")
+    owner = sweep_owner(out)
+    if owner is not None:
+        raise ValueError(
+            f"--out {text!r} is the {owner[1]} of the sweep folder {str(owner[0])!r}; "
+            "choose a folder outside it"
+        )
+    if out.is_dir() and not (out / "sweep.json").exists():
+        entries = sorted(p.name for p in out.iterdir() if not _left_by_a_sweep(p.name))
+        if entries:
+            raise ValueError(
+                f"--out {text!r} is not empty and holds no sweep.json (holds "
+                f"{', '.join(entries[:3])}{', ...' if len(entries) > 3 else ''}); choose a new "
+                "or empty folder, or a sweep folder to resume"
+            )
+    return out
+
+
+def _left_by_a_sweep(name: str) -> bool:
+    """The lock file, or a temporary file of an atomic write cut short by a kill."""
+    return name == LOCK_NAME or (name.startswith(".") and name.endswith(".tmp"))
+
+
+def sweep_owner(path, figures: bool = True) -> tuple[Path, str] | None:
+    """``(folder, what)`` if ``path`` is a file or folder that a sweep folder owns, else
+    None: ``sweep.json``, ``summary.csv``, ``summary.md``, ``entropy_cdf.csv``,
+    ``sweep.lock``, anything under ``trials/``, and (with ``figures``) the figure files
+    ``ipp-opt figures`` writes to ``figures/``.  Any folder holding a ``sweep.json`` is a
+    sweep folder; other names in it are free."""
+    from ipp_opt.experiments.figures import FORMATS, STEMS
+
+    target = Path(path).resolve()
+    for folder in target.parents:
+        if not (folder / "sweep.json").is_file():
+            continue
+        parts = target.relative_to(folder).parts
+        if len(parts) == 1 and parts[0] in SWEEP_FILES:
+            return folder, parts[0]
+        if parts[0] == TRIALS_DIR:
+            return folder, f"{TRIALS_DIR}/ folder" if len(parts) == 1 else "/".join(parts)
+        if (
+            figures
+            and parts[0] == FIGURES_DIR
+            and len(parts) == 2
+            and Path(parts[1]).stem in STEMS
+            and Path(parts[1]).suffix.lstrip(".") in FORMATS
+        ):
+            return folder, f"figure {FIGURES_DIR}/{parts[1]}"
+    return None
+
+
+def check_resume(out, spec: SweepSpec, allow_version_change: bool = False) -> list:
+    """Check, writing nothing, that ``spec`` may run into ``out`` (:func:`check_out`; the
+    settings of a sweep already there must match, and so must its package versions
+    unless ``allow_version_change``).  Returns the version changes, ``(package,
+    recorded, installed)`` triples."""
+    from ipp_opt.scenario_io import same
+
+    out = check_out(out)
+    if not (out / "sweep.json").exists():
+        return []
+    stored = read_settings(out)
+    diffs = []
+    if not same(stored.scenario, spec.scenario):
+        diffs.append("scenario")
+    if stored.formulations != spec.formulations:
+        diffs.append(
+            f"formulations: {','.join(stored.formulations)} there, "
+            f"{','.join(spec.formulations)} asked"
+        )
+    if stored.seeds != spec.seeds:
+        diffs.append(f"seeds: {_seed_text(stored.seeds)} there, {_seed_text(spec.seeds)} asked")
+    if diffs:
+        raise ValueError(
+            f"{out} holds a sweep with different settings ({'; '.join(diffs)}); "
+            "use another --out folder, or the same settings to resume"
+        )
+    changes = version_changes(recorded_versions(read_settings_json(out)), versions())
+    if changes and not allow_version_change:
+        pkg, was, now = changes[0]
+        more = f" (and {len(changes) - 1} more)" if len(changes) > 1 else ""
+        raise ValueError(
+            f"--out {str(out)!r} was run with {pkg} {was}, this environment has {pkg} "
+            f"{now}{more}; install the recorded versions (pip install -c "
+            "requirements-lock.txt -e .), or pass --allow-version-change to resume with the "
+            "mix recorded, or use a new --out folder"
+        )
+    return changes
+
+
+def recorded_versions(settings: dict) -> dict[str, str]:
+    """The package versions of a sweep's latest run: the last ``resumed_with`` entry of
+    ``sweep.json``, else its ``versions``."""
+    resumed = settings.get("resumed_with") or []
+    return dict(resumed[-1]["versions"] if resumed else settings.get("versions") or {})
+
+
+def version_changes(recorded: dict, installed: dict) -> list[tuple[str, str, str]]:
+    """``(package, recorded, installed)`` for each recorded package whose version differs."""
+    return [
+        (k, v, installed.get(k, "not installed"))
+        for k, v in recorded.items()
+        if installed.get(k, "not installed") != v
+    ]
+
+
+def prepare(out, spec: SweepSpec, allow_version_change: bool = False) -> SweepSpec:
+    """Create ``out/sweep.json`` for ``spec``, or check that the one there matches
+    (:func:`check_resume`).
 
     Returns the spec to run: the stored one (its scenario text is the reference for
     every trial).  Raises ``ValueError`` naming the difference if the settings differ.
     """
-    from ipp_opt.scenario_io import same
-
     out = Path(out)
+    check_resume(out, spec, allow_version_change)
     path = out / "sweep.json"
     if path.exists():
-        stored = read_settings(out)
-        diffs = []
-        if not same(stored.scenario, spec.scenario):
-            diffs.append("scenario")
-        if stored.formulations != spec.formulations:
-            diffs.append(
-                f"formulations: {','.join(stored.formulations)} there, "
-                f"{','.join(spec.formulations)} asked"
-            )
-        if stored.seeds != spec.seeds:
-            diffs.append(f"seeds: {_seed_text(stored.seeds)} there, {_seed_text(spec.seeds)} asked")
-        if diffs:
-            raise ValueError(
-                f"{out} holds a sweep with different settings ({'; '.join(diffs)}); "
-                "use another --out folder, or the same settings to resume"
-            )
-        return stored
+        return read_settings(out)
     out.mkdir(parents=True, exist_ok=True)
     settings = {
         "schema": SWEEP_SCHEMA,
@@ -175,8 +327,22 @@ def prepare(out, spec: SweepSpec) -> SweepSpec:
     return spec
 
 
-def read_settings(out) -> SweepSpec:
-    """The :class:`SweepSpec` stored in ``out/sweep.json``."""
+def _record_versions(out, changes, done: int, total: int) -> None:
+    """Append this run's versions to ``sweep.json``'s ``resumed_with`` (a mixed sweep)."""
+    settings = read_settings_json(out)
+    settings.setdefault("resumed_with", []).append(
+        {
+            "versions": versions(),
+            "changed": {k: {"recorded": a, "installed": b} for k, a, b in changes},
+            "trials_done_before": done,
+            "trials_total": total,
+        }
+    )
+    atomic_write_text(Path(out) / "sweep.json", json.dumps(settings, indent=2) + "\n")
+
+
+def read_settings_json(out) -> dict:
+    """``out/sweep.json`` as a dict (schema checked)."""
     path = Path(out) / "sweep.json"
     try:
         data = json.loads(path.read_text())
@@ -186,7 +352,16 @@ def read_settings(out) -> SweepSpec:
         raise ValueError(f"{path} cannot be read: {exc}") from None
     if not isinstance(data, dict) or data.get("schema") != SWEEP_SCHEMA:
         raise ValueError(f"{path} is not an {SWEEP_SCHEMA} file")
-    return SweepSpec(data["scenario"], tuple(data["formulations"]), tuple(data["seeds"]))
+    return data
+
+
+def read_settings(out) -> SweepSpec:
+    """The :class:`SweepSpec` stored in ``out/sweep.json``."""
+    data = read_settings_json(out)
+    try:
+        return SweepSpec(data["scenario"], tuple(data["formulations"]), tuple(data["seeds"]))
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{Path(out) / 'sweep.json'} lacks its settings ({exc})") from None
 
 
 def _seed_text(seeds) -> str:
@@ -319,9 +494,35 @@ def default_jobs() -> int:
         return os.cpu_count() or 1
 
 
-def _pool_init() -> None:
+def _pool_init(parent_pid: int) -> None:
     os.environ["OPENBLAS_NUM_THREADS"] = str(_BLAS_THREADS)
     os.environ["OMP_NUM_THREADS"] = str(_BLAS_THREADS)
+    _exit_with_parent(parent_pid)
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Make this worker process exit when ``parent_pid``, its parent, dies, even by
+    SIGKILL (else it would wait for tasks forever): at once through
+    ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux, and on any system through a daemon
+    thread that looks at ``os.getppid()`` every :data:`_WATCHDOG_S` seconds (it also
+    covers a parent that died before this ran)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+    def watch():
+        import time
+
+        while os.getppid() == parent_pid:
+            time.sleep(_WATCHDOG_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="ipp-opt-parent-watchdog", daemon=True).start()
 
 
 def _local(tasks, jobs: int):
@@ -333,8 +534,12 @@ def _local(tasks, jobs: int):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    ctx = multiprocessing.get_context("forkserver")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_pool_init) as pool:
+    # spawn: the workers are this process's children (a forkserver would be their
+    # parent), so they can tell when it dies; see _exit_with_parent
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_pool_init, initargs=(os.getpid(),)
+    ) as pool:
         futures = [pool.submit(run_trial, *task) for task in tasks]
         try:
             for fut in as_completed(futures):
@@ -358,23 +563,45 @@ def _dask(tasks, client):
         client.cancel(futures)
 
 
+@contextlib.contextmanager
+def _dask_logs(verbose: bool):
+    """Dask's log records (cluster start, workers, cancelled keys: INFO) kept off stderr
+    for the block unless ``verbose``; errors still show."""
+    logger = logging.getLogger("distributed")
+    saved = logger.level
+    if not verbose:
+        logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(saved)
+
+
 @dataclass(frozen=True)
 class Backend:
     """Where trials run: ``kind`` is ``"local"`` (``jobs`` processes; 1 = in this
     process), ``"dask-local"`` (a local Dask cluster of ``jobs`` workers) or
-    ``"dask"`` (the scheduler at ``address``)."""
+    ``"dask"`` (the scheduler at ``address``).  ``dashboard``: the address the local
+    cluster's dashboard listens on (default: none; only a private health endpoint on
+    an ephemeral localhost port); ``verbose``: let Dask's log records through."""
 
     kind: str = "local"
     jobs: int | None = None
     address: str | None = None
+    dashboard: str | None = None
+    verbose: bool = False
 
     def __post_init__(self):
         if self.kind not in ("local", "dask-local", "dask"):
             raise ValueError(f"backend kind must be local, dask-local or dask, got {self.kind!r}")
         if self.jobs is not None and (isinstance(self.jobs, bool) or int(self.jobs) < 1):
             raise ValueError(f"jobs must be a positive integer, got {self.jobs!r}")
+        if self.jobs is not None and int(self.jobs) > MAX_JOBS:
+            raise ValueError(f"jobs must be at most {MAX_JOBS:,}, got {self.jobs!r}")
         if self.kind == "dask" and not self.address:
             raise ValueError("a dask backend needs a scheduler address")
+        if self.dashboard is not None and self.kind != "dask-local":
+            raise ValueError("a dashboard address is for a local Dask cluster (dask-local) only")
 
     def describe(self) -> str:
         if self.kind == "dask":
@@ -400,21 +627,25 @@ class Backend:
                 "Dask backends need dask[distributed]: pip install 'ipp-opt[distributed]'"
             ) from exc
         if self.kind == "dask":
-            with Client(self.address, timeout="30s") as client:
+            with _dask_logs(self.verbose), Client(self.address, timeout="30s") as client:
                 yield from _dask(tasks, client)
             return
-        import logging
-
         with (
+            _dask_logs(self.verbose),
             LocalCluster(
                 n_workers=self.jobs or default_jobs(),
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
+                # the scheduler always serves HTTP (health, metrics): without a dashboard
+                # on an ephemeral port of localhost, never the well-known 8787
+                dashboard_address=self.dashboard or "127.0.0.1:0",
+                scheduler_kwargs={"dashboard": self.dashboard is not None},
+                silence_logs=logging.WARNING if self.verbose else logging.ERROR,
             ) as cluster,
             Client(cluster) as client,
         ):
+            if self.dashboard is not None:
+                print(f"sweep: Dask dashboard at {client.dashboard_link}", file=sys.stderr)
             yield from _dask(tasks, client)
 
 
@@ -438,43 +669,66 @@ def run_sweep(
     progress: bool | None = None,
     retry_failed: bool = False,
     on_record: Callable[[dict], None] | None = None,
+    allow_version_change: bool = False,
+    on_start: Callable[[], None] | None = None,
 ) -> SweepReport:
     """Run the trials of ``spec`` not yet finished in ``out``, then summarise.
 
     ``progress``: a tqdm bar over trials with ETA on stderr (default: if stderr is a
     terminal).  ``retry_failed``: recompute trials recorded as failed.  ``on_record``
-    is called with each new record after it is written.
+    is called with each new record after it is written.  ``allow_version_change``:
+    resume a sweep recorded with other package versions, and record the mix.
+    ``on_start`` is called once every check has passed and the lock is held.
+
+    Everything is checked before a file is written (:func:`check_resume`); then the
+    folder's ``sweep.lock`` is held to the end, summary included, so a second run into
+    ``out`` is refused (``ValueError``) rather than mixed in.
     """
     from ipp_opt.experiments.stats import summarise
 
     backend = Backend() if backend is None else backend
-    spec = prepare(out, spec)
-    done = read_trials(out, spec)
-    if retry_failed:
-        done = {k: r for k, r in done.items() if r["status"] == "ok"}
-    todo = [(spec.scenario_toml, f, s) for f, s in spec.trials() if (f, s) not in done]
-    failed = [(f, s, r["error"]) for (f, s), r in done.items() if r["status"] == "failed"]
-    if progress is None:
-        progress = sys.stderr.isatty()
-    from tqdm import tqdm
+    out = check_out(out)
+    check_resume(out, spec, allow_version_change)  # before the folder or its lock exist
+    out.mkdir(parents=True, exist_ok=True)
+    with exclusive_lock(out / LOCK_NAME, f"--out {str(out)!r}"):
+        changes = check_resume(out, spec, allow_version_change)  # again, under the lock
+        spec = prepare(out, spec, allow_version_change)
+        done = read_trials(out, spec)
+        if retry_failed:
+            done = {k: r for k, r in done.items() if r["status"] == "ok"}
+        todo = [(spec.scenario_toml, f, s) for f, s in spec.trials() if (f, s) not in done]
+        failed = [(f, s, r["error"]) for (f, s), r in done.items() if r["status"] == "failed"]
+        if on_start is not None:
+            on_start()
+        if changes and todo:
+            _record_versions(out, changes, len(done), len(spec.trials()))
+            for pkg, was, now in changes:
+                logging.getLogger(__name__).warning(
+                    "%s mixes versions: %s %s recorded, %s runs the %d remaining trials "
+                    "(recorded in sweep.json and summary.md)",
+                    out, pkg, was, now, len(todo),
+                )  # fmt: skip
+        if progress is None:
+            progress = sys.stderr.isatty()
+        from tqdm import tqdm
 
-    with tqdm(
-        total=len(todo),
-        desc="trials",
-        unit="trial",
-        file=sys.stderr,
-        disable=not progress,
-        dynamic_ncols=True,
-    ) as bar:
-        for rec in backend.run(todo):
-            write_trial(out, rec)
-            if rec["status"] == "failed":
-                failed.append((rec["formulation"], rec["seed"], rec["error"]))
-                bar.set_postfix(failed=len(failed))
-            if on_record is not None:
-                on_record(rec)
-            bar.update(1)
-    summarise(out)
+        with tqdm(
+            total=len(todo),
+            desc="trials",
+            unit="trial",
+            file=sys.stderr,
+            disable=not progress,
+            dynamic_ncols=True,
+        ) as bar:
+            for rec in backend.run(todo):
+                write_trial(out, rec)
+                if rec["status"] == "failed":
+                    failed.append((rec["formulation"], rec["seed"], rec["error"]))
+                    bar.set_postfix(failed=len(failed))
+                if on_record is not None:
+                    on_record(rec)
+                bar.update(1)
+        summarise(out)
     order = {k: i for i, k in enumerate(spec.trials())}
     failed.sort(key=lambda x: order[(x[0], x[1])])
     return SweepReport(len(order), len(order) - len(todo), len(todo), tuple(failed))
