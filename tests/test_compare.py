@@ -47,8 +47,8 @@ def test_paired_differences_match_a_hand_computation(two_sweeps):
     assert row["diff"] == pytest.approx(by_hand[:, -1].mean(), rel=1e-12)
     half = 12.706 * by_hand[:, -1].std(ddof=1) / np.sqrt(2)  # t(0.975, 1 dof)
     assert row["diff_high"] - row["diff"] == pytest.approx(half, rel=1e-3)
-    base = next(r for r in rows if r["formulation"] == "lawnmower")
-    assert base["diff"] == 0.0 and base["better"] == 0.0
+    assert [r["formulation"] for r in rows] == ["information-none"]  # not the baseline
+    assert row["baseline_mean"] == pytest.approx(row["mean"] - row["diff"], rel=1e-12)
 
 
 def test_never_worse_reads_the_interval(two_sweeps):
@@ -67,6 +67,7 @@ def test_compare_cli_prints_a_table_and_refuses_bad_input(two_sweeps, capsys, tm
     assert main(["compare", str(a), str(b), "--baseline", "lawnmower", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| information-none | 20 |" in text and out.read_text() == text
+    assert "| lawnmower |" not in text  # the baseline is not listed against itself
     assert main(["compare", str(a), "--baseline", "nope"]) == 2
     assert main(["compare", str(a), "--baseline", "lawnmower", "--metric", "speed"]) == 2
     err = capsys.readouterr().err
@@ -172,3 +173,58 @@ def test_simultaneous_band_is_never_narrower_than_the_t_interval_and_one_field_h
     )
     assert compare.worse_times(one, "a", "b", band="simultaneous").size == 0
     assert "| a | none | none |" in compare.never_worse_markdown(one, "b", 0.0)
+
+
+def test_times_outside_the_mission_are_refused_not_clamped(two_sweeps, capsys):
+    a, b = two_sweeps
+    for bad in ("25", "-5", "0,100", "nan", ","):
+        argv = ["compare", str(a), str(b), "--baseline", "lawnmower", "--times", bad]
+        assert main(argv) == 2, bad
+        err = capsys.readouterr().err
+        assert "--times" in err and err.count("\n") == 1, err
+    assert "25 s lies outside the mission, [0, 20] s" in _err(capsys, a, b, "--times", "25")
+    with pytest.raises(ValueError, match="times: 21 s"):
+        compare.paired_table(compare.paired_curves([a, b]), "lawnmower", [21.0])
+    # the ends themselves are fine
+    assert main(["compare", str(a), str(b), "--baseline", "lawnmower", "--times", "0,20"]) == 0
+    assert "| information-none | 0 |" in capsys.readouterr().out
+
+
+def _err(capsys, a, b, *extra):
+    assert main(["compare", str(a), str(b), "--baseline", "lawnmower", *extra]) == 2
+    return capsys.readouterr().err
+
+
+def test_compare_outputs_never_overwrite_a_sweep_file(two_sweeps, tmp_path, capsys):
+    a, b = two_sweeps
+    before = {p: p.read_bytes() for p in a.rglob("*") if p.is_file()}
+    owned = {
+        "--out": ("summary.md", "summary.csv", "sweep.json", "entropy_cdf.csv", "sweep.lock",
+                  "trials/lawnmower/seed-0.json", "trials/lawnmower/new.md",
+                  "figures/fig3_objectives.png"),
+        "--plot": ("figures/fig3_objectives.png", "figures/entropy_cdf.pdf", "trials/x.png"),
+    }  # fmt: skip
+    for option, names in owned.items():
+        for name in names:
+            err = _err(capsys, a, b, option, str(a / name))
+            assert f"{option} '{a / name}'" in err and "sweep folder" in err, err
+    assert "the same file" in _err(capsys, a, b, "--out", "x.pdf", "--plot", "x.pdf")
+    assert "--plot must end in .png or .pdf" in _err(capsys, a, b, "--plot", "x.gif")
+    # through a symlink or a .. path: the same file
+    (tmp_path / "link").symlink_to(a)
+    assert "summary.md" in _err(capsys, a, b, "--out", str(tmp_path / "link" / "summary.md"))
+    assert "sweep.json" in _err(capsys, a, b, "--out", f"{a}/trials/../sweep.json")
+    assert {p: p.read_bytes() for p in a.rglob("*") if p.is_file()} == before
+    # a new name in the sweep folder is fine
+    assert main(["compare", str(a), str(b), "--baseline", "lawnmower", "--out",
+                 str(a / "vs-lawnmower.md")]) == 0  # fmt: skip
+    assert (a / "vs-lawnmower.md").read_text() == capsys.readouterr().out
+    (a / "vs-lawnmower.md").unlink()
+
+
+def test_compare_refuses_a_baseline_alone(two_sweeps, capsys):
+    a, b = two_sweeps
+    err = _err(capsys, a, b, "--formulations", "lawnmower")
+    assert "--formulations 'lawnmower'" in err and "besides" in err
+    assert main(["compare", str(a), "--baseline", "lawnmower"]) == 2
+    assert "no formulation besides --baseline 'lawnmower'" in capsys.readouterr().err

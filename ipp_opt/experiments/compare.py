@@ -66,16 +66,24 @@ def paired_curves(dirs, names=None, metric: str = "entropy_bits") -> PairedCurve
 
 
 def paired_table(pc: PairedCurves, baseline: str, times) -> list[dict]:
-    """One row per (formulation, time): mean difference to ``baseline`` with its
-    95 % t-interval, mean ratio with its interval, and the share of fields where the
-    formulation is better (lower entropy; higher otherwise)."""
+    """One row per (formulation, time), the baseline itself left out: the means of the
+    formulation and of ``baseline``, the mean difference with its 95 % t-interval, the
+    mean ratio with its interval, and the share of fields where the formulation is
+    better (lower entropy; higher otherwise).  ``times`` (s) must lie in [0, budget]
+    (each is reported at the nearest grid time)."""
     if baseline not in pc.values:
         raise ValueError(f"baseline {baseline!r} is not among {', '.join(pc.values)}")
+    budget = float(pc.grid[-1])
+    for t in times:
+        if not 0.0 <= float(t) <= budget:
+            raise ValueError(f"times: {float(t):g} s lies outside the mission, [0, {budget:g}] s")
     lower = LOWER_IS_BETTER.get(pc.metric, False)
     idx = [int(np.argmin(np.abs(pc.grid - t))) for t in times]
     base = pc.values[baseline][:, idx]
     rows = []
     for name, v in pc.values.items():
+        if name == baseline:
+            continue
         x = v[:, idx]
         d = x - base
         mean, lo, hi, n = t_interval(d)
@@ -89,6 +97,7 @@ def paired_table(pc: PairedCurves, baseline: str, times) -> list[dict]:
                     "formulation": name,
                     "t": float(t),
                     "mean": float(np.mean(x[:, k])),
+                    "baseline_mean": float(np.mean(base[:, k])),
                     "diff": float(mean[k]),
                     "diff_low": float(lo[k]),
                     "diff_high": float(hi[k]),
@@ -108,13 +117,14 @@ def paired_markdown(pc: PairedCurves, baseline: str, times) -> str:
     head = (
         f"{pc.metric}, paired by seed against {baseline} over {len(pc.seeds)} fields "
         "(difference and ratio with 95 % t-intervals; better = share of fields)\n\n"
-        "| formulation | t (s) | mean | − baseline [95 % CI] | ÷ baseline [95 % CI] | better |\n"
-        "|---|---|---|---|---|---|"
+        "| formulation | t (s) | mean | baseline mean | − baseline [95 % CI] "
+        "| ÷ baseline [95 % CI] | better |\n"
+        "|---|---|---|---|---|---|---|"
     )
     lines = [head]
     for r in rows:
         lines.append(
-            f"| {r['formulation']} | {r['t']:.0f} | {r['mean']:.4g} | "
+            f"| {r['formulation']} | {r['t']:.0f} | {r['mean']:.4g} | {r['baseline_mean']:.4g} | "
             f"{r['diff']:+.4g} [{r['diff_low']:+.4g}, {r['diff_high']:+.4g}] | "
             f"{r['ratio']:.3f} [{r['ratio_low']:.3f}, {r['ratio_high']:.3f}] | "
             f"{r['better']:.0%} |"
