@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ipp_opt.cli import main
@@ -68,6 +69,74 @@ def test_figures_errors_are_one_line(tmp_path, capsys, small_sweep):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "unknown formulation 'nope'" in err and err.count("\n") == 1
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def test_every_option_is_checked_before_a_file_is_written(small_sweep, tmp_path, capsys):
+    import shutil
+
+    src = tmp_path / "copy"
+    shutil.copytree(small_sweep, src)
+    (src / "summary.csv").unlink()  # would be rebuilt by a run that got that far
+    before = _files(tmp_path)
+    for extra, words in (
+        (["--fig1-formulation", "nope"], "--fig1-formulation: unknown formulation 'nope'"),
+        (["--fig1-formulation", "lawnmower"], "--fig1-formulation must be an adaptive"),
+        (["--fig1-seed", "-1"], "--fig1-seed must lie in [0, 2^63 - 1], got -1"),
+        (["--fig1-seed", str(2**64)], f"--fig1-seed must lie in [0, 2^63 - 1], got {2**64}"),
+        (["--no-fig1", "--fig1-seed", "1"], "--fig1-seed cannot go with --no-fig1"),
+        (["--out", str(src / "trials")], "trials/ folder of the sweep folder"),
+        (["--out", str(src / "trials" / "lawnmower")], "sweep folder"),
+        (["--out", str(src / "sweep.json")], "exists and is not a folder"),
+        (["--out", ""], "--out must name a folder, got ''"),
+    ):
+        assert main(["figures", str(src), *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, err
+    (src / "figs" / "fig3_objectives.png").mkdir(parents=True)  # in the way of a figure
+    assert main(["figures", str(src), "--out", str(src / "figs"), "--no-fig1"]) == 2
+    assert "directory" in capsys.readouterr().err
+    (src / "figs" / "fig3_objectives.png").rmdir()
+    (src / "figs").rmdir()
+    assert _files(tmp_path) == before
+
+
+def test_skipped_figures_are_named_with_the_reason(tmp_path, capsys):
+    out = tmp_path / "tvonly"
+    scenario = dataclasses.replace(Scenario(), budget_s=10.0)
+    spec = sweep.SweepSpec.create(scenario, ("time-varying-none", "lawnmower"), (0,))
+    sweep.run_sweep(out, spec, sweep.Backend("local", 1), progress=False)
+    assert main(["figures", str(out), "--no-fig1"]) == 0
+    text = capsys.readouterr().out.splitlines()
+    assert "skipped fig3_objectives: none of information-local, classification-local, " \
+        "time-varying-local is in the sweep" in text  # fmt: skip
+    assert "skipped fig1_paths: --no-fig1" in text
+    assert not (out / "figures" / "fig3_objectives.png").exists()
+    _check_pair(out / "figures" / "fig4_optimisers")
+
+
+def test_fig4_title_names_only_the_configurations_in_the_sweep(monkeypatch, tmp_path):
+    from ipp_opt.experiments import figures as F
+
+    assert F.fig4_title(["time-varying-none", "lawnmower"]) == (
+        "Time-varying objective: no CMA-ES and the lawnmower (95 % bands)"
+    )
+    assert F.fig4_title(F.FIG4).startswith("Time-varying objective: no, local and global CMA-ES")
+    assert F.fig3_title(["information-local", "time-varying-local"]).startswith(
+        "Information and time-varying objectives with local CMA-ES:"
+    )
+    with pytest.raises(ValueError, match="none of"):
+        F.fig4_title(["lawnmower"])
+    titles = []
+    monkeypatch.setattr(F, "save", lambda fig, stem: titles.append(fig._suptitle.get_text()))
+    t = np.array([0.0, 5.0])
+    row = {"t": t, "mean": t, "ci_low": t, "ci_high": t, "n": np.array([2.0, 2.0])}
+    summary = {(n, m): row for n in ("time-varying-global", "lawnmower") for m, _ in F.PANELS}
+    F.fig4_optimisers(summary, tmp_path / "f4")
+    assert titles == ["Time-varying objective: global CMA-ES and the lawnmower (95 % bands)"]
 
 
 def test_importing_the_figure_module_does_not_import_matplotlib():

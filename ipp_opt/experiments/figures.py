@@ -79,9 +79,10 @@ def metric_bands(summary: dict, names, stem, title: str, panels=PANELS) -> list[
     ``summary``: :func:`ipp_opt.experiments.stats.read_summary_csv`'s mapping
     (formulation, metric) -> columns ``t`` (s), ``mean``, ``ci_low``, ``ci_high``, ``n``.
     """
-    names = [n for n in names if (n, panels[0][0]) in summary]
+    asked = list(names)
+    names = [n for n in asked if (n, panels[0][0]) in summary]
     if not names:
-        raise ValueError(f"none of the formulations {', '.join(names)} is in the summary")
+        raise ValueError(f"none of the formulations {', '.join(asked)} is in the summary")
     fig = _figure(figsize=(4.2 * len(panels), 3.6))
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     for ax, (metric, label) in zip(axes, panels, strict=True):
@@ -103,18 +104,63 @@ def metric_bands(summary: dict, names, stem, title: str, panels=PANELS) -> list[
     return save(fig, stem)
 
 
+# how the figures' titles name each configuration
+OBJECTIVE_WORDS = {
+    "information-local": "information",
+    "classification-local": "classification",
+    "time-varying-local": "time-varying",
+}
+OPTIMISER_WORDS = {
+    "time-varying-none": "no",
+    "time-varying-local": "local",
+    "time-varying-global": "global",
+}
+
+
+def _joined(words) -> str:
+    """``"a"``, ``"a and b"``, ``"a, b and c"``."""
+    words = list(words)
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
+def in_summary(summary: dict, names) -> list[str]:
+    """The ``names`` that have rows in ``summary`` (in that order)."""
+    return [n for n in names if (n, PANELS[0][0]) in summary]
+
+
+def fig3_title(present) -> str:
+    """Fig. 3's title, naming only the configurations in ``present``."""
+    words = [OBJECTIVE_WORDS[n] for n in FIG3 if n in present and n in OBJECTIVE_WORDS]
+    if not words:
+        raise ValueError(f"none of {', '.join(FIG3[:-1])} is in the sweep")
+    title = f"{_joined(words).capitalize()} objective{'s' if len(words) > 1 else ''}"
+    title += " with local CMA-ES"
+    if REFERENCE in present:
+        title += f" and the {REFERENCE}"
+    return title + ": means and 95 % confidence bands"
+
+
+def fig4_title(present) -> str:
+    """Fig. 4's title, naming only the configurations in ``present``."""
+    words = [OPTIMISER_WORDS[n] for n in FIG4 if n in present and n in OPTIMISER_WORDS]
+    if not words:
+        raise ValueError(f"none of {', '.join(FIG4[:-1])} is in the sweep")
+    title = f"Time-varying objective: {_joined(words)} CMA-ES"
+    if REFERENCE in present:
+        title += f" and the {REFERENCE}"
+    return title + " (95 % bands)"
+
+
 def fig3_objectives(summary: dict, stem) -> list[Path]:
-    """Seed Fig. 3: the viewpoint objectives with local CMA-ES (and the lawnmower)."""
-    return metric_bands(
-        summary, FIG3, stem, "Objectives with local CMA-ES: means and 95 % confidence bands"
-    )
+    """Seed Fig. 3: the viewpoint objectives with local CMA-ES (and the lawnmower); the
+    title names only those in ``summary``."""
+    return metric_bands(summary, FIG3, stem, fig3_title(in_summary(summary, FIG3)))
 
 
 def fig4_optimisers(summary: dict, stem) -> list[Path]:
-    """Seed Fig. 4: no / local / global CMA-ES with the time-varying objective."""
-    return metric_bands(
-        summary, FIG4, stem, "Time-varying objective: no, local and global CMA-ES (95 % bands)"
-    )
+    """Seed Fig. 4: no / local / global CMA-ES with the time-varying objective; the
+    title names only those in ``summary``."""
+    return metric_bands(summary, FIG4, stem, fig4_title(in_summary(summary, FIG4)))
 
 
 def entropy_cdf_figure(cdf_csv, stem) -> list[Path]:
