@@ -116,7 +116,7 @@ def run(args) -> int:
             )
         print(f"wrote {path}, {path.parent / 'entropy_cdf.csv'}, {path.parent / 'summary.md'}")
         return 0
-    if not args.out:
+    if args.out is None:
         raise ValueError("--out DIR is required (or --summarise DIR)")
     if args.dask_dashboard is not None and args.dask_local is None:
         raise ValueError(
