@@ -2,13 +2,12 @@
 
 import logging
 
+from ipp_opt._version import __version__  # noqa: F401 - the package version
 from ipp_opt.belief import OccupancyGrid, entropy_bits
 from ipp_opt.field import FieldSpec, MaskField, PoissonWeeds, ThomasClusters
 from ipp_opt.metrics import MapMetrics, map_metrics
 from ipp_opt.scenario import Scenario, StartState, Thresholds, UAVLimits
 from ipp_opt.sensor import Camera, Classifier, Measurement, QuadraticCurve, Sensor, TableCurve
-
-__version__ = "0.1.0"
 
 logging.getLogger("ipp_opt").addHandler(logging.NullHandler())  # records go nowhere by default
 

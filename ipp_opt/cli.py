@@ -39,6 +39,7 @@ import sys
 import traceback
 import warnings
 
+from ipp_opt._version import version
 from ipp_opt.commands import SUBCOMMANDS
 
 EXIT_USAGE = 2  # every failure, as argparse does for its own errors
@@ -100,19 +101,6 @@ def one_line(text) -> str:
     """``text`` on one line, at most :data:`MAX_MESSAGE_CHARS` characters."""
     s = " ".join(str(text).split())
     return s if len(s) <= MAX_MESSAGE_CHARS else s[: MAX_MESSAGE_CHARS - 3] + "..."
-
-
-def version() -> str:
-    """The installed distribution's version, or the package's ``__version__`` when it is
-    not installed (run from a source tree)."""
-    from importlib import metadata
-
-    try:
-        return metadata.version("ipp-opt")
-    except metadata.PackageNotFoundError:
-        from ipp_opt import __version__
-
-        return __version__
 
 
 def _add_global_options(parser, suffix: str = "") -> None:

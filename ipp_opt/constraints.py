@@ -35,7 +35,16 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ipp_opt.trajectory.feasibility import DYNAMICS_TOL, box_excursion
+from ipp_opt.trajectory.feasibility import box_excursion
+from ipp_opt.trajectory.limits import (
+    DYNAMICS_TOL,
+    GEOMETRY_TOL_M,
+    AccelNorm,
+    DerivativeNorm,
+    JerkNorm,
+    SpeedNorm,
+    limits_of,
+)
 from ipp_opt.trajectory.polynomial import Trajectory
 
 __all__ = [
@@ -55,8 +64,6 @@ __all__ = [
     "limits_of",
 ]
 
-GEOMETRY_TOL_M = 1e-6
-"""How far (m) a flown path may stray across a geometric constraint (exact check)."""
 ROUTE_MARGIN_M = 0.5
 """Clearance (m) routes keep from no-fly zones and a non-convex boundary."""
 EXCURSION_TOL_M = 1e-3  # certified resolution of a polygon excursion's depth (m)
@@ -75,97 +82,6 @@ class Constraint(Protocol):
 
 
 # ----------------------------------------------------------------------------- dynamic
-
-
-@dataclass(frozen=True)
-class DerivativeNorm:
-    """``|d^order p / dt^order| <= limit`` everywhere (Euclidean norm).
-
-    ``order`` 1 is speed (m/s), 2 acceleration (m/s²), 3 jerk (m/s³).
-    """
-
-    order: int
-    limit: float
-    name: str = ""
-    kind: str = "dynamic"
-
-    def __post_init__(self):
-        if self.order not in (1, 2, 3):
-            raise ValueError(f"DerivativeNorm.order must be 1, 2 or 3, got {self.order!r}")
-        lim = float(self.limit)
-        if not (np.isfinite(lim) and lim > 0):
-            raise ValueError(f"{self.label}.limit must be positive and finite, got {self.limit!r}")
-        object.__setattr__(self, "limit", lim)
-        if not self.name:
-            object.__setattr__(self, "name", self.label)
-
-    @property
-    def label(self) -> str:
-        return {1: "speed", 2: "accel", 3: "jerk"}[self.order]
-
-    def peak(self, trajectory: Trajectory) -> tuple[float, float]:
-        """Exact ``(max norm, time)`` (stationary points of the squared norm)."""
-        if self.order == 1:
-            return trajectory.peak_speed()
-        if self.order == 2:
-            return trajectory.peak_accel()
-        return trajectory._global_peak(3)
-
-    def excess(self, trajectory: Trajectory) -> tuple[float, float]:
-        value, t = self.peak(trajectory)
-        return max(value - self.limit, 0.0), t
-
-    def ok(self, trajectory: Trajectory, tol: float = DYNAMICS_TOL) -> bool:
-        return self.peak(trajectory)[0] <= self.limit * (1 + tol)
-
-    def stretch(self, trajectory: Trajectory) -> float:
-        """The uniform slow-down factor ``λ`` that brings the peak to the limit
-        (``(peak / limit) ** (1 / order)``; < 1 means it could go faster)."""
-        return (self.peak(trajectory)[0] / self.limit) ** (1.0 / self.order)
-
-    def scaled(self, fraction: float) -> DerivativeNorm:
-        """The same constraint at ``fraction`` x the limit (planning headroom)."""
-        return DerivativeNorm(self.order, self.limit * fraction, self.name)
-
-    def penalty(self, p, v, a) -> float:
-        """Sampled stretch excess ``max(λ - 1, 0)`` (orders 1 and 2; jerk is not
-        sampled by the evaluator and gives 0)."""
-        d = {1: v, 2: a}.get(self.order)
-        if d is None:
-            return 0.0
-        peak = float(np.sqrt((d * d).sum(axis=-1).max()))
-        return max((peak / self.limit) ** (1.0 / self.order) - 1.0, 0.0)
-
-
-def SpeedNorm(limit: float) -> DerivativeNorm:  # noqa: N802 - a constraint's name
-    """``|v| <= limit`` (m/s)."""
-    return DerivativeNorm(1, limit)
-
-
-def AccelNorm(limit: float) -> DerivativeNorm:  # noqa: N802
-    """``|a| <= limit`` (m/s²)."""
-    return DerivativeNorm(2, limit)
-
-
-def JerkNorm(limit: float) -> DerivativeNorm:  # noqa: N802
-    """``|j| <= limit`` (m/s³); checked exactly, not enforced by the timing steps."""
-    return DerivativeNorm(3, limit)
-
-
-@dataclass(frozen=True)
-class _Limits:
-    max_speed: float
-    max_accel: float
-
-
-def limits_of(constraints: Sequence) -> _Limits:
-    """``max_speed`` and ``max_accel`` of a constraint list (the tightest speed and
-    acceleration norms), for the algorithms that enforce them by timing."""
-    speed = [c.limit for c in constraints if getattr(c, "kind", "") == "dynamic" and c.order == 1]
-    accel = [c.limit for c in constraints if getattr(c, "kind", "") == "dynamic" and c.order == 2]
-    if not speed or not accel:
-        raise ValueError("constraints must include a speed norm and an acceleration norm")
-    return _Limits(min(speed), min(accel))
 
 
 # --------------------------------------------------------------------------- geometric

@@ -169,7 +169,7 @@ def build_scenario(args):
 def marker_text() -> str:
     """The marker file's text: JSON naming this command, its version and the files it
     wrote."""
-    from ipp_opt.cli import version
+    from ipp_opt._version import version
 
     data = {"written_by": MARKER_WRITER, "version": version(), "files": list(RESULT_FILES)}
     return json.dumps(data, indent=2) + "\n"

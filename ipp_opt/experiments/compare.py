@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.experiments.stats import BAND_RESAMPLES, curves, sup_t_band, t_interval, time_grid
-from ipp_opt.experiments.sweep import read_settings, read_trials
+from ipp_opt.experiments.trials import read_settings, read_trials
 
 LOWER_IS_BETTER = {"entropy_bits": True}  # other metrics (rates, F-scores): higher is better
 

@@ -247,7 +247,7 @@ def trial_problems(out, spec, trials) -> tuple[list, list]:
     """``(corrupt, missing)``: the (formulation, seed) trials of ``spec`` without a valid
     record in ``trials``, split by whether ``out`` holds a file for them (corrupt,
     truncated, or another sweep's) or none (not run yet, or deleted)."""
-    from ipp_opt.experiments.sweep import trial_path
+    from ipp_opt.experiments.trials import trial_path
 
     corrupt, missing = [], []
     for f, s in spec.trials():
@@ -394,7 +394,7 @@ def summarise(out) -> Path:
 def summarise_report(out) -> tuple[Path, list, list]:
     """:func:`summarise`, returning ``(summary.csv's path, corrupt, missing)`` (the
     trials left out, see :func:`trial_problems`)."""
-    from ipp_opt.experiments.sweep import read_settings, read_settings_json, read_trials
+    from ipp_opt.experiments.trials import read_settings, read_settings_json, read_trials
 
     out = Path(out)
     spec = read_settings(out)

@@ -6,20 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.trajectory.limits import limit_values
+from ipp_opt.trajectory.limits import DYNAMICS_TOL, limit_values
 from ipp_opt.trajectory.polynomial import Trajectory
 
 __all__ = ["DYNAMICS_TOL", "DynamicsReport", "TrajectoryInfeasible", "check_dynamics"]
-
-DYNAMICS_TOL = 1e-6
-"""Relative tolerance of :func:`check_dynamics`: pass if ``max <= limit * (1 + tol)``.
-
-The maxima are exact up to round-off (stationary points of a polynomial, found as
-companion-matrix eigenvalues; an error δ in a root moves the value by O(δ²)), so the
-numerical noise is ~1e-12 relative; 1e-6 is far above it, yet physically nothing
-(3 µm/s at 3 m/s). Generators that enforce limits (time scaling, the QP's
-refinement, the TOPP-RA check) accept a result exactly when this test passes.
-"""
 
 
 class TrajectoryInfeasible(ValueError):

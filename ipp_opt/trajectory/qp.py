@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ipp_opt.trajectory.feasibility import DYNAMICS_TOL, TrajectoryInfeasible
-from ipp_opt.trajectory.limits import BasisRows, NormPolytope, limit_values
+from ipp_opt.trajectory.limits import GEOMETRY_TOL_M, BasisRows, NormPolytope, limit_values
 from ipp_opt.trajectory.polynomial import Trajectory
 from ipp_opt.trajectory.polyops import derivative_coeffs, poly_dot, rows_max
 from ipp_opt.trajectory.problem import (
@@ -433,8 +433,6 @@ class QPMinSnap:
     def _geometric_violations(self, traj: Trajectory) -> np.ndarray:
         """(M, 2) samples (segment, τ) where a geometric constraint is broken (its exact
         worst point; every segment's midpoints between samples when it gives no time)."""
-        from ipp_opt.constraints import GEOMETRY_TOL_M
-
         out = []
         for c in self.geometric:
             if getattr(c, "box", False):
