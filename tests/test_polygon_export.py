@@ -209,9 +209,40 @@ def test_read_mission_and_the_cli_export_the_fence(mission_dir, tmp_path, capsys
 
 def test_read_mission_of_the_default_scenario_has_no_fence(tmp_path, traj):
     traj.save(tmp_path / "trajectory.npz")
-    mission = read_mission(tmp_path)
+    mission = read_mission(tmp_path, scenario=Scenario())
     assert mission.is_rectangle and mission.fence is None and mission.zones == ()
     assert Scenario().field.is_rectangle
+
+
+def test_without_summary_json_the_scenario_is_required_not_the_fence_dropped(
+    mission_dir, tmp_path, capsys
+):
+    # a copy of the L mission without its summary.json: the field is unknown
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    (bare / "trajectory.npz").write_bytes((mission_dir / "trajectory.npz").read_bytes())
+    with pytest.raises(ValueError, match="no summary.json.*--scenario"):
+        read_mission(bare)
+    origin = "--origin=47.397742,8.545594,488"
+    out = tmp_path / "bare.plan"
+    assert main(["export", str(bare), origin, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--scenario" in err and not out.exists()
+    # with the mission's scenario file the fence is there, as from the full folder
+    (tmp_path / "l.toml").write_text(SCENARIO_TOML)
+    argv = ["export", str(bare), origin, "--scenario", str(tmp_path / "l.toml"), "--out", str(out)]
+    assert main(argv) == 0
+    assert "geofence: boundary and 2 no-fly zone(s)" in capsys.readouterr().out
+    full = tmp_path / "full.plan"
+    assert main(["export", str(mission_dir), origin, "--out", str(full)]) == 0
+    assert json.loads(out.read_text())["geoFence"] == json.loads(full.read_text())["geoFence"]
+    # a scenario that is not the recorded one is refused, not silently preferred
+    (tmp_path / "other.toml").write_text(SCENARIO_TOML.replace("12.0", "13.0", 1))
+    argv = ["export", str(mission_dir), origin, "--scenario", str(tmp_path / "other.toml"),
+            "--out", str(tmp_path / "x.plan")]  # fmt: skip
+    assert main(argv) == 2
+    assert "differs" in capsys.readouterr().err
+    assert not (tmp_path / "x.plan").exists()
 
 
 def test_mission_figure_draws_a_polygon_field(mission_dir):

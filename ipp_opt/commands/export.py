@@ -1,7 +1,8 @@
 """``ipp-opt export``: a mission's path for flight and GIS tools.
 
 Reads a mission folder written by ``ipp-opt mission`` (``trajectory.npz`` when present,
-else ``trajectory.csv``; ``summary.json``) and writes one file: a QGroundControl plan
+else ``trajectory.csv``; ``summary.json``, or the mission's scenario file given with
+``--scenario`` when the folder has none) and writes one file: a QGroundControl plan
 (``--format qgc``), GeoJSON (``--format geojson``) or a geodetic CSV (``--format csv``).
 """
 
@@ -11,6 +12,9 @@ import math
 from pathlib import Path
 
 FORMATS = ("qgc", "geojson", "csv")
+
+SWEEP_FILES = ("sweep.json", "summary.csv", "summary.md", "entropy_cdf.csv", "trials")
+"""What ``ipp-opt sweep`` writes in its folder (``trials/`` with everything below it)."""
 
 HEADING_HELP = (
     "compass bearing of the field's +y axis in degrees, clockwise from true north "
@@ -31,6 +35,31 @@ def _number(name: str, text: str | None, positive: bool = False) -> float | None
         kind = "positive and finite" if positive else "finite"
         raise ValueError(f"{name} must be {kind}, got {text!r}")
     return value
+
+
+def check_out(out_text: str, mission_dir: Path) -> Path:
+    """The ``--out`` file, refused if it names a folder or a file that belongs to a
+    mission folder (``MISSION_DIR`` itself, or any folder holding ``summary.json``: the
+    files ``ipp-opt mission`` writes) or a sweep folder (one holding ``sweep.json``:
+    :data:`SWEEP_FILES`, ``trials/...``); a new name in such a folder is fine."""
+    from ipp_opt._files import check_output_path
+    from ipp_opt.commands.mission import RESULT_FILES
+
+    out = check_output_path(out_text, "--out")
+    target, home = out.resolve(), mission_dir.resolve()
+    for folder in target.parents:
+        head = target.relative_to(folder).parts[0]
+        if head in RESULT_FILES and (folder == home or (folder / "summary.json").is_file()):
+            kind = "mission folder"
+        elif head in SWEEP_FILES and (folder / "sweep.json").is_file():
+            kind = "sweep folder"
+        else:
+            continue
+        raise ValueError(
+            f"--out {out_text!r} would overwrite {head!r} of the {kind} {str(folder)!r} "
+            "(an input of the mission or the sweep); choose a new file name"
+        )
+    return out
 
 
 def register(subparsers) -> None:
@@ -72,6 +101,14 @@ def register(subparsers) -> None:
     )
     p.add_argument("--rate", default="10", metavar="HZ", help="csv: samples per second (10)")
     p.add_argument(
+        "--scenario",
+        default=None,
+        metavar="FILE",
+        help="the mission's scenario TOML: needed when MISSION_DIR has no summary.json "
+        "(it records the field's boundary, no-fly zones and camera); otherwise it must "
+        "match the record",
+    )
+    p.add_argument(
         "--camera-period",
         default=None,
         metavar="S",
@@ -93,6 +130,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from ipp_opt.commands.mission import check_rows
     from ipp_opt.export import (
         FieldFrame,
         geo_csv,
@@ -103,7 +141,6 @@ def run(args) -> int:
         write_geojson,
         write_qgc_plan,
     )
-    from ipp_opt.export.mission import INPUT_FILES
     from ipp_opt.export.qgc import FIRMWARE_TYPES
 
     if args.format not in FORMATS:
@@ -118,17 +155,22 @@ def run(args) -> int:
     rate = _number("--rate", args.rate, positive=True)
     yaw = _number("--yaw", args.yaw)
     period = _number("--camera-period", args.camera_period, positive=True)
-    folder, out = Path(args.mission), Path(args.out)
+    folder = Path(args.mission)
     if not folder.is_dir():
         raise ValueError(f"MISSION_DIR {args.mission!r} is not a folder")
-    if out.exists() and out.is_dir():
+    if Path(args.out).is_dir():
         raise ValueError(f"--out {args.out!r} is a folder, expected a file name")
-    inputs = [(folder / name).resolve() for name in INPUT_FILES]
-    if out.resolve() in inputs:
-        raise ValueError(f"--out {args.out!r} would overwrite an input of the mission")
+    out = check_out(args.out, folder)
+    scenario = None
+    if args.scenario is not None:
+        from ipp_opt.scenario import Scenario
 
-    mission = read_mission(folder, camera_period_s=period)
+        scenario = Scenario.from_toml(args.scenario)
+
+    mission = read_mission(folder, camera_period_s=period, scenario=scenario)
     traj, images = mission.trajectory, mission.images
+    if args.format == "csv":  # the same row cap as `ipp-opt mission --rate`
+        check_rows(traj.duration, rate, "the mission's duration")
     out.parent.mkdir(parents=True, exist_ok=True)
     source = mission.sources[-1].name if mission.sources else "?"
     if args.format == "qgc":

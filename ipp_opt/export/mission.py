@@ -7,10 +7,14 @@ sample interval (matching position, velocity and acceleration at every sample; n
 knots of the original polynomial are known then). Image positions are recomputed:
 the camera fires at ``t = 0, P, 2P, ...`` up to the end of the flight and the
 budget, as in :func:`ipp_opt.planning.mission.run_mission`, with the period ``P``
-and the field from the scenario recorded in ``summary.json`` (``scenario``, TOML text)
-when it has one, else the default :class:`~ipp_opt.scenario.Scenario`. The field's
-boundary is its polygon (``[field] boundary``) or the rectangle, and its no-fly zones
-come with it (:func:`field_boundary`, :func:`field_zones`).
+and the field from the scenario recorded in ``summary.json`` (``scenario``, TOML text).
+A ``summary.json`` without a ``scenario`` (written before missions recorded one, when
+every field was the default rectangle) means the default
+:class:`~ipp_opt.scenario.Scenario`. A folder without ``summary.json`` has no record of
+its field at all: :func:`read_mission` then needs the scenario passed in, and refuses
+otherwise, so a polygon field is never exported without its boundary and zones. The
+field's boundary is its polygon (``[field] boundary``) or the rectangle, and its no-fly
+zones come with it (:func:`field_boundary`, :func:`field_zones`).
 """
 
 from __future__ import annotations
@@ -195,19 +199,38 @@ def _read_csv(path: Path) -> Trajectory:
         raise ValueError(f"{path}: {exc}") from None
 
 
-def _scenario(summary: dict, path: Path):
-    """The Scenario recorded in ``summary.json`` (TOML text under ``scenario``), else the
-    default one."""
+def _scenario(summary: dict | None, path: Path, given, folder: Path):
+    """The mission's Scenario: the one recorded in ``summary.json`` (TOML text under
+    ``scenario``), which ``given`` must then equal; else ``given``; else, for a
+    ``summary.json`` without a record, the default one. Without ``summary.json`` and
+    without ``given`` the field is unknown: ``ValueError``."""
     from ipp_opt.scenario import Scenario
 
+    if given is not None and not isinstance(given, Scenario):
+        raise ValueError(f"scenario must be a Scenario, got {type(given).__name__}")
+    if summary is None:
+        if given is None:
+            raise ValueError(
+                f"MISSION_DIR {str(folder)!r} has no summary.json, so its field (boundary, "
+                "no-fly zones) and camera are unknown; give the mission's scenario "
+                "(--scenario FILE) rather than export without its geofence"
+            )
+        return given
     if "scenario" not in summary:
-        return Scenario()
+        return Scenario() if given is None else given
     from ipp_opt.experiments.results import scenario_of
+    from ipp_opt.scenario_io import same
 
     try:
-        return scenario_of(summary)
+        recorded = scenario_of(summary)
     except ValueError as exc:
         raise ValueError(f"{path}: its scenario record: {exc}") from None
+    if given is not None and not same(recorded, given):
+        raise ValueError(
+            f"the scenario given (--scenario) differs from the one recorded in {path}; "
+            "leave it out to use the record"
+        )
+    return recorded
 
 
 def field_boundary(field) -> np.ndarray:
@@ -226,7 +249,7 @@ def field_zones(field) -> tuple:
     return tuple(np.array(z.vertices, dtype=float) for z in getattr(field, "zones", ()))
 
 
-def read_mission(folder, camera_period_s: float | None = None) -> MissionPath:
+def read_mission(folder, camera_period_s: float | None = None, scenario=None) -> MissionPath:
     """Read the flown path, image positions, field boundary and no-fly zones of a mission
     folder.
 
@@ -234,10 +257,13 @@ def read_mission(folder, camera_period_s: float | None = None) -> MissionPath:
     ----------
     folder : str or Path
         A folder written by ``ipp-opt mission``: ``trajectory.npz`` or
-        ``trajectory.csv``, and ``summary.json`` (optional here: without it the
-        default scenario and no budget are assumed).
+        ``trajectory.csv``, and ``summary.json`` (without it, ``scenario`` is required
+        and no budget is assumed).
     camera_period_s : float, optional
         Seconds between images; overrides the scenario's.
+    scenario : Scenario, optional
+        The mission's scenario: required when the folder has no ``summary.json``; when
+        ``summary.json`` records one, it must be the same.
 
     Returns
     -------
@@ -246,18 +272,21 @@ def read_mission(folder, camera_period_s: float | None = None) -> MissionPath:
     Raises
     ------
     ValueError
-        Not a folder, no trajectory file, a malformed file (the message names it), or
-        an image count that disagrees with ``summary.json``'s ``images``.
+        Not a folder, no trajectory file, a malformed file (the message names it), an
+        image count that disagrees with ``summary.json``'s ``images``, no
+        ``summary.json`` and no ``scenario``, or a ``scenario`` that differs from the
+        recorded one.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"MISSION_DIR {str(folder)!r} is not a folder")
     sources = []
-    summary: dict = {}
     summary_path = folder / "summary.json"
+    record = None
     if summary_path.is_file():
-        summary = _read_json(summary_path)
+        record = _read_json(summary_path)
         sources.append(summary_path)
+    summary: dict = {} if record is None else record
     npz, csv_path = folder / "trajectory.npz", folder / "trajectory.csv"
     if npz.is_file():
         trajectory, exact = Trajectory.load(npz), True
@@ -267,7 +296,7 @@ def read_mission(folder, camera_period_s: float | None = None) -> MissionPath:
         sources.append(csv_path)
     else:
         raise ValueError(f"MISSION_DIR {str(folder)!r} has no trajectory.npz or trajectory.csv")
-    scenario = _scenario(summary, summary_path)
+    scenario = _scenario(record, summary_path, scenario, folder)
     field = scenario.field
     period, boundary = scenario.camera.period_s, field_boundary(field)
     if camera_period_s is not None:
