@@ -369,7 +369,10 @@ def test_csv_yaw_is_clockwise_from_north_along_travel(heading, direction, yaw):
     frame = FieldFrame(47.0, 8.0, 400.0, heading_deg=heading)
     cols, table = geo_csv(straight_line(direction), frame, rate_hz=5.0)
     y = table[:, cols.index("yaw_deg")]
-    np.testing.assert_allclose(y, yaw, atol=1e-6)
+    # each sample's north is the origin's turned by the meridians' convergence,
+    # about d tan(latitude) / R: 0.0003 degrees 35 m from the origin at 47 degrees
+    convergence_deg = math.degrees(40.0 * math.tan(math.radians(47.0)) / 6.371e6)
+    np.testing.assert_allclose(y, yaw, atol=convergence_deg)
     # velocity north/east/down against the rotation written out here
     i = table.shape[0] // 2
     th = math.radians(heading)
@@ -377,8 +380,38 @@ def test_csv_yaw_is_clockwise_from_north_along_travel(heading, direction, yaw):
     east = v[0] * math.cos(th) + v[1] * math.sin(th)
     north = -v[0] * math.sin(th) + v[1] * math.cos(th)
     got = table[i, [cols.index(c) for c in ("v_north_m_s", "v_east_m_s", "v_down_m_s")]]
-    np.testing.assert_allclose(got, [north, east, -v[2]], atol=1e-9)
-    assert table[i, cols.index("speed_m_s")] == pytest.approx(np.linalg.norm(v))
+    speed = np.linalg.norm(v)
+    np.testing.assert_allclose(
+        got, [north, east, -v[2]], atol=speed * math.radians(convergence_deg)
+    )
+    assert table[i, cols.index("speed_m_s")] == pytest.approx(speed)
+
+
+def local_bearings(table, cols) -> np.ndarray:
+    """Independent yaw: the bearing of the step from sample i-1 to i+1, in the ENU frame
+    of sample i (pymap3d's geodetic2enu at that sample)."""
+    lat, lon, alt = (table[:, cols.index(c)] for c in ("latitude_deg", "longitude_deg",
+                                                        "altitude_amsl_m"))  # fmt: skip
+    e, n, _ = pymap3d.geodetic2enu(lat[2:], lon[2:], alt[2:], lat[1:-1], lon[1:-1], alt[1:-1])
+    e0, n0, _ = pymap3d.geodetic2enu(lat[:-2], lon[:-2], alt[:-2], lat[1:-1], lon[1:-1],
+                                     alt[1:-1])  # fmt: skip
+    return np.degrees(np.arctan2(e - e0, n - n0)) % 360.0
+
+
+@pytest.mark.parametrize("latitude", [47.0, 89.98, -89.98])
+def test_csv_yaw_and_velocity_are_each_samples_own(latitude):
+    # 2 km from a pole the origin's north and a sample's 35 m away differ by about a
+    # degree: the CSV gives each sample's own (the bearing of travel there)
+    frame = FieldFrame(latitude, 8.0, 0.0, heading_deg=20.0)
+    cols, table = geo_csv(straight_line([1, 1, 0]), frame, rate_hz=5.0)
+    moving = table[:, cols.index("speed_m_s")] > 0.1
+    want = local_bearings(table, cols)
+    got = table[1:-1, cols.index("yaw_deg")]
+    diff = (got - want + 180.0) % 360.0 - 180.0
+    assert np.abs(diff[moving[1:-1]]).max() < 1e-3
+    ned = table[:, [cols.index("v_north_m_s"), cols.index("v_east_m_s")]]
+    from_ned = np.degrees(np.arctan2(ned[:, 1], ned[:, 0])) % 360.0
+    np.testing.assert_allclose(from_ned[moving], table[moving, cols.index("yaw_deg")], atol=1e-9)
 
 
 def test_csv_fixed_yaw_columns_and_round_trip(tmp_path, traj):

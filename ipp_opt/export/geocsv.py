@@ -1,12 +1,14 @@
 """A trajectory sampled in geodetic coordinates, as CSV.
 
-Columns (:data:`GEO_CSV_COLUMNS`): time (s), latitude and longitude (degrees, WGS 84),
-altitude above home (the origin) and above mean sea level (m), velocity north, east
-and down (m/s, the origin's north and east), speed (m/s) and yaw (degrees **clockwise
-from true north**, in [0, 360)). Yaw is the direction of horizontal travel, or a fixed
-value; where the vehicle barely moves horizontally (below :data:`YAW_MIN_SPEED_M_S`)
-the yaw of the nearest moving sample before it is kept (after it, at the start; 0 if
-the vehicle never moves horizontally).
+Columns (:data:`GEO_CSV_COLUMNS`): time (s), latitude and longitude (degrees, WGS 84;
+longitude in [-180, 180], so a path across the antimeridian jumps from 180 to -180
+between rows), altitude above home (the origin) and above mean sea level (m), velocity
+north, east and down (m/s, each sample's own north, east and down), speed (m/s) and yaw
+(degrees **clockwise from true north** at the sample, in [0, 360)). Samples within
+:data:`~ipp_opt.export.geodesy.POLE_MIN_DISTANCE_M` of a pole are refused. Yaw is the
+direction of horizontal travel, or a fixed value; where the vehicle barely moves
+horizontally (below :data:`YAW_MIN_SPEED_M_S`) the yaw of the nearest moving sample
+before it is kept (after it, at the start; 0 if the vehicle never moves horizontally).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from ipp_opt._files import atomic_write_text
 from ipp_opt._validate import finite, positive
 from ipp_opt.export.geodesy import FieldFrame, compass_bearing
+from ipp_opt.trajectory.io import MAX_TRAJECTORY_ROWS, trajectory_rows
 from ipp_opt.trajectory.polynomial import Trajectory
 
 __all__ = ["GEO_CSV_COLUMNS", "YAW_MIN_SPEED_M_S", "geo_csv", "write_geo_csv"]
@@ -65,7 +68,9 @@ def geo_csv(
         Field frame (m, s).
     frame : FieldFrame
     rate_hz : float
-        Samples per second (the final time is always included).
+        Samples per second (the final time is always included); at most
+        :data:`~ipp_opt.trajectory.io.MAX_TRAJECTORY_ROWS` rows, as for
+        ``trajectory.csv``.
     yaw_deg : float, optional
         Fixed yaw, degrees clockwise from true north; default: along the direction
         of travel.
@@ -78,9 +83,16 @@ def geo_csv(
         One row per sample, in those columns' units.
     """
     rate = positive("rate_hz", rate_hz)
+    rows = trajectory_rows(trajectory.duration, rate)
+    if rows > MAX_TRAJECTORY_ROWS:
+        raise ValueError(
+            f"rate_hz={rate_hz!r} Hz x {trajectory.duration:g} s = {rows:.3g} rows, more than "
+            f"the limit {MAX_TRAJECTORY_ROWS:,}; lower the rate"
+        )
     t, pos, vel, _ = trajectory.sample(rate)
+    frame.check_poles(pos, "the path")
     lat, lon, alt = frame.to_geodetic(pos)
-    ned = frame.velocity_ned(vel)
+    ned = frame.velocity_ned(vel, lat, lon)
     speed = np.linalg.norm(vel, axis=1)
     if yaw_deg is None:
         yaw = _travel_yaw(ned[:, 0], ned[:, 1])

@@ -15,6 +15,18 @@ using the origin's altitude as the ENU origin's height. Altitudes out are that h
 plus the ENU "up" with the Earth's curvature (0.2 mm at 50 m from the origin), so an
 origin altitude given above mean sea level gives altitudes above mean sea level to
 within the geoid's change over the field (millimetres over a field this size).
+
+Where the Earth's coordinates misbehave, exports are refused or cut, not silently wrong:
+
+* near a pole (:data:`POLE_MIN_DISTANCE_M`) north and east turn quickly and longitude
+  means nothing at the pole itself: :meth:`FieldFrame.check_poles` refuses;
+* GeoJSON viewers and PX4's geofence join vertices by straight lines in longitude and
+  latitude; :meth:`FieldFrame.check_lonlat_lines` refuses an edge whose such line strays
+  more than :data:`LONLAT_LINE_TOL_M` from the straight edge on the ground (long edges
+  at high latitude, anything near a pole);
+* across the antimeridian (±180° longitude) longitudes jump by 360°:
+  :func:`unwrap_longitude` and :func:`band` say where a geometry crosses it (GeoJSON cuts
+  geometries there, RFC 7946 §3.1.9; the QGroundControl plan refuses).
 """
 
 from __future__ import annotations
@@ -27,7 +39,47 @@ import pymap3d
 
 from ipp_opt._validate import finite
 
-__all__ = ["FieldFrame", "compass_bearing"]
+__all__ = [
+    "LONLAT_LINE_TOL_M",
+    "POLE_MIN_DISTANCE_M",
+    "FieldFrame",
+    "band",
+    "compass_bearing",
+    "unwrap_longitude",
+]
+
+POLE_MIN_DISTANCE_M = 1_000.0
+"""Exports refuse points closer than this (m) to a pole: within it north and east turn
+by more than a degree every 20 m of travel (the origin's north is not the vehicle's),
+polygons around the pole have no ring in longitude and latitude, and at the pole
+longitude is undefined. Nobody farms there."""
+
+LONLAT_LINE_TOL_M = 0.1
+"""Largest distance (m, at the middle of an edge) between the straight line in longitude
+and latitude joining two exported points and the straight line on the ground between
+them. GeoJSON viewers and PX4's geofence test read edges the first way; the planner flew
+(and fenced) the second. A 50 m edge strays 0.03 mm at 47° latitude and 0.1 m 3 km from a
+pole; a 1.6 km edge (the largest 0.5 m-cell field) 0.05 m at 47° and 0.1 m at 63°."""
+
+_POLAR_RADIUS_OF_CURVATURE_M = 6_399_593.626  # WGS 84: a / sqrt(1 - e^2), at the poles
+
+
+def unwrap_longitude(lon) -> np.ndarray:
+    """(N,) longitudes (degrees) made continuous: each step between neighbours is the
+    shorter way round (within ±180°), so a path across ±180° runs past 180 (or below
+    -180) instead of jumping by 360."""
+    lon = np.asarray(lon, dtype=float).reshape(-1)
+    if lon.size == 0:
+        return lon
+    step = (np.diff(lon) + 180.0) % 360.0 - 180.0
+    return lon[0] + np.concatenate([[0.0], np.cumsum(step)])
+
+
+def band(unwrapped) -> np.ndarray:
+    """(N,) int: which copy of [-180, 180) each unwrapped longitude lies in (0 for the
+    ordinary range; 1 past 180°, -1 below -180°). A geometry whose points lie in two
+    bands crosses the antimeridian."""
+    return np.floor((np.asarray(unwrapped, dtype=float) + 180.0) / 360.0).astype(int)
 
 
 @dataclass(frozen=True)
@@ -148,15 +200,84 @@ class FieldFrame:
         )
         return self.enu_to_field(np.column_stack([np.ravel(e), np.ravel(n), np.ravel(u)]))
 
-    def velocity_ned(self, velocity) -> np.ndarray:
+    def velocity_ned(self, velocity, latitude=None, longitude=None) -> np.ndarray:
         """(N, 3) north, east, down (m/s) of field-frame velocities (N, 3).
 
-        Directions are those of the origin's north and east; at a point ``d`` metres
-        away they differ from the local ones by about ``d / 6371 km`` radians
-        (under 0.001° within 100 m).
+        Without ``latitude`` and ``longitude`` (degrees, (N,) each) the directions are
+        the origin's north, east and down; with them, those of each point (the vector
+        turned from the origin's east-north-up to the point's through Earth-centred
+        coordinates, ``pymap3d.enu2uvw`` and ``uvw2enu``). They differ by about
+        ``d tan|latitude| / 6371 km`` radians at ``d`` metres from the origin (0.001° at
+        100 m and 47°, but a degree 20 m from a point 1 km from a pole).
         """
         enu = self.field_to_enu(velocity)
+        if latitude is not None or longitude is not None:
+            u, v, w = pymap3d.enu2uvw(
+                enu[:, 0], enu[:, 1], enu[:, 2], self.latitude, self.longitude
+            )
+            lat = np.asarray(latitude, dtype=float).reshape(-1)
+            lon = np.asarray(longitude, dtype=float).reshape(-1)
+            e, n, up = pymap3d.uvw2enu(u, v, w, lat, lon)
+            enu = np.column_stack([np.ravel(e), np.ravel(n), np.ravel(up)])
         return np.column_stack([enu[:, 1], enu[:, 0], -enu[:, 2]])
+
+    # ------------------------------------------------------------------ where it breaks
+
+    def check_poles(self, xyz, what: str) -> None:
+        """Refuse (``ValueError`` naming ``what``) field points ``xyz`` (N, 3) of which one
+        lies within :data:`POLE_MIN_DISTANCE_M` of a pole."""
+        lat, _, _ = self.to_geodetic(np.asarray(xyz, dtype=float).reshape(-1, 3))
+        if lat.size == 0:
+            return
+        k = int(np.argmax(np.abs(lat)))
+        dist = math.radians(90.0 - abs(float(lat[k]))) * _POLAR_RADIUS_OF_CURVATURE_M
+        if dist < POLE_MIN_DISTANCE_M:
+            pole = "north" if lat[k] > 0 else "south"
+            raise ValueError(
+                f"{what} comes within {dist:.0f} m of the {pole} pole (latitude "
+                f"{float(lat[k]):.6f}); exports are refused within {POLE_MIN_DISTANCE_M:g} m "
+                "of a pole, where north and east turn quickly and longitude is undefined"
+            )
+
+    def lonlat_line_error(self, a, b) -> np.ndarray:
+        """(N,) metres between the middles of the straight segments ``a`` -> ``b`` ((N, 3)
+        field points each) and the middles of the straight lines in longitude and
+        latitude between their ends (the shorter way round in longitude), compared
+        horizontally in the field frame."""
+        a = np.asarray(a, dtype=float).reshape(-1, 3)
+        b = np.asarray(b, dtype=float).reshape(-1, 3)
+        lat_a, lon_a, alt_a = self.to_geodetic(a)
+        lat_b, lon_b, alt_b = self.to_geodetic(b)
+        step = (lon_b - lon_a + 180.0) % 360.0 - 180.0
+        back = self.from_geodetic(0.5 * (lat_a + lat_b), lon_a + 0.5 * step, 0.5 * (alt_a + alt_b))
+        return np.linalg.norm(back[:, :2] - 0.5 * (a[:, :2] + b[:, :2]), axis=1)
+
+    def check_lonlat_lines(self, points, what: str, closed: bool = False) -> None:
+        """Refuse (``ValueError`` naming ``what``) a chain of field points ``points``
+        ((N, 2) on the ground or (N, 3)), closed into a ring when ``closed``, one of whose
+        edges strays more than :data:`LONLAT_LINE_TOL_M` from its straight line in
+        longitude and latitude (:meth:`lonlat_line_error`); points within
+        :data:`POLE_MIN_DISTANCE_M` of a pole are refused first (:meth:`check_poles`)."""
+        p = np.asarray(points, dtype=float)
+        if p.ndim == 2 and p.shape[1] == 2:
+            p = np.column_stack([p, np.zeros(len(p))])
+        p = p.reshape(-1, 3)
+        self.check_poles(p, what)
+        if len(p) < 2:
+            return
+        q = np.vstack([p, p[:1]]) if closed else p
+        a, b = q[:-1], q[1:]
+        err = self.lonlat_line_error(a, b)
+        k = int(np.argmax(err))
+        if err[k] > LONLAT_LINE_TOL_M:
+            lat, _, _ = self.to_geodetic(a[k : k + 1])
+            raise ValueError(
+                f"{what}: the edge from {np.round(a[k, :2], 2).tolist()} to "
+                f"{np.round(b[k, :2], 2).tolist()} m (latitude {float(lat[0]):.4f}) is "
+                f"{float(err[k]):.3g} m off its straight line in longitude and latitude, "
+                f"more than {LONLAT_LINE_TOL_M:g} m, so GIS tools and autopilot geofences "
+                "would read it wrongly (an edge too long for its latitude, or near a pole)"
+            )
 
 
 def compass_bearing(north, east) -> np.ndarray:

@@ -15,6 +15,16 @@ A ``FeatureCollection`` of
 Positions are ``[longitude, latitude, altitude]`` (RFC 7946 order: longitude first),
 degrees WGS 84; the altitude is the origin's altitude plus the height above it (see
 ``docs/export.md`` on datums). Polygons are ``[longitude, latitude]``.
+
+**The antimeridian.** A geometry that crosses ±180° longitude is cut there (RFC 7946
+§3.1.9): the path becomes a ``MultiLineString`` whose parts end and start at the crossing
+(``[180, lat]`` on the west side, ``[-180, lat]`` on the east, the crossing's latitude,
+altitude and time interpolated along the straight leg in longitude), with ``time_s`` one
+list per part; a polygon becomes a ``MultiPolygon`` of its pieces on either side (each a
+closed counter-clockwise ring). **Poles and long edges.** Every edge is checked against
+its straight line in longitude and latitude (:meth:`FieldFrame.check_lonlat_lines`):
+within a kilometre of a pole, or where an edge is too long for its latitude, the export
+is refused.
 """
 
 from __future__ import annotations
@@ -25,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ipp_opt._files import atomic_write_text
-from ipp_opt.export.geodesy import FieldFrame
+from ipp_opt.export.geodesy import FieldFrame, band, unwrap_longitude
 from ipp_opt.export.path import waypoint_times
 from ipp_opt.trajectory.polynomial import Trajectory
 
@@ -39,23 +49,145 @@ def _ring_area(lonlat: np.ndarray) -> float:
     return float(np.sum(x * yn - xn * y) / 2.0)
 
 
+def _wrapped(unwrapped: np.ndarray, k: int) -> np.ndarray:
+    """Unwrapped longitudes of band ``k`` shifted into [-180, 180]."""
+    return unwrapped - 360.0 * k
+
+
+def _split_line(lon: np.ndarray, lat: np.ndarray, extra: np.ndarray) -> list[np.ndarray]:
+    """A polyline cut at the antimeridian: a list of (M, 2 + E) arrays ``[lon, lat,
+    *extra]``, one per side, each starting and ending at ``±180`` where it was cut
+    (``extra`` (N, E): altitude, time, ... interpolated linearly at the cut)."""
+    u = unwrap_longitude(lon)
+    k = band(u)
+    if k.min() == k.max():
+        return [np.column_stack([lon, lat, extra])]
+    rows = np.column_stack([u, lat, extra])
+    parts, current = [], [rows[0]]
+    for i in range(len(u) - 1):
+        if k[i + 1] != k[i]:
+            if abs(int(k[i + 1]) - int(k[i])) != 1:
+                raise ValueError("a path step crosses the antimeridian more than once")
+            cut = 180.0 + 360.0 * min(k[i], k[i + 1])
+            s = (cut - u[i]) / (u[i + 1] - u[i])
+            point = rows[i] + s * (rows[i + 1] - rows[i])
+            point[0] = cut
+            current.append(point)
+            parts.append((np.array(current), int(k[i])))
+            current = [point]
+        current.append(rows[i + 1])
+    parts.append((np.array(current), int(k[-1])))
+    out = []
+    for part, kk in parts:
+        part = part.copy()
+        part[:, 0] = _wrapped(part[:, 0], kk)
+        keep = np.ones(len(part), dtype=bool)
+        keep[1:] = np.any(np.diff(part, axis=0) != 0, axis=1)  # a vertex on the cut
+        if keep.sum() >= 2:
+            out.append(part[keep])
+    return out
+
+
+def _split_ring(u: np.ndarray, lat: np.ndarray, cut: float) -> list[tuple[np.ndarray, bool]]:
+    """The pieces of the simple polygon ``(u, lat)`` (unwrapped longitudes, an open ring)
+    on either side of the meridian ``u = cut``: a list of ``(ring (M, 2) open, east)``.
+
+    The ring is walked with the cut's crossings inserted; each side's boundary is made of
+    the chains of the ring on that side, joined along the cut between paired crossings
+    (sorted by latitude, the cut meets the polygon's inside in the intervals 1-2, 3-4,
+    ...: a simple polygon's chains join at them in their own direction, so
+    orientation is kept)."""
+    n = len(u)
+    east = u >= cut
+    pts, crossing = [], []
+    for i in range(n):
+        j = (i + 1) % n
+        pts.append((u[i], lat[i]))
+        crossing.append(False)
+        if east[i] != east[j]:
+            s = (cut - u[i]) / (u[j] - u[i])
+            pts.append((cut, lat[i] + s * (lat[j] - lat[i])))
+            crossing.append(True)
+    pts = np.array(pts)
+    crossing = np.array(crossing)
+    m = len(pts)
+    side = np.where(crossing, -1, (pts[:, 0] >= cut).astype(int))  # -1: on the cut
+    where = np.flatnonzero(crossing)
+    order = where[np.lexsort((where, pts[where, 1]))]
+    partner = {}
+    for a, b in zip(order[0::2], order[1::2], strict=True):
+        partner[int(a)], partner[int(b)] = int(b), int(a)
+    pieces = []
+    for east_side in (False, True):
+        want = int(east_side)
+        chains = {}  # entry crossing -> (points of the chain, exit crossing)
+        for c in where:
+            nxt = (c + 1) % m
+            if side[nxt] != want:
+                continue  # the ring leaves this side here: c is an exit
+            chain, i = [int(c)], nxt
+            while not crossing[i]:
+                chain.append(int(i))
+                i = (i + 1) % m
+            chain.append(int(i))
+            chains[int(c)] = (chain, int(i))
+        used = set()
+        for start in chains:
+            if start in used:
+                continue
+            ring, entry = [], start
+            while entry not in used:
+                used.add(entry)
+                chain, exit_ = chains[entry]
+                ring += chain
+                entry = partner[exit_]
+            pieces.append((pts[ring], east_side))
+    if not len(where):
+        pieces.append((pts, bool(east[0])))
+    out = []
+    for ring, east_side in pieces:
+        keep = np.ones(len(ring), dtype=bool)
+        keep[1:] = np.any(np.diff(ring, axis=0) != 0, axis=1)
+        ring = ring[keep]
+        if len(ring) > 1 and np.array_equal(ring[0], ring[-1]):
+            ring = ring[:-1]
+        if len(ring) >= 3 and abs(_ring_area(np.vstack([ring, ring[:1]]))) > 0.0:
+            out.append((ring, east_side))
+    return out
+
+
+def _closed_ccw(ring: np.ndarray) -> list:
+    ring = np.vstack([ring, ring[:1]])
+    if _ring_area(ring) < 0:
+        ring = ring[::-1]
+    return ring.tolist()
+
+
 def _polygon(frame: FieldFrame, vertices, name: str, properties: dict) -> dict:
-    """A ``Polygon`` feature: one closed, counter-clockwise ring on the ground."""
+    """A ``Polygon`` feature: one closed, counter-clockwise ring on the ground; a
+    ``MultiPolygon`` of its pieces when it crosses the antimeridian."""
     b = np.asarray(vertices, dtype=float)
     if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] < 3 or not np.all(np.isfinite(b)):
         raise ValueError(f"{name} must be (P, 2) finite, P >= 3, got shape {b.shape}")
     if np.allclose(b[0], b[-1]):
         b = b[:-1]
+    frame.check_lonlat_lines(b, name, closed=True)
     blat, blon, _ = frame.to_geodetic(np.column_stack([b, np.zeros(len(b))]))
-    ring = np.column_stack([blon, blat])
-    ring = np.vstack([ring, ring[:1]])
-    if _ring_area(ring) < 0:
-        ring = ring[::-1]
-    return {
-        "type": "Feature",
-        "geometry": {"type": "Polygon", "coordinates": [ring.tolist()]},
-        "properties": properties,
-    }
+    u = unwrap_longitude(blon)
+    k = band(u)
+    if k.min() == k.max():
+        geometry = {"type": "Polygon", "coordinates": [_closed_ccw(np.column_stack([blon, blat]))]}
+    else:
+        if k.max() - k.min() != 1:
+            raise ValueError(f"{name} wraps around the Earth in longitude")
+        lo = int(k.min())
+        parts = []
+        for ring, east_side in _split_ring(u, blat, 180.0 + 360.0 * lo):
+            ring = ring.copy()
+            ring[:, 0] = _wrapped(ring[:, 0], lo + int(east_side))
+            parts.append([_closed_ccw(ring)])
+        geometry = {"type": "MultiPolygon", "coordinates": parts}
+    return {"type": "Feature", "geometry": geometry, "properties": properties}
 
 
 def geojson(
@@ -102,19 +234,28 @@ def geojson(
         required=img[:, 0],
         optional=trajectory.knot_times[1:-1] if knots else (),
     )
-    lat, lon, alt = frame.to_geodetic(trajectory(times))
+    points = trajectory(times)
+    frame.check_lonlat_lines(points, "the path")
+    if img.size:
+        frame.check_poles(img[:, 1:], "the images")
+    lat, lon, alt = frame.to_geodetic(points)
+    parts = _split_line(lon, lat, np.column_stack([alt, times]))
+    if len(parts) == 1:
+        (part,) = parts
+        line = {"type": "LineString", "coordinates": part[:, :3].tolist()}
+        line_times = part[:, 3].tolist()
+    else:
+        line = {"type": "MultiLineString", "coordinates": [p[:, :3].tolist() for p in parts]}
+        line_times = [p[:, 3].tolist() for p in parts]
     features = [
         {
             "type": "Feature",
-            "geometry": {
-                "type": "LineString",
-                "coordinates": np.column_stack([lon, lat, alt]).tolist(),
-            },
+            "geometry": line,
             "properties": {
                 "kind": "path",
                 "duration_s": trajectory.duration,
                 "tolerance_m": float(tolerance),
-                "time_s": times.tolist(),
+                "time_s": line_times,
             },
         }
     ]

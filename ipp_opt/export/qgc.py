@@ -22,6 +22,14 @@ each no-fly zone as an *exclusion* polygon when they are given (``boundary``,
 ``no_fly``), each ``{"inclusion": bool, "polygon": [[lat, lon], ...], "version": 1}``
 as QGroundControl's ``QGCFencePolygon`` saves it (vertices not closed, on the ground);
 without them (the plain rectangle) the geofence stays empty.
+
+**Where the plan is refused.** A plan whose waypoints or fence cross the antimeridian
+(±180° longitude) is refused: PX4 tests its fence with straight lines in raw longitude
+and latitude, so a fence across it would be inverted. So is a plan within
+:data:`~ipp_opt.export.geodesy.POLE_MIN_DISTANCE_M` of a pole, and a fence edge whose
+straight line in longitude and latitude strays more than
+:data:`~ipp_opt.export.geodesy.LONLAT_LINE_TOL_M` from the field's edge
+(:meth:`~ipp_opt.export.geodesy.FieldFrame.check_lonlat_lines`).
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ import numpy as np
 
 from ipp_opt._files import atomic_write_text
 from ipp_opt._validate import positive
-from ipp_opt.export.geodesy import FieldFrame
+from ipp_opt.export.geodesy import FieldFrame, band, unwrap_longitude
 from ipp_opt.export.path import waypoint_times
 from ipp_opt.trajectory.polynomial import Trajectory
 
@@ -133,8 +141,10 @@ def geofence(frame: FieldFrame, boundary=None, no_fly=()) -> dict:
     zones = () if no_fly is None else no_fly
     rings += [(False, _ring(f"no_fly[{i}]", z)) for i, z in enumerate(zones)]
     polygons = []
-    for inclusion, v in rings:
+    for (inclusion, v), name in zip(rings, _ring_names(boundary, zones), strict=True):
+        frame.check_lonlat_lines(v, f"the geofence's {name}", closed=True)
         lat, lon, _ = frame.to_geodetic(np.column_stack([v, np.zeros(len(v))]))
+        _check_antimeridian(np.concatenate([[frame.longitude], lon]), f"the geofence's {name}")
         polygons.append(
             {
                 "inclusion": inclusion,
@@ -143,6 +153,21 @@ def geofence(frame: FieldFrame, boundary=None, no_fly=()) -> dict:
             }
         )
     return {"circles": [], "polygons": polygons, "version": GEOFENCE_VERSION}
+
+
+def _ring_names(boundary, zones) -> list[str]:
+    return ([] if boundary is None else ["boundary"]) + [f"no_fly[{i}]" for i in range(len(zones))]
+
+
+def _check_antimeridian(lon, what: str) -> None:
+    """Refuse points (their longitudes, in order) that cross ±180° longitude."""
+    k = band(unwrap_longitude(lon))
+    if k.size and k.min() != k.max():
+        raise ValueError(
+            f"{what} crosses the antimeridian (±180° longitude), which QGroundControl plans "
+            "cannot: PX4 tests its geofence in raw longitudes; export GeoJSON (cut at "
+            "±180°) or the CSV instead"
+        )
 
 
 def _item(seq: int, command: int, frame: int, params, altitude: float | None = None) -> dict:
@@ -241,7 +266,9 @@ def qgc_plan(
     img_idx = np.searchsorted(times, t_img).astype(int)
     assert np.array_equal(times[img_idx], t_img), "image times must be waypoint times"
     pos[img_idx] = img[:, 1:]
+    frame.check_poles(pos, "the plan's waypoints")
     lat, lon, alt = frame.to_geodetic(pos)
+    _check_antimeridian(np.concatenate([[frame.longitude], lon]), "the plan's waypoints")
     rel = alt - frame.altitude_amsl
     legs = np.linalg.norm(np.diff(pos, axis=0), axis=1) / np.diff(times)
     shots = np.bincount(img_idx, minlength=times.size)
