@@ -28,9 +28,12 @@ The keys are the dataclass field names; every part is covered::
     [start]                         # position (m), velocity (m/s), acceleration (m/s^2);
                                     # omitted: the field centre at max_altitude, at rest
 
-Reading uses the standard library's :mod:`tomllib`; writing is done here (the schema
-is small and fixed).  Every problem — a missing file, invalid TOML, an unknown key,
-a value of the wrong type, a value the dataclasses reject — raises one
+Reading uses the standard library's :mod:`tomllib`; every value written (numbers,
+strings such as mask paths, with any Unicode and the escapes TOML requires) is encoded
+by ``tomli_w``, and only the layout (tables, arrays on one line, comments) is chosen
+here, so whatever is written reads back the same.  Every problem — a missing file,
+invalid TOML, an unknown key, a value of the wrong type, a value the dataclasses
+reject — raises one
 ``ValueError`` whose message names the file and the dotted key
 (e.g. ``limits.max_speed``).
 """
@@ -38,12 +41,11 @@ a value of the wrong type, a value the dataclasses reject — raises one
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import tomllib
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
 from ipp_opt.field import FieldSpec, MaskField, PoissonWeeds, ThomasClusters
 from ipp_opt.scenario import Scenario, StartState, Thresholds, UAVLimits
@@ -304,23 +306,29 @@ def _scenario(data: dict, base_dir: Path) -> Scenario:
 # ----------------------------------------------------------------------------- writing
 
 
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | np.integer):
-        return str(int(v))
-    if isinstance(v, float | np.floating):
+def _scalar(v) -> str:
+    """One TOML value, encoded by ``tomli_w`` (a float's shortest round-tripping form;
+    a string with every escape TOML needs)."""
+    if isinstance(v, bool | np.bool_):
+        v = bool(v)
+    elif isinstance(v, int | np.integer):
+        v = int(v)
+    elif isinstance(v, float | np.floating):
         v = float(v)
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)  # shortest repr that round-trips; valid TOML
-    if isinstance(v, str):
-        return json.dumps(v)  # JSON's escapes are TOML basic-string escapes
+    elif isinstance(v, str):
+        try:
+            v.encode("utf-8")
+        except UnicodeEncodeError:  # e.g. a path's undecodable bytes (surrogate escapes)
+            raise ValueError(f"cannot write {v!r} to TOML: it is not valid Unicode") from None
+    else:
+        raise ValueError(f"cannot write {v!r} ({type(v).__name__}) to TOML")
+    return tomli_w.dumps({"v": v})[len("v = ") : -1]
+
+
+def _value(v) -> str:
     if isinstance(v, list | tuple | np.ndarray):
         return "[" + ", ".join(_value(x) for x in v) + "]"
-    raise ValueError(f"cannot write {v!r} ({type(v).__name__}) to TOML")
+    return _scalar(v)
 
 
 def _lines(table: dict) -> list[str]:

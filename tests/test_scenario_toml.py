@@ -177,3 +177,64 @@ def test_parts_with_polygon_and_optional_fields_read_and_write():
     assert scenario_io._lines(dataclasses.asdict(_Polygonal())) == ["size = 1.0"]  # None left out
     with pytest.raises(ValueError, match=r"field\.boundary\[1\]\[0\] must be a number"):
         scenario_io._flat(_Polygonal, {"boundary": [[0, 0], ["x", 0]]}, "field")
+
+
+TRICKY = ["Feld-Ü/maske ß.npy", "🌱 weeds", 'quote " and \\ backslash', "tab\tnew\nline", "del\x7f"]
+
+
+@pytest.mark.parametrize("text", TRICKY, ids=["latin", "astral", "quotes", "controls", "del"])
+def test_strings_are_written_as_toml_reads_them(text):
+    # JSON's escapes (the old writer) break the astral one: TOML has no surrogate pairs
+    line = "\n".join(scenario_io._lines({"v": text}))
+    assert tomllib.loads(line)["v"] == text
+
+
+def test_a_non_ascii_mask_path_round_trips(tmp_path, capsys):
+    field = FieldSpec(size_x=5.0, size_y=4.0, cell_size=0.5)
+    mask = np.random.default_rng(1).random(field.shape) < 0.4
+    folder = tmp_path / "Äcker 🌱" / "Feld-Ü"
+    folder.mkdir(parents=True)
+    np.save(folder / "maske-ß.npy", mask)
+    path = tmp_path / "szenario-é.toml"
+    path.write_text(
+        "[field]\nsize_x = 5.0\nsize_y = 4.0\ncell_size = 0.5\n"
+        '[weeds]\nkind = "mask"\npath = "Äcker 🌱/Feld-Ü/maske-ß.npy"\n',
+        encoding="utf-8",
+    )
+    s = Scenario.from_toml(path)
+    text = s.to_toml()
+    assert tomllib.loads(text)["weeds"]["path"] == str(folder / "maske-ß.npy")
+    back = tmp_path / "back.toml"
+    back.write_text(text, encoding="utf-8")
+    _fields_equal(s, Scenario.from_toml(back))
+    assert Scenario.from_toml(back).to_toml() == text  # a fixed point
+    # the command prints it the same, and its output reads back
+    assert main(["scenario", str(path)]) == 0
+    printed = capsys.readouterr().out
+    assert printed == text
+    _fields_equal(s, scenario_io.loads(printed))
+    # relative to an ancestor folder, the path stays relative (and non-ASCII)
+    rel = scenario_io.dumps(s, relative_to=tmp_path)
+    assert tomllib.loads(rel)["weeds"]["path"] == "Äcker 🌱/Feld-Ü/maske-ß.npy"
+    _fields_equal(s, scenario_io.loads(rel, base_dir=tmp_path))
+
+
+def test_the_scenario_command_checks_what_missions_check(tmp_path, capsys):
+    np.save(tmp_path / "small.npy", np.zeros((4, 4), bool))
+    bad = {
+        "mask.toml": ('[weeds]\nkind = "mask"\npath = "small.npy"\n', "mask shape (4, 4)"),
+        "fast.toml": (
+            "[start]\nposition = [25.0, 25.0, 30.0]\nvelocity = [4.0, 0.0, 0.0]\n",
+            "start.velocity",
+        ),  # fmt: skip
+        "zone.toml": (
+            "[[field.no_fly]]\npolygon = [[20.0, 20.0], [30.0, 20.0], [30.0, 30.0], [20.0, 30.0]]\n"
+            "[start]\nposition = [25.0, 25.0, 30.0]\n",
+            "field.no_fly[0]",
+        ),
+    }
+    for name, (text, needle) in bad.items():
+        (tmp_path / name).write_text(text)
+        assert main(["scenario", str(tmp_path / name)]) == 2, name
+        captured = capsys.readouterr()
+        assert captured.out == "" and needle in captured.err and captured.err.count("\n") == 1
