@@ -25,8 +25,10 @@ _GRID_TOL = 1e-9  # relative tolerance for "the cell size divides the extent"
 
 MAX_GRID_CELLS = 10_000_000
 """Most cells a field may have (e.g. 1.58 × 1.58 km at 0.5 m): one float64 map is then
-80 MB, and a mission holds a few maps plus the planner's float32 copies. Mask files
-larger than this are refused before they are decoded."""
+80 MB. Mask files larger than this are refused before they are decoded. A mission needs
+far more than one map per cell, growing with its images: ``Scenario`` also refuses a
+field and budget whose missions would need more than
+:data:`ipp_opt.scenario.MAX_MISSION_BYTES`."""
 
 MAX_WEEDS = 10_000_000
 """Most weeds a generator may draw (160 MB of positions; a field at the cell cap has as

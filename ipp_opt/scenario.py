@@ -72,6 +72,34 @@ class StartState:
             object.__setattr__(self, name, vector3(f"start.{name}", getattr(self, name)))
 
 
+MISSION_BYTES_PER_CELL = 100
+"""Bytes per map cell a mission holds whatever its length (measured: the belief, the
+truth, the planner's float32 copies, objective values; peak resident memory of
+``run_mission`` over fields of 160,000 to 1,000,000 cells)."""
+
+MISSION_BYTES_PER_CELL_PER_IMAGE = 32
+"""Bytes per map cell per image of the mission (``budget_s × camera.frequency_hz``): the
+planner simulates each image of a candidate path, and rollouts to the end of the budget,
+on float32 copies of the map and draws (about eight per image). Measured as the slope of
+peak memory against the number of images for the heaviest registered formulations
+(``*-global-safe-nlp``, ``*-dominant-*-nlp``: about 400, 970 and 1,860 bytes per cell at
+12, 24 and 60 images); the greedy ones need a tenth of it."""
+
+MAX_MISSION_BYTES = 4_000_000_000
+"""Most memory (bytes) a scenario's missions may be estimated to need
+(:func:`mission_bytes`): a field under the cell limit with a long budget can need tens of
+GB, so it is refused before anything is allocated. At the default 61 images (300 s at
+0.2 Hz), at most 1.95 million cells: just under 700 × 700 m at 0.5 m cells."""
+
+
+def mission_bytes(n_cells: int, images: float) -> float:
+    """Estimated peak memory (bytes) of a mission on ``n_cells`` map cells taking
+    ``images`` images: ``n_cells × (MISSION_BYTES_PER_CELL +
+    MISSION_BYTES_PER_CELL_PER_IMAGE × images)``, an upper bound for the registered
+    formulations (the figure that ``ipp-opt mission`` draws afterwards is not counted)."""
+    return float(n_cells) * (MISSION_BYTES_PER_CELL + MISSION_BYTES_PER_CELL_PER_IMAGE * images)
+
+
 START_CLEARANCE_M = 1.0  # a default start keeps this far inside the boundary and off zones
 
 
@@ -146,6 +174,16 @@ class Scenario:
                 f"{self.camera.frequency_hz!r} Hz = {images:.3g} images, more than the "
                 f"limit {MAX_IMAGES:,} per mission"
             )
+        need = mission_bytes(self.field.n_cells, images + 1)
+        if need > MAX_MISSION_BYTES:
+            raise ValueError(
+                f"a field of {self.field.n_cells:,} cells with {images + 1:.0f} images "
+                f"(budget_s={self.budget_s!r} s x camera.frequency_hz="
+                f"{self.camera.frequency_hz!r} Hz) needs about {need / 1e9:.1f} GB for a "
+                f"mission ({MISSION_BYTES_PER_CELL} + {MISSION_BYTES_PER_CELL_PER_IMAGE} bytes "
+                f"per cell per image), more than the limit {MAX_MISSION_BYTES / 1e9:g} GB; "
+                "use larger cells (field.cell_size), a smaller field or a shorter budget"
+            )
         if self.start is None:
             cx, cy = _default_start_xy(self.field)
             object.__setattr__(
@@ -173,6 +211,27 @@ class Scenario:
             raise ValueError(
                 f"start.position altitude must lie in [{lo}, {hi}] m, got {finite('z', z)!r}"
             )
+        self._check_start_dynamics()
+
+    def _check_start_dynamics(self) -> None:
+        """A start faster than ``limits.max_speed`` (or accelerating harder than
+        ``limits.max_accel``) can never be flown: every trajectory starts there (the
+        same tolerance as the trajectory checks, ``DYNAMICS_TOL``)."""
+        v, a = self.start.velocity, self.start.acceleration
+        if not (np.any(v) or np.any(a)):
+            return
+        from ipp_opt.trajectory.feasibility import DYNAMICS_TOL
+
+        for name, vec, limit, unit in (
+            ("velocity", v, "max_speed", "m/s"),
+            ("acceleration", a, "max_accel", "m/s^2"),
+        ):
+            norm, lim = float(np.linalg.norm(vec)), getattr(self.limits, limit)
+            if norm > lim * (1 + DYNAMICS_TOL):
+                raise ValueError(
+                    f"start.{name} {vec.tolist()} has norm {norm:.6g} {unit}, more than "
+                    f"limits.{limit} = {lim!r} {unit}: no trajectory can start there"
+                )
 
     @classmethod
     def from_toml(cls, path) -> Scenario:
@@ -221,3 +280,65 @@ class Scenario:
         """The mission's initial belief: every map cell at ``prior``, the cells
         outside a polygon field's boundary fixed (``field.inside``)."""
         return OccupancyGrid(self.field.shape, prior=self.prior, inside=self.field.inside)
+
+
+def check_mission_start(scenario: Scenario) -> None:
+    """Run, without flying, the checks a mission makes as it starts; raise the
+    ``ValueError`` a mission would raise (prefixed with what failed), so that a
+    scenario that passes can start every mission.
+
+    Construction has already checked the start against the field, the zones, the
+    altitude range and the dynamic limits. This adds, reusing the mission's own code:
+
+    * the ground truth is drawn and the initial belief made (:meth:`Scenario.sample_truth`,
+      :meth:`Scenario.belief`): e.g. a weed mask whose shape is not the field's grid;
+    * the lawnmower — every ``ipp-opt mission``'s reference and every sweep's baseline —
+      plans from the start (:class:`~ipp_opt.planning.coverage.Lawnmower`, as
+      ``run_mission`` calls it), where it can fail: from a moving start, or on a polygon
+      field or one with zones (lanes cut off, no lane inside); from rest on the plain
+      rectangle it always can;
+    * from a moving start, the planner's fallback exists: a brake to rest inside the
+      field and the altitude range, outside the zones, within the limits
+      (:func:`~ipp_opt.planning.flyable.safe_plan`, at the full limits and at the
+      headroom replans use). Every planner formulation flies it when nothing better is
+      flyable, so its first replan cannot fail; from rest its fallback (a hover) always
+      exists.
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a Scenario, got {scenario!r}")
+    try:
+        scenario.sample_truth(np.random.default_rng(0))
+    except ValueError as exc:
+        raise ValueError(f"weeds: {exc}") from None
+    grid = scenario.belief()
+    from ipp_opt.trajectory import BoundaryState
+
+    start = scenario.start
+    state = BoundaryState(start.position, start.velocity, start.acceleration)
+    moving = bool(np.any(start.velocity) or np.any(start.acceleration))
+    if moving:
+        from ipp_opt.planning.evaluation import HEADROOM
+        from ipp_opt.planning.flyable import safe_plan
+        from ipp_opt.trajectory import ClosedFormMinSnap
+
+        for fraction in (1.0, HEADROOM):
+            if safe_plan(scenario, ClosedFormMinSnap(), state, np.empty((0, 3)), fraction) is None:
+                lim = scenario.limits
+                raise ValueError(
+                    f"start: the UAV at start.position {start.position.tolist()} moving at "
+                    f"start.velocity {start.velocity.tolist()} m/s cannot be brought to rest "
+                    f"inside the field, the altitude range and outside field.no_fly within "
+                    f"limits.max_speed {lim.max_speed:g} m/s and limits.max_accel "
+                    f"{lim.max_accel:g} m/s^2 (at {fraction:g} of them): every planner's "
+                    "first replan would fail"
+                )
+    if moving or not scenario.field.is_rectangle:
+        from ipp_opt.planning.coverage import Lawnmower
+
+        period = scenario.camera.period_s
+        try:
+            Lawnmower().plan(scenario, grid, state, 0.0, period, np.random.default_rng(0))
+        except ValueError as exc:
+            raise ValueError(
+                f"the lawnmower (the reference of every mission and sweep) cannot start: {exc}"
+            ) from None

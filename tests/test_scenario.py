@@ -114,10 +114,16 @@ INVALID = [
     ("speed nan", lambda: UAVLimits(max_speed=NAN), ["limits.max_speed", "nan"]),
     ("min alt zero", lambda: UAVLimits(min_altitude=0.0), ["limits.min_altitude", "0.0"]),
     ("max alt nan", lambda: UAVLimits(max_altitude=NAN), ["limits.max_altitude", "nan"]),
-    ("min alt == max", lambda: UAVLimits(min_altitude=45.0, max_altitude=45.0),
-     ["limits.min_altitude", "45.0"]),
-    ("min alt > max", lambda: UAVLimits(min_altitude=30.0, max_altitude=20.0),
-     ["limits.min_altitude", "30.0", "20.0"]),
+    (
+        "min alt == max",
+        lambda: UAVLimits(min_altitude=45.0, max_altitude=45.0),
+        ["limits.min_altitude", "45.0"],
+    ),
+    (
+        "min alt > max",
+        lambda: UAVLimits(min_altitude=30.0, max_altitude=20.0),
+        ["limits.min_altitude", "30.0", "20.0"],
+    ),
     # camera
     ("fov zero", lambda: Camera(fov_x_deg=0.0), ["camera.fov_x_deg", "0.0"]),
     ("fov 180", lambda: Camera(fov_y_deg=180.0), ["camera.fov_y_deg", "180.0"]),
@@ -131,8 +137,11 @@ INVALID = [
     ("weed one", lambda: Thresholds(weed=1.0), ["thresholds.weed", "1.0"]),
     ("weed 1.5", lambda: Thresholds(weed=1.5), ["thresholds.weed", "1.5"]),
     ("non_weed nan", lambda: Thresholds(non_weed=NAN), ["thresholds.non_weed", "nan"]),
-    ("non_weed >= weed", lambda: Thresholds(non_weed=0.8, weed=0.7),
-     ["thresholds.non_weed", "0.8", "0.7"]),
+    (
+        "non_weed >= weed",
+        lambda: Thresholds(non_weed=0.8, weed=0.7),
+        ["thresholds.non_weed", "0.8", "0.7"],
+    ),
     # scenario scalars
     ("budget zero", lambda: Scenario(budget_s=0.0), ["budget_s", "0.0"]),
     ("budget negative", lambda: Scenario(budget_s=-300.0), ["budget_s", "-300.0"]),
@@ -144,8 +153,11 @@ INVALID = [
     ("quad value > 1", lambda: QuadraticCurve(values=(0.96, 0.9, 1.2)), ["curve.values[2]", "1.2"]),
     ("quad value 0", lambda: QuadraticCurve(values=(0.0, 0.9, 0.6)), ["curve.values[0]", "0.0"]),
     ("quad value nan", lambda: QuadraticCurve(values=(0.96, NAN, 0.6)), ["curve.values[1]", "nan"]),
-    ("quad height nan", lambda: QuadraticCurve(heights=(1.0, NAN, 30.0)),
-     ["curve.heights[1]", "nan"]),
+    (
+        "quad height nan",
+        lambda: QuadraticCurve(heights=(1.0, NAN, 30.0)),
+        ["curve.heights[1]", "nan"],
+    ),
     ("quad repeated", lambda: QuadraticCurve(heights=(1.0, 1.0, 30.0)), ["curve.heights", "1.0"]),
     ("table value 1", lambda: TableCurve((1.0, 10.0), (0.9, 1.0)), ["curve.values[1]", "1.0"]),
     ("table value nan", lambda: TableCurve((1.0, 10.0), (NAN, 0.5)), ["curve.values[0]", "nan"]),
@@ -153,36 +165,68 @@ INVALID = [
     ("table unsorted", lambda: TableCurve((10.0, 1.0), (0.9, 0.5)), ["curve.heights", "10.0"]),
     ("table lengths", lambda: TableCurve((1.0, 10.0), (0.9,)), ["curve.heights", "2", "1"]),
     # classifier: tp < fp at some altitude (swapped defaults: everywhere)
-    ("tp < fp swapped",
-     lambda: Scenario(classifier=Classifier(QuadraticCurve(values=(0.05, 0.08, 0.35)),
-                                            QuadraticCurve())),
-     ["classifier.true_positive", "classifier.false_positive", "h = 1 m"]),
+    (
+        "tp < fp swapped",
+        lambda: Scenario(
+            classifier=Classifier(QuadraticCurve(values=(0.05, 0.08, 0.35)), QuadraticCurve())
+        ),
+        ["classifier.true_positive", "classifier.false_positive", "h = 1 m"],
+    ),
     # only within 0.08 m of 20 m, between the altitudes of the validation grid: the
     # table's breakpoint must be checked too (fp = 0.62 > tp there)
-    ("tp < fp near 20 m",
-     lambda: Scenario(classifier=Classifier(
-         TableCurve((1.0, 19.9, 20.0, 20.1, 45.0), (0.9, 0.65, 0.6, 0.65, 0.65)),
-         TableCurve((1.0,), (0.62,)))),
-     ["classifier.true_positive", "< 0.62", "h = 20 m"]),
+    (
+        "tp < fp near 20 m",
+        lambda: Scenario(
+            classifier=Classifier(
+                TableCurve((1.0, 19.9, 20.0, 20.1, 45.0), (0.9, 0.65, 0.6, 0.65, 0.65)),
+                TableCurve((1.0,), (0.62,)),
+            )
+        ),
+        ["classifier.true_positive", "< 0.62", "h = 20 m"],
+    ),
     # user callables: NaN and out-of-range probabilities are caught when validated
-    ("callable nan", lambda: Scenario(classifier=Classifier(lambda h: np.full_like(h, NAN))),
-     ["classifier.true_positive", "nan"]),
-    ("callable > 1", lambda: Scenario(classifier=Classifier(
-        QuadraticCurve(), lambda h: np.full_like(h, 1.25))), ["classifier.false_positive", "1.25"]),
+    (
+        "callable nan",
+        lambda: Scenario(classifier=Classifier(lambda h: np.full_like(h, NAN))),
+        ["classifier.true_positive", "nan"],
+    ),
+    (
+        "callable > 1",
+        lambda: Scenario(classifier=Classifier(QuadraticCurve(), lambda h: np.full_like(h, 1.25))),
+        ["classifier.false_positive", "1.25"],
+    ),
     # start state: NaN, wrong shape, outside the field / altitude range
     ("start nan", lambda: StartState(np.array([1.0, NAN, 3.0])), ["start.position", "nan"]),
-    ("velocity nan", lambda: StartState(np.zeros(3), velocity=[0.0, 0.0, NAN]),
-     ["start.velocity", "nan"]),
-    ("accel shape", lambda: StartState(np.zeros(3), acceleration=np.zeros(2)),
-     ["start.acceleration", "(2,)"]),
-    ("start outside x", lambda: Scenario(start=StartState(np.array([60.0, 25.0, 10.0]))),
-     ["start.position", "60.0"]),
-    ("start outside y", lambda: Scenario(start=StartState(np.array([25.0, -0.5, 10.0]))),
-     ["start.position", "-0.5"]),
-    ("start too high", lambda: Scenario(start=StartState(np.array([25.0, 25.0, 50.0]))),
-     ["start.position", "50.0"]),
-    ("start too low", lambda: Scenario(start=StartState(np.array([25.0, 25.0, 0.5]))),
-     ["start.position", "0.5"]),
+    (
+        "velocity nan",
+        lambda: StartState(np.zeros(3), velocity=[0.0, 0.0, NAN]),
+        ["start.velocity", "nan"],
+    ),
+    (
+        "accel shape",
+        lambda: StartState(np.zeros(3), acceleration=np.zeros(2)),
+        ["start.acceleration", "(2,)"],
+    ),
+    (
+        "start outside x",
+        lambda: Scenario(start=StartState(np.array([60.0, 25.0, 10.0]))),
+        ["start.position", "60.0"],
+    ),
+    (
+        "start outside y",
+        lambda: Scenario(start=StartState(np.array([25.0, -0.5, 10.0]))),
+        ["start.position", "-0.5"],
+    ),
+    (
+        "start too high",
+        lambda: Scenario(start=StartState(np.array([25.0, 25.0, 50.0]))),
+        ["start.position", "50.0"],
+    ),
+    (
+        "start too low",
+        lambda: Scenario(start=StartState(np.array([25.0, 25.0, 0.5]))),
+        ["start.position", "0.5"],
+    ),
     # weed generators
     ("count negative", lambda: PoissonWeeds(count=-1), ["weeds.count", "-1"]),
     ("count fractional", lambda: PoissonWeeds(count=2.5), ["weeds.count", "2.5"]),
@@ -219,8 +263,112 @@ def test_valid_edge_values_are_accepted():
 
 def test_classifier_validated_only_within_the_altitude_range():
     # tp < fp only above 30 m: fine for a UAV limited to 25 m, an error up to 45 m
-    clf = Classifier(TableCurve((1.0, 30.0, 40.0), (0.9, 0.6, 0.3)),
-                     TableCurve((1.0, 30.0, 40.0), (0.1, 0.4, 0.45)))
+    clf = Classifier(
+        TableCurve((1.0, 30.0, 40.0), (0.9, 0.6, 0.3)),
+        TableCurve((1.0, 30.0, 40.0), (0.1, 0.4, 0.45)),
+    )
     Scenario(classifier=clf, limits=UAVLimits(max_altitude=25.0))
     with pytest.raises(ValueError, match="classifier.true_positive"):
         Scenario(classifier=clf)
+
+
+# ------------------------------------------------------- what every mission checks at start
+
+
+def _moving(position, velocity, **kw) -> Scenario:
+    return Scenario(
+        budget_s=10.0, start=StartState(np.array(position, float), np.array(velocity, float)), **kw
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needles"),
+    [
+        ({"velocity": [3.5, 0.0, 0.0]}, ["start.velocity", "3.5", "limits.max_speed"]),
+        ({"acceleration": [0.0, 2.0, 0.0]}, ["start.acceleration", "2.0", "limits.max_accel"]),
+    ],
+)
+def test_a_start_beyond_the_limits_is_refused_at_construction(kwargs, needles):
+    with pytest.raises(ValueError) as info:
+        Scenario(start=StartState(np.array([25.0, 25.0, 30.0]), **kwargs))
+    for needle in needles:
+        assert needle in str(info.value)
+    # at the limit itself: fine
+    Scenario(start=StartState(np.array([25.0, 25.0, 30.0]), np.array([3.0, 0.0, 0.0])))
+
+
+def _mission_fails(scenario, name) -> str:
+    import formulations
+    from ipp_opt.planning.mission import run_mission
+
+    with pytest.raises((ValueError, RuntimeError)) as info:
+        run_mission(scenario, formulations.get(name), seed=0)
+    return str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("make", "needle", "formulations"),
+    [
+        # a mask of another shape than the field's grid: every mission fails drawing it
+        (
+            lambda: Scenario(budget_s=10.0, weeds=MaskField(np.zeros((10, 10), bool))),
+            "mask shape (10, 10)",
+            ("information-none", "lawnmower"),
+        ),
+        # 1 m from the west edge at 3 m/s westwards: no stop inside (3 m needed)
+        (
+            lambda: _moving([1.0, 25.0, 30.0], [-3.0, 0.0, 0.0]),
+            "cannot be brought to rest",
+            ("lawnmower",),  # the planner's failure takes 20 s of failed repairs
+        ),
+        # towards the east edge: the lawnmower's first leg (every mission's reference)
+        (
+            lambda: _moving([45.0, 25.0, 30.0], [2.0, 0.0, 0.5]),
+            "the lawnmower",
+            ("lawnmower",),
+        ),
+    ],
+    ids=["mask-shape", "cannot-stop", "lawnmower-start"],
+)
+def test_check_mission_start_refuses_what_the_missions_refuse(make, needle, formulations):
+    from ipp_opt.scenario import check_mission_start
+
+    scenario = make()
+    with pytest.raises(ValueError) as info:
+        check_mission_start(scenario)
+    assert needle in str(info.value) and len(str(info.value).splitlines()) == 1
+    for name in formulations:  # and the missions do fail there
+        _mission_fails(scenario, name)
+
+
+def test_a_scenario_that_passes_the_check_starts_its_missions():
+    import formulations
+    from ipp_opt.planning.mission import run_mission
+    from ipp_opt.scenario import check_mission_start
+
+    scenario = _moving([25.0, 25.0, 30.0], [2.5, 0.0, 0.0])
+    check_mission_start(scenario)
+    for name in ("information-none", "lawnmower"):
+        result = run_mission(scenario, formulations.get(name), seed=0)
+        assert result.trajectory.duration == pytest.approx(10.0)
+    check_mission_start(Scenario())  # the default, at rest: nothing to plan
+
+
+def test_a_field_whose_missions_need_gigabytes_is_refused_up_front():
+    import time
+
+    from ipp_opt.field import MAX_GRID_CELLS
+    from ipp_opt.scenario import MAX_MISSION_BYTES, mission_bytes
+
+    field = FieldSpec(size_x=1500.0, size_y=1500.0)  # 9 million cells: under the cell cap
+    assert field.n_cells < MAX_GRID_CELLS
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError) as info:
+        Scenario(field=field)
+    assert time.perf_counter() - t0 < 1.0  # before anything is allocated
+    msg = str(info.value)
+    assert "9,000,000 cells" in msg and "4 GB" in msg and "budget_s=300.0" in msg
+    # the same field with a few images fits, and a smaller one with the default budget
+    assert mission_bytes(field.n_cells, 1 + 10 * 0.2) < MAX_MISSION_BYTES
+    Scenario(field=field, budget_s=10.0)
+    Scenario(field=FieldSpec(size_x=690.0, size_y=690.0))

@@ -9,7 +9,10 @@ def register(subparsers):
         help="print the default scenario as TOML, or check a scenario file",
         description="Print the seed paper's default scenario as TOML (--default), a starting "
         "point for your own (`ipp-opt scenario --default > s.toml`), or read FILE, check it "
-        "and print it with every key explicit.",
+        "and print it with every key explicit. The check is the one missions make as they "
+        "start: the start against the field, the zones and the limits, the weed map "
+        "against the grid, the lawnmower reference's plan and, from a moving start, a way "
+        "to stop inside the field; a file that passes can start every mission.",
     )
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument("file", nargs="?", help="a scenario TOML file to check and print")
@@ -18,8 +21,13 @@ def register(subparsers):
 
 
 def run(args) -> int:
-    from ipp_opt.scenario import Scenario
+    from ipp_opt.scenario import Scenario, check_mission_start
 
     scenario = Scenario() if args.default else Scenario.from_toml(args.file)
+    if not args.default:
+        try:
+            check_mission_start(scenario)
+        except ValueError as exc:
+            raise ValueError(f"{args.file}: {exc}") from None
     print(scenario.to_toml(), end="")
     return 0
