@@ -171,7 +171,6 @@ def run(args) -> int:
     traj, images = mission.trajectory, mission.images
     if args.format == "csv":  # the same row cap as `ipp-opt mission --rate`
         check_rows(traj.duration, rate, "the mission's duration")
-    out.parent.mkdir(parents=True, exist_ok=True)
     source = mission.sources[-1].name if mission.sources else "?"
     if args.format == "qgc":
         plan = qgc_plan(
@@ -185,7 +184,6 @@ def run(args) -> int:
             boundary=mission.fence,
             no_fly=mission.zones,
         )
-        write_qgc_plan(out, plan)
         cmds = [item["command"] for item in plan["mission"]["items"]]
         detail = (
             f"{len(cmds)} items: {cmds.count(16)} waypoints, {cmds.count(178)} speed "
@@ -193,6 +191,7 @@ def run(args) -> int:
         )
         if plan["geoFence"]["polygons"]:
             detail += f"; geofence: boundary and {len(mission.zones)} no-fly zone(s)"
+        write = lambda: write_qgc_plan(out, plan)  # noqa: E731
     elif args.format == "geojson":
         doc = geojson(
             traj,
@@ -203,14 +202,21 @@ def run(args) -> int:
             knots=mission.exact,
             no_fly=mission.zones,
         )
-        write_geojson(out, doc)
-        n = len(doc["features"][0]["geometry"]["coordinates"])
-        detail = f"path of {n} points, {len(images)} images, field boundary"
+        line = doc["features"][0]["geometry"]
+        if line["type"] == "LineString":
+            detail = f"path of {len(line['coordinates'])} points"
+        else:  # cut at the antimeridian
+            n = sum(len(part) for part in line["coordinates"])
+            detail = f"path of {n} points in {len(line['coordinates'])} parts (cut at ±180°)"
+        detail += f", {len(images)} images, field boundary"
         if mission.zones:
             detail += f", {len(mission.zones)} no-fly zone(s)"
+        write = lambda: write_geojson(out, doc)  # noqa: E731
     else:
         columns, table = geo_csv(traj, frame, rate, yaw)
-        write_geo_csv(out, columns, table)
         detail = f"{table.shape[0]} rows at {rate:g} Hz"
+        write = lambda: write_geo_csv(out, columns, table)  # noqa: E731
+    out.parent.mkdir(parents=True, exist_ok=True)  # only once the document is made
+    write()
     print(f"wrote {out} ({args.format}, from {source}): {detail}")
     return 0
