@@ -1,4 +1,4 @@
-"""Missions on an L-shaped field with two no-fly zones: docs/figures/polygon_field.png.
+"""Missions on an L-shaped field with two no-fly zones: the figure of the README.
 
 Flies the lawnmower, a greedy formulation (``information-none``) and a global CMA-ES
 one (``information-global``) on the same L-shaped field with a square and a triangular
@@ -8,8 +8,9 @@ boundary, each zone) and draws the paths (colour: altitude) and images over the 
 P(weed) maps, with the boundary, the hatched zones, the cells outside the field grey,
 and entropy against time.
 
-    .venv/bin/python examples/polygon_field.py            # 180 s budget, ~1 min
+    .venv/bin/python examples/polygon_field.py            # 180 s budget, ~1 min: out/
     .venv/bin/python examples/polygon_field.py --fast     # 30 s budget (the test suite)
+    .venv/bin/python examples/polygon_field.py --docs     # regenerate docs/figures/
 
 The same field as a scenario file (``ipp-opt mission --scenario FILE``)::
 
@@ -21,6 +22,8 @@ The same field as a scenario file (``ipp-opt mission --scenario FILE``)::
     polygon = [[5, 30], [12, 30], [8, 40]]
     [start]
     position = [10, 10, 30]
+
+with ``budget_s = 180.0`` at the top (the README's snippet, which draws this figure).
 """
 
 from __future__ import annotations
@@ -38,6 +41,10 @@ from ipp_opt.experiments.figures import paths_figure
 from ipp_opt.field import FieldSpec
 from ipp_opt.planning.mission import run_mission
 from ipp_opt.scenario import Scenario, StartState
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = Path("out") / "polygon_field.png"
+DOCS_OUT = ROOT / "docs" / "figures" / "polygon_field.png"
 
 BOUNDARY = ((0.0, 0.0), (50.0, 0.0), (50.0, 20.0), (20.0, 20.0), (20.0, 50.0), (0.0, 50.0))
 NO_FLY = (
@@ -57,19 +64,25 @@ def scenario(budget_s: float) -> Scenario:
     return Scenario(field=field, budget_s=budget_s, start=StartState(np.array(START)))
 
 
-def main(argv=None) -> int:
+def parse(argv=None) -> argparse.Namespace:
+    """The options; ``out`` resolved: ``--out``, else ``docs/figures/`` with ``--docs``,
+    else ``out/polygon_field.png``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=float, default=BUDGET_S, help="seconds")
     ap.add_argument("--fast", action="store_true", help=f"{FAST_BUDGET_S:g} s budget")
-    ap.add_argument(
-        "--out",
-        help="PNG to write (default docs/figures/polygon_field.png; with --fast "
-        "out/polygon_field.png)",
-    )
+    ap.add_argument("--docs", action="store_true", help=f"regenerate the docs' figure ({DOCS_OUT})")
+    ap.add_argument("--out", type=Path, help=f"PNG to write (default {OUT})")
     args = ap.parse_args(argv)
-    out = Path(args.out or ("out/polygon_field.png" if args.fast else
-                            "docs/figures/polygon_field.png"))  # fmt: skip
+    if args.docs and args.fast:
+        ap.error("--docs draws the docs' figure: not with --fast")
+    args.out = args.out or (DOCS_OUT if args.docs else OUT)
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
+    out = args.out
     sc = scenario(FAST_BUDGET_S if args.fast else args.budget)
     constraints = for_scenario(sc)
     results, all_ok = [], True

@@ -5,7 +5,8 @@ One set of 7 waypoints in the 50 × 50 × 45 m field, three ways to meet the lim
 the limits, the OSQP QP with the limits as constraints (velocity-ramp times), and the
 closed-form path retimed time-optimally by TOPP-RA.
 
-Run: ``.venv/bin/python examples/trajectory_figure.py [--out docs/figures/trajectory_limits.png]``
+Run: ``.venv/bin/python examples/trajectory_figure.py [--out PATH]`` (default
+``out/trajectory_limits.png``; ``--docs`` regenerates ``docs/figures/trajectory_limits.png``)
 """
 
 from __future__ import annotations
@@ -89,12 +90,27 @@ def plot(path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
+OUT = Path("out") / "trajectory_limits.png"
+DOCS_OUT = Path(__file__).resolve().parents[1] / "docs" / "figures" / "trajectory_limits.png"
+
+
+def parse(argv=None) -> argparse.Namespace:
+    """The options; ``out``: ``--out``, else ``docs/figures/`` with ``--docs``, else
+    ``out/trajectory_limits.png``."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default="docs/figures/trajectory_limits.png")
+    parser.add_argument("--out", type=Path, help=f"PNG to write (default {OUT})")
+    parser.add_argument(
+        "--docs", action="store_true", help=f"regenerate the docs' figure ({DOCS_OUT})"
+    )
     args = parser.parse_args(argv)
+    args.out = args.out or (DOCS_OUT if args.docs else OUT)
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
     logging.disable(logging.WARNING)
-    plot(Path(args.out))
+    plot(args.out)
     print(f"wrote {args.out}")
     return 0
 

@@ -567,3 +567,59 @@ def test_export_cli_southern_origin_written_with_equals(tmp_path, capsys, traj):
                  "--out", str(out)]) == 0  # fmt: skip
     coords = np.array(json.loads(out.read_text())["features"][0]["geometry"]["coordinates"])
     np.testing.assert_allclose(coords[:, :2].mean(axis=0), [151.2, -33.9], atol=0.01)
+
+
+# ------------------------------------------------------------- first run: README, files
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def _readme_command(name: str) -> list[str]:
+    import shlex
+
+    lines = [ln for ln in (ROOT / "README.md").read_text().splitlines()
+             if ln.startswith(f".venv/bin/ipp-opt {name} ")]  # fmt: skip
+    assert len(lines) == 1, lines
+    return shlex.split(lines[0].split("#")[0])[1:]
+
+
+def test_the_readme_trajectory_line_runs_as_written(tmp_path, capsys, monkeypatch):
+    argv = _readme_command("trajectory")
+    assert argv[1] == "examples/data/waypoints.csv"
+    out = argv.index("--out") + 1
+    argv[out] = str(tmp_path / argv[out])  # everything else as written, from the root
+    monkeypatch.chdir(ROOT)
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["status"] == "solved" and summary["max_speed"] <= 3.0 * (1 + 1e-6)
+    assert (tmp_path / "traj.csv").read_text().startswith("t,x,y,z,")
+
+
+def test_license_citation_and_changelog():
+    import tomllib
+
+    text = (ROOT / "LICENSE").read_text()
+    assert text.startswith("BSD 3-Clause License") and "the ipp-opt developers" in text
+    assert "Neither the name of the copyright holder" in text
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert meta["license"] == "BSD-3-Clause"
+    assert any(d.startswith("tomli-w") for d in meta["dependencies"])
+    yaml = pytest.importorskip("yaml")
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["license"] == "BSD-3-Clause"
+    assert cff["version"] == meta["version"] and cff["title"].startswith("ipp-opt")
+    (paper,) = cff["references"]
+    assert "1609.08446" in json.dumps(paper) and paper["year"] == 2016
+    names = [a["family-names"] for a in paper["authors"]]
+    assert names == ["Popović", "Hitz", "Nieto", "Siegwart", "Galceran"]
+    changelog = (ROOT / "CHANGELOG.md").read_text()
+    assert "Keep a Changelog" in changelog and "## [Unreleased]" in changelog
+
+
+def test_docs_stand_alone():
+    """Nothing users read cites files they do not have (the design notes, ../shared)."""
+    paths = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "examples").glob("*.py"),
+             *(ROOT / "ipp_opt").rglob("*.py")]  # fmt: skip
+    for path in paths:
+        text = path.read_text()
+        assert "DESIGN.md" not in text and "../shared" not in text, path

@@ -274,3 +274,38 @@ def test_polygon_field_example_runs_in_fast_mode(tmp_path):
     assert out.stat().st_size > 10_000
     with Image.open(out) as im:
         assert im.size[0] > 1000 and im.size[1] > 300
+
+
+def _example(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_readme_polygon_snippet_is_the_figures_scenario():
+    import re
+
+    from ipp_opt import scenario_io
+
+    (block,) = re.findall(r"```toml\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+    example = _example("polygon_field")
+    want = example.scenario(example.BUDGET_S)
+    got = scenario_io.loads(block)
+    assert scenario_io.same(got, want), "README snippet and examples/polygon_field.py differ"
+    assert "docs/figures/polygon_field.png" in (ROOT / "README.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("name", "stem"),
+    [("polygon_field", "polygon_field"), ("sensor_figure", "sensor_model"),
+     ("trajectory_figure", "trajectory_limits")],
+)  # fmt: skip
+def test_examples_write_to_out_unless_asked_for_the_docs(name, stem):
+    example = _example(name)
+    assert example.parse([]).out == Path("out") / f"{stem}.png"
+    assert example.parse(["--docs"]).out == ROOT / "docs" / "figures" / f"{stem}.png"
+    assert (ROOT / "docs" / "figures" / f"{stem}.png").exists()  # the figure the docs show
+    assert example.parse(["--docs", "--out", "x.png"]).out == Path("x.png")
