@@ -112,7 +112,7 @@ def register(subparsers) -> None:
         "--camera-period",
         default=None,
         metavar="S",
-        help="seconds between images (default: the mission's scenario, else 5)",
+        help="seconds between images (default: the mission's scenario's camera)",
     )
     p.add_argument(
         "--firmware",
@@ -125,7 +125,12 @@ def register(subparsers) -> None:
         help="qgc: start with a takeoff to the first altitude (vehicle on the ground; "
         "ArduPilot needs it)",
     )
-    p.add_argument("--out", required=True, metavar="FILE", help="output file")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE",
+        help="output file; never one of a mission folder's or a sweep folder's own files",
+    )
     p.set_defaults(func=run)
 
 
