@@ -256,6 +256,7 @@ def frame_with_antimeridian_at(east_m: float, heading: float, lat: float = 10.0)
     for _ in range(6):
         _, lon, _ = pymap3d.enu2geodetic(east_m, 0.0, 0.0, lat, lon0, 0.0)
         lon0 -= (float(lon) - 180.0 + 180.0) % 360.0 - 180.0
+        lon0 = (lon0 + 180.0) % 360.0 - 180.0
     return FieldFrame(lat, lon0, 0.0, heading_deg=heading)
 
 
@@ -329,3 +330,20 @@ def test_pole_limit_and_the_qgc_plan_near_it():
     assert plan["mission"]["items"]
     with pytest.raises(ValueError, match="pole"):
         qgc_plan(TRAJ, image_positions(TRAJ, 5.0), FieldFrame(89.9999, 0.0))
+
+
+def test_the_cut_keeps_the_area_wherever_the_antimeridian_falls():
+    # random headings, latitudes and places of the line across (or beside) the L: the
+    # pieces, mapped back to the field frame, are counter-clockwise and add up to it
+    from ipp_opt.export.geojson import _polygon
+
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        heading, east, lat = rng.uniform(-180, 180), rng.uniform(-60, 60), rng.uniform(-70, 70)
+        frame = frame_with_antimeridian_at(east, heading, lat)
+        geometry = _polygon(frame, np.array(L_SHAPE), "boundary", {})["geometry"]
+        pieces = (
+            [geometry["coordinates"]] if geometry["type"] == "Polygon" else geometry["coordinates"]
+        )
+        areas = [shoelace(field_xy(frame, np.array(ring)[:-1])) for (ring,) in pieces]
+        assert min(areas) > 0 and sum(areas) == pytest.approx(1600.0, abs=0.05)
