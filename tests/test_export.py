@@ -369,7 +369,10 @@ def test_csv_yaw_is_clockwise_from_north_along_travel(heading, direction, yaw):
     frame = FieldFrame(47.0, 8.0, 400.0, heading_deg=heading)
     cols, table = geo_csv(straight_line(direction), frame, rate_hz=5.0)
     y = table[:, cols.index("yaw_deg")]
-    np.testing.assert_allclose(y, yaw, atol=1e-6)
+    # each sample's north is the origin's turned by the meridians' convergence,
+    # about d tan(latitude) / R: 0.0003 degrees 35 m from the origin at 47 degrees
+    convergence_deg = math.degrees(40.0 * math.tan(math.radians(47.0)) / 6.371e6)
+    np.testing.assert_allclose(y, yaw, atol=convergence_deg)
     # velocity north/east/down against the rotation written out here
     i = table.shape[0] // 2
     th = math.radians(heading)
@@ -377,8 +380,38 @@ def test_csv_yaw_is_clockwise_from_north_along_travel(heading, direction, yaw):
     east = v[0] * math.cos(th) + v[1] * math.sin(th)
     north = -v[0] * math.sin(th) + v[1] * math.cos(th)
     got = table[i, [cols.index(c) for c in ("v_north_m_s", "v_east_m_s", "v_down_m_s")]]
-    np.testing.assert_allclose(got, [north, east, -v[2]], atol=1e-9)
-    assert table[i, cols.index("speed_m_s")] == pytest.approx(np.linalg.norm(v))
+    speed = np.linalg.norm(v)
+    np.testing.assert_allclose(
+        got, [north, east, -v[2]], atol=speed * math.radians(convergence_deg)
+    )
+    assert table[i, cols.index("speed_m_s")] == pytest.approx(speed)
+
+
+def local_bearings(table, cols) -> np.ndarray:
+    """Independent yaw: the bearing of the step from sample i-1 to i+1, in the ENU frame
+    of sample i (pymap3d's geodetic2enu at that sample)."""
+    lat, lon, alt = (table[:, cols.index(c)] for c in ("latitude_deg", "longitude_deg",
+                                                        "altitude_amsl_m"))  # fmt: skip
+    e, n, _ = pymap3d.geodetic2enu(lat[2:], lon[2:], alt[2:], lat[1:-1], lon[1:-1], alt[1:-1])
+    e0, n0, _ = pymap3d.geodetic2enu(lat[:-2], lon[:-2], alt[:-2], lat[1:-1], lon[1:-1],
+                                     alt[1:-1])  # fmt: skip
+    return np.degrees(np.arctan2(e - e0, n - n0)) % 360.0
+
+
+@pytest.mark.parametrize("latitude", [47.0, 89.98, -89.98])
+def test_csv_yaw_and_velocity_are_each_samples_own(latitude):
+    # 2 km from a pole the origin's north and a sample's 35 m away differ by about a
+    # degree: the CSV gives each sample's own (the bearing of travel there)
+    frame = FieldFrame(latitude, 8.0, 0.0, heading_deg=20.0)
+    cols, table = geo_csv(straight_line([1, 1, 0]), frame, rate_hz=5.0)
+    moving = table[:, cols.index("speed_m_s")] > 0.1
+    want = local_bearings(table, cols)
+    got = table[1:-1, cols.index("yaw_deg")]
+    diff = (got - want + 180.0) % 360.0 - 180.0
+    assert np.abs(diff[moving[1:-1]]).max() < 1e-3
+    ned = table[:, [cols.index("v_north_m_s"), cols.index("v_east_m_s")]]
+    from_ned = np.degrees(np.arctan2(ned[:, 1], ned[:, 0])) % 360.0
+    np.testing.assert_allclose(from_ned[moving], table[moving, cols.index("yaw_deg")], atol=1e-9)
 
 
 def test_csv_fixed_yaw_columns_and_round_trip(tmp_path, traj):
@@ -534,3 +567,59 @@ def test_export_cli_southern_origin_written_with_equals(tmp_path, capsys, traj):
                  "--out", str(out)]) == 0  # fmt: skip
     coords = np.array(json.loads(out.read_text())["features"][0]["geometry"]["coordinates"])
     np.testing.assert_allclose(coords[:, :2].mean(axis=0), [151.2, -33.9], atol=0.01)
+
+
+# ------------------------------------------------------------- first run: README, files
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def _readme_command(name: str) -> list[str]:
+    import shlex
+
+    lines = [ln for ln in (ROOT / "README.md").read_text().splitlines()
+             if ln.startswith(f".venv/bin/ipp-opt {name} ")]  # fmt: skip
+    assert len(lines) == 1, lines
+    return shlex.split(lines[0].split("#")[0])[1:]
+
+
+def test_the_readme_trajectory_line_runs_as_written(tmp_path, capsys, monkeypatch):
+    argv = _readme_command("trajectory")
+    assert argv[1] == "examples/data/waypoints.csv"
+    out = argv.index("--out") + 1
+    argv[out] = str(tmp_path / argv[out])  # everything else as written, from the root
+    monkeypatch.chdir(ROOT)
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["status"] == "solved" and summary["max_speed"] <= 3.0 * (1 + 1e-6)
+    assert (tmp_path / "traj.csv").read_text().startswith("t,x,y,z,")
+
+
+def test_license_citation_and_changelog():
+    import tomllib
+
+    text = (ROOT / "LICENSE").read_text()
+    assert text.startswith("BSD 3-Clause License") and "the ipp-opt developers" in text
+    assert "Neither the name of the copyright holder" in text
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert meta["license"] == "BSD-3-Clause"
+    assert any(d.startswith("tomli-w") for d in meta["dependencies"])
+    yaml = pytest.importorskip("yaml")
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["license"] == "BSD-3-Clause"
+    assert cff["version"] == meta["version"] and cff["title"].startswith("ipp-opt")
+    (paper,) = cff["references"]
+    assert "1609.08446" in json.dumps(paper) and paper["year"] == 2016
+    names = [a["family-names"] for a in paper["authors"]]
+    assert names == ["Popović", "Hitz", "Nieto", "Siegwart", "Galceran"]
+    changelog = (ROOT / "CHANGELOG.md").read_text()
+    assert "Keep a Changelog" in changelog and "## [Unreleased]" in changelog
+
+
+def test_docs_stand_alone():
+    """Nothing users read cites files they do not have (the design notes, ../shared)."""
+    paths = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "examples").glob("*.py"),
+             *(ROOT / "ipp_opt").rglob("*.py")]  # fmt: skip
+    for path in paths:
+        text = path.read_text()
+        assert "DESIGN.md" not in text and "../shared" not in text, path

@@ -1,7 +1,8 @@
 """``ipp-opt export``: a mission's path for flight and GIS tools.
 
 Reads a mission folder written by ``ipp-opt mission`` (``trajectory.npz`` when present,
-else ``trajectory.csv``; ``summary.json``) and writes one file: a QGroundControl plan
+else ``trajectory.csv``; ``summary.json``, or the mission's scenario file given with
+``--scenario`` when the folder has none) and writes one file: a QGroundControl plan
 (``--format qgc``), GeoJSON (``--format geojson``) or a geodetic CSV (``--format csv``).
 """
 
@@ -11,6 +12,9 @@ import math
 from pathlib import Path
 
 FORMATS = ("qgc", "geojson", "csv")
+
+SWEEP_FILES = ("sweep.json", "summary.csv", "summary.md", "entropy_cdf.csv", "trials")
+"""What ``ipp-opt sweep`` writes in its folder (``trials/`` with everything below it)."""
 
 HEADING_HELP = (
     "compass bearing of the field's +y axis in degrees, clockwise from true north "
@@ -31,6 +35,31 @@ def _number(name: str, text: str | None, positive: bool = False) -> float | None
         kind = "positive and finite" if positive else "finite"
         raise ValueError(f"{name} must be {kind}, got {text!r}")
     return value
+
+
+def check_out(out_text: str, mission_dir: Path) -> Path:
+    """The ``--out`` file, refused if it names a folder or a file that belongs to a
+    mission folder (``MISSION_DIR`` itself, or any folder holding ``summary.json``: the
+    files ``ipp-opt mission`` writes) or a sweep folder (one holding ``sweep.json``:
+    :data:`SWEEP_FILES`, ``trials/...``); a new name in such a folder is fine."""
+    from ipp_opt._files import check_output_path
+    from ipp_opt.commands.mission import RESULT_FILES
+
+    out = check_output_path(out_text, "--out")
+    target, home = out.resolve(), mission_dir.resolve()
+    for folder in target.parents:
+        head = target.relative_to(folder).parts[0]
+        if head in RESULT_FILES and (folder == home or (folder / "summary.json").is_file()):
+            kind = "mission folder"
+        elif head in SWEEP_FILES and (folder / "sweep.json").is_file():
+            kind = "sweep folder"
+        else:
+            continue
+        raise ValueError(
+            f"--out {out_text!r} would overwrite {head!r} of the {kind} {str(folder)!r} "
+            "(an input of the mission or the sweep); choose a new file name"
+        )
+    return out
 
 
 def register(subparsers) -> None:
@@ -72,10 +101,18 @@ def register(subparsers) -> None:
     )
     p.add_argument("--rate", default="10", metavar="HZ", help="csv: samples per second (10)")
     p.add_argument(
+        "--scenario",
+        default=None,
+        metavar="FILE",
+        help="the mission's scenario TOML: needed when MISSION_DIR has no summary.json "
+        "(it records the field's boundary, no-fly zones and camera); otherwise it must "
+        "match the record",
+    )
+    p.add_argument(
         "--camera-period",
         default=None,
         metavar="S",
-        help="seconds between images (default: the mission's scenario, else 5)",
+        help="seconds between images (default: the mission's scenario's camera)",
     )
     p.add_argument(
         "--firmware",
@@ -88,11 +125,17 @@ def register(subparsers) -> None:
         help="qgc: start with a takeoff to the first altitude (vehicle on the ground; "
         "ArduPilot needs it)",
     )
-    p.add_argument("--out", required=True, metavar="FILE", help="output file")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE",
+        help="output file; never one of a mission folder's or a sweep folder's own files",
+    )
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from ipp_opt.commands.mission import check_rows
     from ipp_opt.export import (
         FieldFrame,
         geo_csv,
@@ -103,7 +146,6 @@ def run(args) -> int:
         write_geojson,
         write_qgc_plan,
     )
-    from ipp_opt.export.mission import INPUT_FILES
     from ipp_opt.export.qgc import FIRMWARE_TYPES
 
     if args.format not in FORMATS:
@@ -118,18 +160,22 @@ def run(args) -> int:
     rate = _number("--rate", args.rate, positive=True)
     yaw = _number("--yaw", args.yaw)
     period = _number("--camera-period", args.camera_period, positive=True)
-    folder, out = Path(args.mission), Path(args.out)
+    folder = Path(args.mission)
     if not folder.is_dir():
         raise ValueError(f"MISSION_DIR {args.mission!r} is not a folder")
-    if out.exists() and out.is_dir():
+    if Path(args.out).is_dir():
         raise ValueError(f"--out {args.out!r} is a folder, expected a file name")
-    inputs = [(folder / name).resolve() for name in INPUT_FILES]
-    if out.resolve() in inputs:
-        raise ValueError(f"--out {args.out!r} would overwrite an input of the mission")
+    out = check_out(args.out, folder)
+    scenario = None
+    if args.scenario is not None:
+        from ipp_opt.scenario import Scenario
 
-    mission = read_mission(folder, camera_period_s=period)
+        scenario = Scenario.from_toml(args.scenario)
+
+    mission = read_mission(folder, camera_period_s=period, scenario=scenario)
     traj, images = mission.trajectory, mission.images
-    out.parent.mkdir(parents=True, exist_ok=True)
+    if args.format == "csv":  # the same row cap as `ipp-opt mission --rate`
+        check_rows(traj.duration, rate, "the mission's duration")
     source = mission.sources[-1].name if mission.sources else "?"
     if args.format == "qgc":
         plan = qgc_plan(
@@ -143,7 +189,6 @@ def run(args) -> int:
             boundary=mission.fence,
             no_fly=mission.zones,
         )
-        write_qgc_plan(out, plan)
         cmds = [item["command"] for item in plan["mission"]["items"]]
         detail = (
             f"{len(cmds)} items: {cmds.count(16)} waypoints, {cmds.count(178)} speed "
@@ -151,6 +196,7 @@ def run(args) -> int:
         )
         if plan["geoFence"]["polygons"]:
             detail += f"; geofence: boundary and {len(mission.zones)} no-fly zone(s)"
+        write = lambda: write_qgc_plan(out, plan)  # noqa: E731
     elif args.format == "geojson":
         doc = geojson(
             traj,
@@ -161,14 +207,21 @@ def run(args) -> int:
             knots=mission.exact,
             no_fly=mission.zones,
         )
-        write_geojson(out, doc)
-        n = len(doc["features"][0]["geometry"]["coordinates"])
-        detail = f"path of {n} points, {len(images)} images, field boundary"
+        line = doc["features"][0]["geometry"]
+        if line["type"] == "LineString":
+            detail = f"path of {len(line['coordinates'])} points"
+        else:  # cut at the antimeridian
+            n = sum(len(part) for part in line["coordinates"])
+            detail = f"path of {n} points in {len(line['coordinates'])} parts (cut at ±180°)"
+        detail += f", {len(images)} images, field boundary"
         if mission.zones:
             detail += f", {len(mission.zones)} no-fly zone(s)"
+        write = lambda: write_geojson(out, doc)  # noqa: E731
     else:
         columns, table = geo_csv(traj, frame, rate, yaw)
-        write_geo_csv(out, columns, table)
         detail = f"{table.shape[0]} rows at {rate:g} Hz"
+        write = lambda: write_geo_csv(out, columns, table)  # noqa: E731
+    out.parent.mkdir(parents=True, exist_ok=True)  # only once the document is made
+    write()
     print(f"wrote {out} ({args.format}, from {source}): {detail}")
     return 0
