@@ -27,6 +27,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from ipp_opt import scenario_io
 from ipp_opt.experiments import sweep  # noqa: E402
 from ipp_opt.scenario import Scenario  # noqa: E402
 
@@ -54,7 +55,7 @@ def pool_startup_s(jobs: int) -> float:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    tiny = dataclasses.replace(Scenario(), budget_s=STARTUP_PROBE_BUDGET_S).to_toml()
+    tiny = scenario_io.dumps(dataclasses.replace(Scenario(), budget_s=STARTUP_PROBE_BUDGET_S))
     t0 = time.perf_counter()
     ctx = multiprocessing.get_context("forkserver")
     with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:

@@ -9,6 +9,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from ipp_opt import scenario_io
+
 FAST_TRIALS = 2  # --fast: a smoke test of the pipeline, not a result
 FAST_BUDGET_S = 20.0
 
@@ -30,7 +32,7 @@ def main(doc: str, names, draw, default_out: str) -> None:
         args.trials, args.budget, args.jobs = FAST_TRIALS, FAST_BUDGET_S, 1
     if args.trials < 1:
         ap.error(f"--trials must be >= 1, got {args.trials}")
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    scenario = scenario_io.load(args.scenario) if args.scenario else Scenario()
     scenario = dataclasses.replace(scenario, budget_s=args.budget)
     out = Path(args.out)
     spec = sweep.SweepSpec.create(scenario, names, range(args.trials))

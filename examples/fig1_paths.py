@@ -15,6 +15,7 @@ import dataclasses
 from pathlib import Path
 
 import formulations
+from ipp_opt import scenario_io
 from ipp_opt.experiments.figures import REFERENCE, fig1_paths
 from ipp_opt.planning.mission import run_mission
 from ipp_opt.scenario import Scenario
@@ -31,7 +32,7 @@ def main() -> None:
     ap.add_argument("--fast", action="store_true", help=f"{FAST_BUDGET_S:g} s budget")
     ap.add_argument("--out", default="out/fig1")
     args = ap.parse_args()
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    scenario = scenario_io.load(args.scenario) if args.scenario else Scenario()
     budget = FAST_BUDGET_S if args.fast else args.budget
     scenario = dataclasses.replace(scenario, budget_s=budget)
     results = [

@@ -166,12 +166,14 @@ def main(argv: list[str] | None = None) -> int:
         args.progress = False
     debug = args.debug
     main_pid = os.getpid()
+    received: list[int] = []  # the ending signals this call received, in order
 
     def on_signal(signum, frame):
         if os.getpid() != main_pid:  # a forked worker: die as it would have
             signal.signal(signum, signal.SIG_DFL)
             os.kill(os.getpid(), signum)
             return
+        received.append(signum)
         raise Terminated(signum)
 
     previous = {}
@@ -203,6 +205,10 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(prog, "error: out of memory (an input too large for this machine?)", 2, debug)
     except Exception as exc:  # a bug: one line, the traceback with --debug
         signalled = _signal_inside(exc)
+        if signalled is None and received:
+            # the signal's exception was lost on the way up: raised inside an extension
+            # module's import, say, which a library then retried and failed differently
+            signalled = Terminated(received[0])
         if signalled is not None:  # e.g. Ctrl-C inside a class body, wrapped by Python
             return (
                 _fail(prog, "interrupted (SIGINT)", EXIT_SIGINT, debug)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import formulations
+from ipp_opt import scenario_io
 from ipp_opt.cli import main
 from ipp_opt.experiments.results import METRICS_COLUMNS
 from ipp_opt.trajectory.io import TRAJECTORY_COLUMNS
@@ -107,7 +108,7 @@ def test_mission_reads_a_scenario_file_and_records_it(tmp_path, capsys):
         Scenario(), budget_s=30.0, limits=UAVLimits(max_speed=2.0, max_accel=1.0)
     )
     path = tmp_path / "s.toml"
-    path.write_text(custom.to_toml())
+    path.write_text(scenario_io.dumps(custom))
     out = tmp_path / "run"
     args = ["mission", "--scenario", str(path), "--formulation", "information-none"]
     assert main([*args, "--seed", "4", "--out", str(out), "--no-progress", "--no-reference"]) == 0

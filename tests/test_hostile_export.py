@@ -22,6 +22,7 @@ import pymap3d
 import pytest
 from hostile import FILES, Case, run_case
 
+from ipp_opt import scenario_io
 from ipp_opt.export import FieldFrame, geo_csv, geofence, geojson, image_positions, qgc_plan
 from ipp_opt.export.geodesy import LONLAT_LINE_TOL_M, POLE_MIN_DISTANCE_M
 from ipp_opt.scenario import Scenario
@@ -56,7 +57,7 @@ def _summary(scenario: Scenario) -> bytes:
         "seed": 0,
         "budget_s": BUDGET_S,
         "images": len(image_positions(TRAJ, scenario.camera.period_s, BUDGET_S)),
-        "scenario": scenario.to_toml(inline_mask=True),
+        "scenario": scenario_io.dumps(scenario, inline_mask=True),
     }
     return json.dumps(record).encode()
 

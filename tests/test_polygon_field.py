@@ -116,7 +116,7 @@ def _polygon_scenario() -> Scenario:
 
 def test_polygons_round_trip_through_toml():
     scen = _polygon_scenario()
-    text = scen.to_toml()
+    text = scenario_io.dumps(scen)
     assert "boundary = [[0.0, 0.0], [50.0, 0.0]" in text
     assert text.count("[[field.no_fly]]") == 2 and "polygon = [[8.0, 30.0]" in text
     back = scenario_io.loads(text)
@@ -126,11 +126,11 @@ def test_polygons_round_trip_through_toml():
         scen, field=FieldSpec(boundary=((0.1, 0.2), (49.9, 1 / 3), (20.0, 49.7)), no_fly=())
     )
     odd = dataclasses.replace(odd, start=StartState(np.array([20.0, 20.0, 45.0])))
-    assert scenario_io.loads(odd.to_toml()).field == odd.field
+    assert scenario_io.loads(scenario_io.dumps(odd)).field == odd.field
 
 
 def test_the_default_file_has_no_polygon_keys():
-    text = Scenario().to_toml()
+    text = scenario_io.dumps(Scenario())
     assert "boundary" not in text and "no_fly" not in text
     assert "[field]\nsize_x = 50.0\nsize_y = 50.0\ncell_size = 0.5\n\n[weeds]" in text
 

@@ -331,7 +331,7 @@ def _mission_fails(scenario, name) -> str:
     ids=["mask-shape", "cannot-stop", "lawnmower-start"],
 )
 def test_check_mission_start_refuses_what_the_missions_refuse(make, needle, formulations):
-    from ipp_opt.scenario import check_mission_start
+    from ipp_opt.planning.start import check_mission_start
 
     scenario = make()
     with pytest.raises(ValueError) as info:
@@ -344,7 +344,7 @@ def test_check_mission_start_refuses_what_the_missions_refuse(make, needle, form
 def test_a_scenario_that_passes_the_check_starts_its_missions():
     import formulations
     from ipp_opt.planning.mission import run_mission
-    from ipp_opt.scenario import check_mission_start
+    from ipp_opt.planning.start import check_mission_start
 
     scenario = _moving([25.0, 25.0, 30.0], [2.5, 0.0, 0.0])
     check_mission_start(scenario)

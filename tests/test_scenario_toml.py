@@ -54,7 +54,7 @@ def _odd_scenario() -> Scenario:
 
 def test_default_round_trips():
     s = Scenario()
-    back = scenario_io.loads(s.to_toml())
+    back = scenario_io.loads(scenario_io.dumps(s))
     _fields_equal(s, back)
     assert scenario_io.same(s, back)
 
@@ -62,10 +62,10 @@ def test_default_round_trips():
 def test_non_default_values_round_trip(tmp_path):
     s = _odd_scenario()
     path = tmp_path / "s.toml"
-    path.write_text(s.to_toml())
-    back = Scenario.from_toml(path)
+    path.write_text(scenario_io.dumps(s))
+    back = scenario_io.load(path)
     _fields_equal(s, back)
-    assert back.to_toml() == s.to_toml()  # a fixed point
+    assert scenario_io.dumps(back) == scenario_io.dumps(s)  # a fixed point
 
 
 def test_same_detects_a_difference():
@@ -77,7 +77,7 @@ def test_same_detects_a_difference():
 def test_poisson_weeds_and_omitted_start(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('[weeds]\nkind = "poisson"\ncount = 40\n[field]\nsize_x = 20\nsize_y = 30\n')
-    s = Scenario.from_toml(path)
+    s = scenario_io.load(path)
     assert s.weeds == PoissonWeeds(40)
     np.testing.assert_array_equal(s.start.position, [10.0, 15.0, 45.0])  # centre, max altitude
 
@@ -92,15 +92,15 @@ def test_mask_path_is_relative_to_the_file_and_round_trips(tmp_path):
         "[field]\nsize_x = 5.0\nsize_y = 4.0\ncell_size = 0.5\n"
         '[weeds]\nkind = "mask"\npath = "maps/m.npy"\n'
     )
-    s = Scenario.from_toml(path)
+    s = scenario_io.load(path)
     np.testing.assert_array_equal(s.weeds.mask, mask)
     # written back as a path (absolute) and read from anywhere
     other = tmp_path / "elsewhere"
     other.mkdir()
-    (other / "t.toml").write_text(s.to_toml())
-    _fields_equal(s, Scenario.from_toml(other / "t.toml"))
+    (other / "t.toml").write_text(scenario_io.dumps(s))
+    _fields_equal(s, scenario_io.load(other / "t.toml"))
     # inline: self-contained, the cells themselves
-    text = s.to_toml(inline_mask=True)
+    text = scenario_io.dumps(s, inline_mask=True)
     assert tomllib.loads(text)["weeds"]["rows"][0].strip("01") == ""
     (tmp_path / "maps" / "m.npy").unlink()
     _fields_equal(s, scenario_io.loads(text))
@@ -138,7 +138,7 @@ def test_bad_files_give_one_line_errors_naming_the_key(tmp_path, capsys, text, k
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(ValueError, match=key.replace(".", r"\.").replace("[", r"\[")):
-        Scenario.from_toml(path)
+        scenario_io.load(path)
     assert main(["scenario", str(path)]) == 2
     err = capsys.readouterr().err
     assert key in err and err.count("\n") == 1
@@ -146,7 +146,7 @@ def test_bad_files_give_one_line_errors_naming_the_key(tmp_path, capsys, text, k
 
 def test_missing_and_unreadable_files(tmp_path, capsys):
     with pytest.raises(ValueError, match="does not exist"):
-        Scenario.from_toml(tmp_path / "nope.toml")
+        scenario_io.load(tmp_path / "nope.toml")
     (tmp_path / "bin.toml").write_bytes(b"\xff\xfe\x00")
     assert main(["scenario", str(tmp_path / "bin.toml")]) == 2
     assert capsys.readouterr().err.count("\n") == 1
@@ -158,7 +158,7 @@ def test_unwritable_parts_are_clear_errors():
             return np.zeros(field.shape, bool)
 
     with pytest.raises(ValueError, match="weeds of type Odd"):
-        Scenario(weeds=Odd()).to_toml()
+        scenario_io.dumps(Scenario(weeds=Odd()))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,13 +201,13 @@ def test_a_non_ascii_mask_path_round_trips(tmp_path, capsys):
         '[weeds]\nkind = "mask"\npath = "Äcker 🌱/Feld-Ü/maske-ß.npy"\n',
         encoding="utf-8",
     )
-    s = Scenario.from_toml(path)
-    text = s.to_toml()
+    s = scenario_io.load(path)
+    text = scenario_io.dumps(s)
     assert tomllib.loads(text)["weeds"]["path"] == str(folder / "maske-ß.npy")
     back = tmp_path / "back.toml"
     back.write_text(text, encoding="utf-8")
-    _fields_equal(s, Scenario.from_toml(back))
-    assert Scenario.from_toml(back).to_toml() == text  # a fixed point
+    _fields_equal(s, scenario_io.load(back))
+    assert scenario_io.dumps(scenario_io.load(back)) == text  # a fixed point
     # the command prints it the same, and its output reads back
     assert main(["scenario", str(path)]) == 0
     printed = capsys.readouterr().out

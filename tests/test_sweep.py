@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 import formulations
+from ipp_opt import scenario_io
 from ipp_opt.cli import main
 from ipp_opt.experiments import stats, sweep
 from ipp_opt.experiments.results import scenario_of
@@ -195,7 +196,8 @@ def test_different_settings_are_refused(reference, capsys):
     assert main(argv) == 2
     assert "different settings" in capsys.readouterr().err
     with pytest.raises(ValueError, match="scenario"):
-        sweep.prepare(reference, dataclasses.replace(_spec(), scenario_toml=Scenario().to_toml()))
+        other = dataclasses.replace(_spec(), scenario_toml=scenario_io.dumps(Scenario()))
+        sweep.prepare(reference, other)
     with pytest.raises(ValueError, match="seeds: 0-2 there, 0-3 asked"):
         sweep.prepare(reference, _spec(seeds=(0, 1, 2, 3)))
 

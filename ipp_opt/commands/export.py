@@ -168,9 +168,9 @@ def run(args) -> int:
     out = check_out(args.out, folder)
     scenario = None
     if args.scenario is not None:
-        from ipp_opt.scenario import Scenario
+        from ipp_opt import scenario_io
 
-        scenario = Scenario.from_toml(args.scenario)
+        scenario = scenario_io.load(args.scenario)
 
     mission = read_mission(folder, camera_period_s=period, scenario=scenario)
     traj, images = mission.trajectory, mission.images

@@ -154,9 +154,10 @@ def check_rows(budget_s: float, rate_hz: float, budget_name: str = "--budget") -
 def build_scenario(args):
     """The mission's :class:`~ipp_opt.scenario.Scenario`: ``--scenario`` (or the
     default) with ``--budget`` if given."""
+    from ipp_opt import scenario_io
     from ipp_opt.scenario import Scenario
 
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    scenario = scenario_io.load(args.scenario) if args.scenario else Scenario()
     if args.budget is not None:
         try:
             scenario = replace(scenario, budget_s=args.budget)

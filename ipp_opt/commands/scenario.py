@@ -21,13 +21,15 @@ def register(subparsers):
 
 
 def run(args) -> int:
-    from ipp_opt.scenario import Scenario, check_mission_start
+    from ipp_opt import scenario_io
+    from ipp_opt.planning.start import check_mission_start
+    from ipp_opt.scenario import Scenario
 
-    scenario = Scenario() if args.default else Scenario.from_toml(args.file)
+    scenario = Scenario() if args.default else scenario_io.load(args.file)
     if not args.default:
         try:
             check_mission_start(scenario)
         except ValueError as exc:
             raise ValueError(f"{args.file}: {exc}") from None
-    print(scenario.to_toml(), end="")
+    print(scenario_io.dumps(scenario), end="")
     return 0

@@ -147,7 +147,9 @@ def run(args) -> int:
         )
     else:
         backend = sweep.Backend("local", _positive_int("--jobs", args.jobs, MAX_JOBS))
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    from ipp_opt import scenario_io
+
+    scenario = scenario_io.load(args.scenario) if args.scenario else Scenario()
     if args.budget is not None:
         if not math.isfinite(args.budget) or args.budget <= 0:
             raise ValueError(f"--budget must be a positive number of seconds, got {args.budget}")

@@ -71,7 +71,9 @@ def summary(result, reference=None, scenario=None) -> dict:
             "final": reference.final.as_dict(),
         }
     if scenario is not None:
-        out["scenario"] = scenario.to_toml(inline_mask=True)
+        from ipp_opt import scenario_io
+
+        out["scenario"] = scenario_io.dumps(scenario, inline_mask=True)
     return out
 
 

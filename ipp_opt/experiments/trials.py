@@ -129,7 +129,9 @@ class SweepSpec:
                 f"seeds must be distinct integers in [0, 2^63 - 1], got {_seed_text(seeds)}"
             )
         check_trial_count(len(names), len(seeds))
-        return cls(scenario.to_toml(inline_mask=True), names, seeds)
+        from ipp_opt import scenario_io
+
+        return cls(scenario_io.dumps(scenario, inline_mask=True), names, seeds)
 
     @property
     def scenario(self):
