@@ -106,7 +106,7 @@ def test_classification_rate_with_custom_thresholds():
 def test_metrics_row_columns():
     m = map_metrics(OccupancyGrid((2, 2)), np.zeros((2, 2), bool))
     assert isinstance(m, MapMetrics)
-    # the metrics.csv columns of DESIGN.md, in order
+    # the metrics.csv columns of the file contract (docs/cli.md), in order
     assert list(m.as_dict()) == ["t", "entropy_bits", "classification_rate", "precision",
                                  "recall", "f1", "f2"]
 
