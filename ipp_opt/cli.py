@@ -39,6 +39,7 @@ import sys
 import traceback
 import warnings
 
+from ipp_opt._signals import Received, Terminated
 from ipp_opt._version import version
 from ipp_opt.commands import SUBCOMMANDS
 
@@ -62,15 +63,6 @@ is negative (``-33.87,151.21,40``). Matched whole."""
 
 class UsageError(Exception):
     """A problem with the command line or an input file, reported in one line."""
-
-
-class Terminated(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an error
-    """Raised in the main process by the SIGTERM and SIGHUP handler that :func:`main`
-    installs; ``signum`` is the signal."""
-
-    def __init__(self, signum: int = signal.SIGTERM):
-        super().__init__(signum)
-        self.signum = signum
 
 
 class _FullMatch:
@@ -166,14 +158,15 @@ def main(argv: list[str] | None = None) -> int:
         args.progress = False
     debug = args.debug
     main_pid = os.getpid()
-    received: list[int] = []  # the ending signals this call received, in order
+    received = Received()  # the ending signals this call received; long commands check it
+    args.received = received
 
     def on_signal(signum, frame):
         if os.getpid() != main_pid:  # a forked worker: die as it would have
             signal.signal(signum, signal.SIG_DFL)
             os.kill(os.getpid(), signum)
             return
-        received.append(signum)
+        received.record(signum)
         raise Terminated(signum)
 
     previous = {}
@@ -208,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
         if signalled is None and received:
             # the signal's exception was lost on the way up: raised inside an extension
             # module's import, say, which a library then retried and failed differently
-            signalled = Terminated(received[0])
+            signalled = Terminated(received.signals[0])
         if signalled is not None:  # e.g. Ctrl-C inside a class body, wrapped by Python
             return (
                 _fail(prog, "interrupted (SIGINT)", EXIT_SIGINT, debug)

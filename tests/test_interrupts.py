@@ -121,7 +121,10 @@ def test_interrupted_trajectory_keeps_the_earlier_file(tmp_path):
     out = tmp_path / "t.csv"
     out.write_bytes(b"an earlier trajectory\n")
     proc = subprocess.Popen(
-        [EXE, "trajectory", str(src), "--method", "toppra", "--out", str(out)],
+        # --allow-infeasible: the random path dips below the ground, and the run must get
+        # as far as TOPP-RA (refused at the altitude check, it would end before the signal)
+        [EXE, "trajectory", str(src), "--method", "toppra", "--allow-infeasible", "--out",
+         str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -186,7 +189,8 @@ def test_force_replaces_an_earlier_result_whole(tmp_path, capsys):
 def test_a_signal_python_wrapped_in_another_error_still_exits_as_a_signal():
     """Ctrl-C while a class is being built (an import) reaches the CLI as a RuntimeError
     from ``__set_name__``; it is an interruption, not an internal error."""
-    from ipp_opt.cli import Terminated, _signal_inside
+    from ipp_opt._signals import Terminated
+    from ipp_opt.cli import _signal_inside
 
     class Wrapper:
         def __set_name__(self, owner, name):
@@ -256,3 +260,31 @@ def test_after_kill_9_the_next_run_cleans_up_and_succeeds(tmp_path, capsys):
     assert _fly(out) == 0, capsys.readouterr().err  # the dead run's lock is not held
     assert sorted(os.listdir(out)) == sorted((*RESULT_FILES, MARKER))
     assert _staging(tmp_path, "run") == []  # its temporary folder removed, no lock file
+
+
+def test_a_signal_a_library_swallows_still_ends_the_mission(tmp_path, capsys, monkeypatch):
+    """SIGTERM's exception raised where a library catches it (an extension's import, say):
+    the mission loop's next checkpoint ends the run as that signal, and --out is as it was."""
+    import os
+
+    from ipp_opt.planning.planner import Formulation
+
+    real = Formulation.plan
+    calls = []
+
+    def plan(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(1.0)  # the handler runs here and raises Terminated
+            except BaseException:  # noqa: BLE001 - the swallowing library
+                pass
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Formulation, "plan", plan)
+    out = tmp_path / "run"
+    assert _fly(out) == 143
+    assert capsys.readouterr().err.strip() == "ipp-opt mission: terminated (SIGTERM)"
+    assert len(calls) == 1  # ended after the first flown piece, not at the end
+    assert not out.exists() and list(tmp_path.iterdir()) == []

@@ -81,8 +81,7 @@ def register(subparsers) -> None:
         metavar="LAT,LON[,ALT_AMSL]",
         help="WGS 84 latitude and longitude (degrees) of the field origin (its south-west "
         "corner) and its ground altitude above mean sea level (m, default 0); the origin "
-        "is the plan's home, altitudes are relative to it; write --origin=-33.9,151.2 "
-        "when the latitude is negative",
+        "is the plan's home, altitudes are relative to it (e.g. --origin -33.87,151.21,40)",
     )
     p.add_argument("--heading", default="0", metavar="DEG", help=HEADING_HELP)
     p.add_argument(

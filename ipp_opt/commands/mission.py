@@ -432,9 +432,15 @@ def run(args) -> int:
 
     show_bar = sys.stderr.isatty() if args.progress is None else args.progress
 
+    received = getattr(args, "received", None)  # set by ipp_opt.cli.main
+
+    def checkpoint(t):
+        if received is not None:
+            received.check()  # a signal whose exception a library swallowed ends it here
+
     def mission(f, label):
         if not show_bar:
-            return run_mission(scenario, f, seed=args.seed)
+            return run_mission(scenario, f, seed=args.seed, progress=checkpoint)
         from tqdm import tqdm
         from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -450,6 +456,7 @@ def run(args) -> int:
         ):
 
             def progress(t):
+                checkpoint(t)
                 bar.update(round(t, 1) - bar.n)
 
             return run_mission(scenario, f, seed=args.seed, progress=progress)
