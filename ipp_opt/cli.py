@@ -23,7 +23,10 @@ no option of the parser matches it.
 
 Global options (before or after the command name): ``-v``/``--verbose`` shows the
 library's log records on stderr (once: INFO, one line per replan; twice: DEBUG),
-``--quiet`` shows errors only and no progress bar, ``--version`` prints the version.
+``--quiet`` shows errors only and no progress bar, ``--version`` prints the version,
+``--plugin FILE_OR_MODULE`` (repeatable) imports user code that registers parts and
+formulations before the command runs (the installed ``ipp_opt.plugins`` entry points are
+loaded first; see docs/formulations.md).
 The handler is installed on the root logger for the call of :func:`main` only and
 removed afterwards; other libraries' records stay at WARNING (ERROR with ``--quiet``).
 """
@@ -104,7 +107,8 @@ def one_line(text) -> str:
 
 
 def _add_global_options(parser, suffix: str = "") -> None:
-    """``--debug``, ``-v``/``--verbose`` and ``--quiet``. After the command name (``suffix``
+    """``--debug``, ``-v``/``--verbose``, ``--quiet`` and ``--plugin``. After the command
+    name (``suffix``
     ``"_after"``) they are stored as ``NAME_after``, only when given, and :func:`main`
     merges them with the ones given before it."""
     unset = argparse.SUPPRESS if suffix else None
@@ -117,6 +121,13 @@ def _add_global_options(parser, suffix: str = "") -> None:
             "log progress on stderr: -v one line per replan, -vv debug records",
         ),
         (("--quiet",), "store_true", False, "errors only on stderr: no progress bar, no warnings"),
+        (
+            ("--plugin",),
+            "append",
+            None,
+            "import FILE.py or MODULE first (repeatable): its parts and formulations become "
+            "known to every command, sweep workers included",
+        ),
     ):
         parser.add_argument(
             *flags,
@@ -124,6 +135,7 @@ def _add_global_options(parser, suffix: str = "") -> None:
             dest=flags[-1].lstrip("-") + suffix,
             default=unset or default,
             help=text,
+            **({"metavar": "FILE_OR_MODULE"} if action == "append" else {}),
         )
 
 
@@ -156,10 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = f"ipp-opt {args.command}"
-    for name in ("debug", "verbose", "quiet"):  # merge the options given after the command
+    for name in ("debug", "verbose", "quiet", "plugin"):  # merge the ones after the command
         after = vars(args).pop(name + "_after", None)
         if after:
-            setattr(args, name, getattr(args, name) + after if name == "verbose" else True)
+            merged = (getattr(args, name) or []) + after if name == "plugin" else True
+            setattr(args, name, getattr(args, name) + after if name == "verbose" else merged)
     if args.quiet and args.verbose:
         parser.exit(EXIT_USAGE, f"{prog}: error: --quiet and --verbose exclude each other\n")
     if args.quiet and "progress" in vars(args):  # commands with a progress bar
@@ -187,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
         with warnings.catch_warnings():
             if not debug:  # numerical RuntimeWarnings are noise here: results are checked
                 warnings.simplefilter("ignore", RuntimeWarning)
+            load_plugins(args.plugin)
             return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return _fail(prog, "interrupted (SIGINT)", EXIT_SIGINT, debug)
@@ -216,6 +230,20 @@ def main(argv: list[str] | None = None) -> int:
         restore_logging()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+
+
+def load_plugins(specs) -> None:
+    """Load the installed ``ipp_opt.plugins`` entry points, then each ``--plugin`` (a
+    ``.py`` file or a module name), before the command runs; a failure is a
+    ``ValueError`` naming the plugin."""
+    from importlib import metadata
+
+    if not specs and not metadata.entry_points(group="ipp_opt.plugins"):
+        return  # nothing to load: the registry is not even imported
+    import formulations
+
+    formulations.load_entry_points()
+    formulations.load_plugins(specs)
 
 
 def _terminated(prog: str, exc: Terminated, debug: bool) -> int:

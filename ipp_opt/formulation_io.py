@@ -66,7 +66,11 @@ __all__ = [
     "from_table",
     "kinds",
     "load",
+    "load_scenario",
     "loads",
+    "none_kind",
+    "nullable_groups",
+    "part_keys",
     "register_part",
     "register_slot",
     "same",
@@ -148,6 +152,18 @@ def kinds(group: str | None = None) -> dict:
     if group is None:
         return {g: dict(k) for g, k in _KINDS.items()}
     return dict(_KINDS.get(group, {}))
+
+
+def part_keys(cls) -> list:
+    """The keys of a part class, in order (each with ``name``, ``annotation``, ``default``):
+    its init fields if it is a dataclass, else its constructor's parameters."""
+    return _fields(cls)
+
+
+def nullable_groups() -> set[str]:
+    """The groups of the parts a :class:`Formulation` may go without (``kind = "none"``,
+    the timing's ``"ramp"``)."""
+    return {g for (cls, _), (g, nullable) in _SLOTS.items() if nullable and cls is Formulation}
 
 
 def none_kind(group: str) -> str:
@@ -419,6 +435,24 @@ def load(path):
     return loads(text, source=str(path))
 
 
+def load_scenario(path):
+    """The :class:`~ipp_opt.scenario.Scenario` in the TOML file ``path``, which may also
+    hold a ``[formulation]`` table (not read here: see :func:`load`)."""
+    from ipp_opt.scenario import Scenario
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        data = {}  # the scenario reader says what is wrong, as it always did
+    if TABLE not in data:
+        return Scenario.from_toml(path)
+    from ipp_opt import scenario_io
+
+    rest = {k: v for k, v in data.items() if k != TABLE}
+    return scenario_io.loads(dumps_document(rest), base_dir=path.parent, source=str(path))
+
+
 def loads(text: str, source: str = "<formulation>", lookup=None):
     """The formulation in the ``[formulation]`` table of the TOML ``text``; errors name
     ``source`` and the key."""
@@ -484,8 +518,10 @@ def _kind_in(table: dict, group: str, path: str, start, nullable: bool):
         return _NoneKind(group)
     if name not in known:
         if name == none_kind(group):
-            raise ValueError(f"{path}.kind: a {group} is required here; choose one of: "
-                             f"{', '.join(choices)}")  # fmt: skip
+            raise ValueError(
+                f"{path}.kind: {name!r} is not allowed here (the {group} is required); "
+                f"choose one of: {', '.join(choices)}"
+            )
         raise ValueError(
             f"{path}.kind: unknown {group} kind {name!r}; choose one of: {', '.join(choices)}"
         )
@@ -581,11 +617,12 @@ def _construct(kind: PartKind, kwargs: dict, given: list, path: str, start, same
         for key in given:
             try:
                 kind.cls(**{**plain, key: kwargs[key]})
-            except (ValueError, TypeError):
-                m = re.match(rf"^(?:[\w-]+\.)*{re.escape(key)}((?:\[\d+\])?)\s+(.*)$", message)
+            except (ValueError, TypeError) as alone:  # this key is wrong by itself
+                text = " ".join(str(alone).split())
+                m = re.match(rf"^(?:[\w-]+\.)*{re.escape(key)}((?:\[\d+\])?)\s+(.*)$", text)
                 if m:
                     raise ValueError(f"{path}.{key}{m.group(1)}: {m.group(2)}") from None
-                raise ValueError(f"{path}.{key}: {message}") from None
+                raise ValueError(f"{path}.{key}: {text}") from None
             except Exception:  # noqa: BLE001 - not this key's fault alone
                 continue
         raise ValueError(f"{path}: {message}") from None

@@ -66,10 +66,17 @@ def register(subparsers):
         "metrics.csv, summary.json and mission.png under --out, all or nothing (see "
         "docs/cli.md).",
     )
-    p.add_argument(
+    which = p.add_mutually_exclusive_group()
+    which.add_argument(
         "--formulation",
         default="time-varying-global",
         help="named formulation (see `ipp-opt formulations`; default %(default)s)",
+    )
+    which.add_argument(
+        "--formulation-file",
+        metavar="FILE.toml",
+        help="the formulation in FILE's [formulation] table (a file of its own or a scenario "
+        "file; see docs/formulations.md), instead of --formulation",
     )
     p.add_argument(
         "--seed",
@@ -156,7 +163,7 @@ def build_scenario(args):
     default) with ``--budget`` if given."""
     from ipp_opt.scenario import Scenario
 
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    scenario = read_scenario(args.scenario) if args.scenario else Scenario()
     if args.budget is not None:
         try:
             scenario = replace(scenario, budget_s=args.budget)
@@ -164,6 +171,23 @@ def build_scenario(args):
             raise ValueError(f"--budget {args.budget:g}: {exc}") from None
     check_rows(scenario.budget_s, args.rate, "--budget" if args.budget else "budget_s")
     return scenario
+
+
+def read_scenario(path):
+    """The scenario in the TOML file ``path``; a ``[formulation]`` table in it is left to
+    ``--formulation-file`` (a study may keep both in one file)."""
+    from ipp_opt.formulation_io import load_scenario
+
+    return load_scenario(path)
+
+
+def read_formulation(args):
+    """The formulation ``--formulation-file`` or ``--formulation`` names."""
+    import formulations
+
+    if getattr(args, "formulation_file", None):
+        return formulations.from_file(args.formulation_file)
+    return formulations.get(args.formulation)
 
 
 def marker_text() -> str:
@@ -416,7 +440,7 @@ def run(args) -> int:
     check_options(args)
     import formulations
 
-    formulation = formulations.get(args.formulation)
+    formulation = read_formulation(args)
     scenario = build_scenario(args)
     out = check_out(args.out, args.force)
 

@@ -27,6 +27,13 @@ def register(subparsers):
         help="comma-separated names (default: the seed's study, "
         "information-local,classification-local,time-varying-{none,local,global},lawnmower)",
     )
+    p.add_argument(
+        "--formulation-file",
+        action="append",
+        metavar="FILE.toml",
+        help="also run the formulation in FILE's [formulation] table (repeatable; after the "
+        "--formulations names; without --formulations, only the files)",
+    )
     seeds = p.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", metavar="RANGE", help="seeds, e.g. 0-259 or 0,4,10-19")
     seeds.add_argument(
@@ -91,6 +98,7 @@ def run(args) -> int:
                 ("--out", args.out),
                 ("--scenario", args.scenario),
                 ("--formulations", args.formulations),
+                ("--formulation-file", args.formulation_file),
                 ("--seeds", args.seeds),
                 ("--trials", args.trials),
                 ("--budget", args.budget),
@@ -127,15 +135,20 @@ def run(args) -> int:
         raise ValueError("--dask-dashboard must be an address like localhost:8787, got ''")
     import dataclasses
 
+    import formulations
     from ipp_opt.scenario import Scenario
 
-    names = sweep.parse_formulations(args.formulations or ",".join(sweep.DEFAULT_FORMULATIONS))
+    if args.formulations is None and args.formulation_file:
+        names = ()
+    else:
+        names = sweep.parse_formulations(args.formulations or ",".join(sweep.DEFAULT_FORMULATIONS))
+    studied = [*names, *(formulations.from_file(p) for p in args.formulation_file or ())]
     if args.seeds is not None:
         seeds = sweep.parse_seeds(args.seeds)
     else:
         n = _positive_int("--trials", args.trials, MAX_SEEDS) or sweep.DEFAULT_TRIALS
         seeds = range(n)
-    sweep.check_trial_count(len(names), len(seeds))
+    sweep.check_trial_count(len(studied), len(seeds))
     if args.scheduler:
         backend = sweep.Backend("dask", address=args.scheduler, verbose=args.verbose > 0)
     elif args.dask_local is not None:
@@ -147,7 +160,9 @@ def run(args) -> int:
         )
     else:
         backend = sweep.Backend("local", _positive_int("--jobs", args.jobs, MAX_JOBS))
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    from ipp_opt.formulation_io import load_scenario
+
+    scenario = load_scenario(args.scenario) if args.scenario else Scenario()
     if args.budget is not None:
         if not math.isfinite(args.budget) or args.budget <= 0:
             raise ValueError(f"--budget must be a positive number of seconds, got {args.budget}")
@@ -155,12 +170,12 @@ def run(args) -> int:
             scenario = dataclasses.replace(scenario, budget_s=args.budget)
         except ValueError as exc:
             raise ValueError(f"--budget {args.budget:g}: {exc}") from None
-    spec = sweep.SweepSpec.create(scenario, names, seeds)
+    spec = sweep.SweepSpec.create(scenario, studied, seeds)
 
     def started():  # every check passed, the folder's lock held: nothing more to refuse
         if not getattr(args, "quiet", False):
             print(
-                f"sweep: {len(names)} formulations x {len(seeds)} seeds, budget "
+                f"sweep: {len(studied)} formulations x {len(seeds)} seeds, budget "
                 f"{scenario.budget_s:g} s, on {backend.describe()} -> {args.out}",
                 file=sys.stderr,
             )

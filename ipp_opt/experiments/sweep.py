@@ -21,7 +21,10 @@ is recorded in ``sweep.json`` and ``summary.md``.  Sizes are bounded up front
 (:data:`MAX_SEEDS`, :data:`MAX_TRIALS`, :data:`MAX_JOBS`), and the worker processes of
 ``--jobs N`` exit when the coordinating process dies, even by SIGKILL.
 
-A trial is ``run_mission(scenario, formulations.get(name), seed)``: its record depends
+A trial is ``run_mission(scenario, formulation, seed)``, the formulation rebuilt in the
+worker from its resolved TOML table (recorded with its SHA-256 in ``sweep.json``, under
+``formulation_parts``; resuming with other parts under a label is refused), after the
+worker imported the sweep's plugins.  Its record depends
 only on (scenario, formulation, seed), never on the backend, the worker count or the
 order (the timing fields ``wall_s`` vary, and stay out of ``summary.csv``).  A
 mission that raises is recorded as a failed trial with its error, and the sweep goes
@@ -31,6 +34,7 @@ on.  Each trial runs with one BLAS thread (threadpoolctl), whatever the environm
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import logging
 import os
@@ -166,6 +170,14 @@ def check_resume(out, spec: SweepSpec, allow_version_change: bool = False) -> li
         )
     if stored.seeds != spec.seeds:
         diffs.append(f"seeds: {_seed_text(stored.seeds)} there, {_seed_text(spec.seeds)} asked")
+    was, now = stored.parts(), spec.parts()
+    if was is not None and now is not None and stored.formulations == spec.formulations:
+        for label in spec.formulations:
+            if was[label]["sha256"] != now[label]["sha256"]:
+                diffs.append(
+                    f"formulation {label!r}: its parts differ from the ones recorded in "
+                    "sweep.json (see formulation_parts there)"
+                )
     if diffs:
         raise ValueError(
             f"{out} holds a sweep with different settings ({'; '.join(diffs)}); "
@@ -204,6 +216,8 @@ def prepare(out, spec: SweepSpec, allow_version_change: bool = False) -> SweepSp
         "scenario": spec.scenario_toml,
         "versions": versions(),
     }
+    if spec.parts() is not None:  # each formulation's resolved table and its SHA-256
+        settings["formulation_parts"] = spec.parts()
     atomic_write_text(path, json.dumps(settings, indent=2) + "\n")
     return spec
 
@@ -225,23 +239,43 @@ def _record_versions(out, changes, done: int, total: int) -> None:
 # --------------------------------------------------------------------------- trials
 
 
-def run_trial(scenario_toml: str, formulation: str, seed: int) -> dict:
+def run_trial(scenario_toml: str, formulation: str, seed: int, plugins=()) -> dict:
     """One trial's record (see :func:`trial_record`); a mission that raises gives a
-    record with ``status = "failed"`` and the error.  Top-level and taking plain
-    values, so process pools and Dask can ship it."""
+    record with ``status = "failed"`` and the error.  ``formulation``: the formulation's
+    resolved TOML text (:func:`ipp_opt.formulation_io.dumps`) or a registered name;
+    ``plugins``: what :func:`formulations.plugins` lists, imported first (once per
+    process), so the parts and names they register are known here too.  Top-level and
+    taking plain values, so process pools and Dask can ship it."""
     from threadpoolctl import threadpool_limits
 
+    label = task_label(formulation)
     with threadpool_limits(limits=_BLAS_THREADS):
         try:
             import formulations
+            from ipp_opt.experiments.trials import build_formulation
             from ipp_opt.planning.mission import run_mission
             from ipp_opt.scenario_io import loads
 
+            formulations.load_plugins(plugins)
+            f = build_formulation(formulation)
+            label = getattr(f, "name", label)
             scenario = loads(scenario_toml, source="sweep scenario")
-            result = run_mission(scenario, formulations.get(formulation), seed=seed)
+            result = run_mission(scenario, f, seed=seed)
         except Exception as exc:  # noqa: BLE001 - one bad trial must not end the sweep
-            return trial_record(formulation, seed, scenario_toml, error=exc)
-        return trial_record(formulation, seed, scenario_toml, result=result, scenario=scenario)
+            return trial_record(label, seed, scenario_toml, error=exc)
+        return trial_record(label, seed, scenario_toml, result=result, scenario=scenario)
+
+
+def task_label(formulation: str) -> str:
+    """The label of a shipped formulation: its name, or the ``name`` in its TOML text."""
+    if "\n" not in formulation:
+        return formulation
+    import tomllib
+
+    try:
+        return str(tomllib.loads(formulation)["formulation"]["name"])
+    except (tomllib.TOMLDecodeError, KeyError, TypeError):
+        return "formulation-" + hashlib.sha256(formulation.encode()).hexdigest()[:12]
 
 
 # -------------------------------------------------------------------------- backends
@@ -287,7 +321,7 @@ def _exit_with_parent(parent_pid: int) -> None:
 
 
 def _local(tasks, jobs: int):
-    """Yield records of ``tasks`` ((toml, name, seed) tuples) as they finish."""
+    """Yield records of ``tasks`` (:func:`run_trial`'s arguments) as they finish."""
     if jobs == 1:
         for task in tasks:
             yield run_trial(*task)
@@ -314,7 +348,9 @@ def _dask(tasks, client):
     from distributed import as_completed
 
     futures = [
-        client.submit(run_trial, *task, key=f"ipp-opt-trial-{task[1]}-{task[2]}", pure=False)
+        client.submit(
+            run_trial, *task, key=f"ipp-opt-trial-{task_label(task[1])}-{task[2]}", pure=False
+        )
         for task in tasks
     ]
     try:
@@ -432,6 +468,7 @@ def run_sweep(
     on_record: Callable[[dict], None] | None = None,
     allow_version_change: bool = False,
     on_start: Callable[[], None] | None = None,
+    plugins=None,
 ) -> SweepReport:
     """Run the trials of ``spec`` not yet finished in ``out``, then summarise.
 
@@ -440,6 +477,8 @@ def run_sweep(
     is called with each new record after it is written.  ``allow_version_change``:
     resume a sweep recorded with other package versions, and record the mix.
     ``on_start`` is called once every check has passed and the lock is held.
+    ``plugins``: the plugins every worker imports before its trials (default: the ones
+    this process loaded, :func:`formulations.plugins`).
 
     Everything is checked before a file is written (:func:`check_resume`); then the
     folder's ``sweep.lock`` is held to the end, summary included, so a second run into
@@ -457,7 +496,16 @@ def run_sweep(
         done = read_trials(out, spec)
         if retry_failed:
             done = {k: r for k, r in done.items() if r["status"] == "ok"}
-        todo = [(spec.scenario_toml, f, s) for f, s in spec.trials() if (f, s) not in done]
+        if plugins is None:
+            import formulations
+
+            plugins = formulations.plugins()
+        plugins = tuple(plugins)
+        todo = [
+            (spec.scenario_toml, spec.shipped(f), s, plugins)
+            for f, s in spec.trials()
+            if (f, s) not in done
+        ]
         failed = [(f, s, r["error"]) for (f, s), r in done.items() if r["status"] == "failed"]
         if on_start is not None:
             on_start()

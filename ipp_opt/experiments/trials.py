@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import sys
 import traceback
 from collections.abc import Sequence
@@ -107,18 +108,31 @@ def parse_formulations(text: str | Sequence[str]) -> tuple[str, ...]:
     return tuple(names)
 
 
+LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
+"""A formulation's name as a sweep label (a folder under ``trials/``)."""
+
+
 @dataclass(frozen=True)
 class SweepSpec:
     """What a sweep runs: ``scenario_toml`` (a :class:`Scenario` as TOML text, see
-    :mod:`ipp_opt.scenario_io`), formulation names and seeds."""
+    :mod:`ipp_opt.scenario_io`), formulation labels and seeds.
+
+    ``formulation_toml``: per label, the formulation's resolved TOML text
+    (:func:`ipp_opt.formulation_io.dumps`), which the workers read, or ``None`` for a
+    registered formulation that is not a table of registered parts (the workers then look
+    its name up, after importing the sweep's plugins); empty for a sweep recorded before
+    formulations were tables (the names are looked up)."""
 
     scenario_toml: str
     formulations: tuple[str, ...]
     seeds: tuple[int, ...]
+    formulation_toml: tuple[str | None, ...] = ()
 
     @classmethod
-    def create(cls, scenario, formulations: Sequence[str], seeds: Sequence[int]) -> SweepSpec:
-        names = parse_formulations(formulations)
+    def create(cls, scenario, formulations: Sequence, seeds: Sequence[int]) -> SweepSpec:
+        """``formulations``: names (checked against the registry) or formulation objects
+        (e.g. read from files), each labelled by its ``name``."""
+        labels, tomls = resolve_formulations(formulations)
         if len(seeds) > MAX_SEEDS:
             raise ValueError(f"seeds: {len(seeds):,} seeds, more than the limit {MAX_SEEDS:,}")
         seeds = tuple(int(s) for s in seeds)
@@ -128,8 +142,8 @@ class SweepSpec:
             raise ValueError(
                 f"seeds must be distinct integers in [0, 2^63 - 1], got {_seed_text(seeds)}"
             )
-        check_trial_count(len(names), len(seeds))
-        return cls(scenario.to_toml(inline_mask=True), names, seeds)
+        check_trial_count(len(labels), len(seeds))
+        return cls(scenario.to_toml(inline_mask=True), labels, seeds, tomls)
 
     @property
     def scenario(self):
@@ -144,6 +158,85 @@ class SweepSpec:
     def trials(self) -> list[tuple[str, int]]:
         """``(formulation, seed)`` pairs, seed-major (early results cover every formulation)."""
         return [(f, s) for s in self.seeds for f in self.formulations]
+
+    def toml_of(self, label: str) -> str | None:
+        """The resolved TOML text recorded for ``label`` (None: looked up by name)."""
+        if not self.formulation_toml:
+            return None
+        return self.formulation_toml[self.formulations.index(label)]
+
+    def shipped(self, label: str) -> str:
+        """What a worker is given for ``label``: its TOML text, else its name."""
+        text = self.toml_of(label)
+        return label if text is None else text
+
+    def formulation(self, label: str):
+        """A fresh formulation object for ``label``, as the workers build it."""
+        return build_formulation(self.shipped(label))
+
+    def parts(self) -> dict[str, dict] | None:
+        """``{label: {"toml": text or None, "sha256": its digest or None}}``, as
+        ``sweep.json`` records them (None for a sweep recorded without them)."""
+        if not self.formulation_toml:
+            return None
+        return {
+            f: {"toml": t, "sha256": None if t is None else _sha256(t)}
+            for f, t in zip(self.formulations, self.formulation_toml, strict=True)
+        }
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def resolve_formulations(items: Sequence) -> tuple[tuple[str, ...], tuple[str | None, ...]]:
+    """``(labels, resolved TOML texts)`` of names or formulation objects: names are
+    checked against the registry (:func:`parse_formulations`), labels must be distinct
+    folder names (:data:`LABEL`), and each formulation is written as its resolved table
+    (``None`` for a registered one whose parts are not all registered kinds)."""
+    import formulations
+    from ipp_opt import formulation_io
+
+    items = list(items) if not isinstance(items, str) else [items]
+    if not items:
+        raise ValueError("a sweep needs at least one formulation")
+    names = [x for x in items if isinstance(x, str)]
+    if names:
+        parse_formulations(names)
+    labels, tomls = [], []
+    for x in items:
+        if isinstance(x, str):
+            obj, label = formulations.get(x), x
+        else:
+            obj, label = x, getattr(x, "name", None)
+            if not isinstance(label, str):
+                raise ValueError(f"a formulation needs a name (its label), got {x!r}")
+        if not LABEL.fullmatch(label):
+            raise ValueError(
+                f"formulation name {label!r} cannot label a sweep's trials: letters, digits "
+                "and . _ + - only, starting with a letter or digit"
+            )
+        if label in labels:
+            raise ValueError(f"formulation {label!r} is listed twice")
+        try:
+            text = formulation_io.dumps(obj)
+        except ValueError:
+            if not isinstance(x, str):
+                raise
+            text = None  # a registered formulation of unregistered parts: sent by name
+        labels.append(label)
+        tomls.append(text)
+    return tuple(labels), tuple(tomls)
+
+
+def build_formulation(shipped: str):
+    """The formulation a worker flies: from its TOML text, or by name."""
+    import formulations
+    from ipp_opt import formulation_io
+
+    if "\n" in shipped:
+        return formulation_io.loads(shipped, source="sweep formulation")
+    return formulations.get(shipped)
 
 
 def check_trial_count(n_formulations: int, n_seeds: int) -> None:
@@ -200,7 +293,10 @@ def read_settings(out) -> SweepSpec:
     """The :class:`SweepSpec` stored in ``out/sweep.json``."""
     data = read_settings_json(out)
     try:
-        return SweepSpec(data["scenario"], tuple(data["formulations"]), tuple(data["seeds"]))
+        labels = tuple(data["formulations"])
+        parts = data.get("formulation_parts")
+        tomls = () if parts is None else tuple(parts[f]["toml"] for f in labels)
+        return SweepSpec(data["scenario"], labels, tuple(data["seeds"]), tomls)
     except (KeyError, TypeError) as exc:
         raise ValueError(f"{Path(out) / 'sweep.json'} lacks its settings ({exc})") from None
 
