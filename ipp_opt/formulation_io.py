@@ -296,9 +296,11 @@ def _kind_of(group: str, value, path: str, nullable: bool) -> PartKind | None:
 
 
 def to_table(obj, path: str = TABLE) -> dict:
-    """The resolved table of the formulation ``obj``: its ``kind``, then every field
-    (defaults included), each part a nested table with its own ``kind``."""
-    return _part_out(obj, "formulation", path, nullable=False)
+    """The resolved table of the formulation (or any registered part) ``obj``: its
+    ``kind``, then every field (defaults included), each part a nested table with its own
+    ``kind``."""
+    kind = _registered(obj)
+    return _part_out(obj, "formulation" if kind is None else kind.group, path, nullable=False)
 
 
 def _part_out(value, group: str, path: str, nullable: bool) -> dict:

@@ -82,7 +82,7 @@ def test_mission_bad_options_give_one_line_errors(tmp_path, capsys, args, words)
 
 
 def test_formulations_lists_every_name(capsys):
-    assert main(["formulations"]) == 0
+    assert main(["formulations", "--all"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert [ln.split()[0] for ln in lines] == formulations.names()
     seed_names = {
