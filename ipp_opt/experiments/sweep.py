@@ -345,11 +345,28 @@ def _local(tasks, jobs: int):
 
 
 def _dask(tasks, client):
+    """Submit ``tasks`` to ``client``; the scenario, the formulation tables and the plugins
+    (shared by many tasks, kilobytes each) are scattered to the workers once and passed by
+    reference, not copied into every task."""
     from distributed import as_completed
+
+    shared: dict = {}
+
+    def once(value):
+        if not (isinstance(value, str) and "\n" in value) and not (
+            isinstance(value, tuple) and value
+        ):
+            return value  # a name or no plugins: nothing to share
+        if value not in shared:
+            shared[value] = client.scatter([value], broadcast=True)[0]
+        return shared[value]
 
     futures = [
         client.submit(
-            run_trial, *task, key=f"ipp-opt-trial-{task_label(task[1])}-{task[2]}", pure=False
+            run_trial,
+            *(once(v) if i != 2 else v for i, v in enumerate(task)),
+            key=f"ipp-opt-trial-{task_label(task[1])}-{task[2]}",
+            pure=False,
         )
         for task in tasks
     ]

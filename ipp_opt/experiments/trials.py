@@ -197,7 +197,7 @@ def resolve_formulations(items: Sequence) -> tuple[tuple[str, ...], tuple[str | 
     import formulations
     from ipp_opt import formulation_io
 
-    items = list(items) if not isinstance(items, str) else [items]
+    items = list(parse_formulations(items) if isinstance(items, str) else items)
     if not items:
         raise ValueError("a sweep needs at least one formulation")
     names = [x for x in items if isinstance(x, str)]
