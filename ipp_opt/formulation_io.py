@@ -644,7 +644,11 @@ def _convert(raw, annotation: str, default, path: str):
     core = next((g for g in m.groups() if g is not None), "").strip() if m else annotation
     if optional and raw == NONE:
         return None
-    if core in ("", "object", "Any", "typing.Any") and default not in (None, _MISSING):
+    if (
+        core in ("", "object", "Any", "typing.Any")
+        and default is not None
+        and default is not _MISSING
+    ):
         core = type(default).__name__  # no useful annotation: the default's type
     if core == "float":
         if isinstance(raw, bool) or not isinstance(raw, int | float):
