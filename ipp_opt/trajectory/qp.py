@@ -35,6 +35,7 @@ are kept per ``(segments, samples)`` and re-used through ``update``.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -108,6 +109,33 @@ class _Workspace:
 
     def a_matrix(self, data: np.ndarray) -> sp.csc_matrix:
         return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_rows, self.n_x))
+
+
+@dataclass(frozen=True, eq=False)
+class _Whitened:
+    """A QP's fixed part (:meth:`QPMinSnap._whitened`): the structure ``st``, the segment
+    ``times`` and ``scaling``, the Hermite cost matrix ``big``, the fixed knot values
+    ``y_fixed``, and the whitening ``y_P = d ⊙ L^-T z`` (``linv`` = L⁻¹) under which the
+    cost is ``|z|² + 2 g·z + const``."""
+
+    st: Structure
+    times: np.ndarray
+    scaling: np.ndarray
+    big: np.ndarray
+    y_fixed: np.ndarray
+    d: np.ndarray
+    linv: np.ndarray
+    g: np.ndarray
+    a_inv: np.ndarray
+
+    def trajectory_of(self, z: np.ndarray) -> tuple[Trajectory, np.ndarray]:
+        """The trajectory of the whitened free variables ``z`` and all knot values ``y``."""
+        st = self.st
+        n, nf = st.n_vars, st.n_free
+        y = np.empty((n, 3))
+        y[:nf] = self.d[:, None] * (self.linv.T @ z)
+        y[nf:] = self.y_fixed
+        return Trajectory(st.coefficients(y[st.position], self.scaling, self.a_inv), self.times), y
 
 
 class QPMinSnap:
@@ -283,10 +311,49 @@ class QPMinSnap:
             times are too short for the limits), or violations remain after
             ``max_refinements`` re-solves.
         """
-        import osqp
-
         t0 = time.perf_counter()
         w, times, start = validate_inputs(waypoints, segment_times, start)
+        s_count = times.size
+        prob = self._whitened(w, times, start)
+        vmax, amax = self.limits_pair
+        floors = ((vmax * (1 + DYNAMICS_TOL)) ** 2, (amax * (1 + DYNAMICS_TOL)) ** 2)
+        free_traj, _ = prob.trajectory_of(-prob.g)
+        samples = _merge(self._peaks(free_traj), self._uniform(s_count))[0]
+        # the start's velocity and acceleration are given, not chosen: constraining them
+        # to the inner polytope would make a start beyond its 92 % radius infeasible.
+        # They are checked exactly like every other point (a start over a limit still
+        # fails loudly, through the violation check).
+        samples = samples[~((samples[:, 0] == 0) & (samples[:, 1] <= START_TAU))]
+        corridor = self._corridor(w) if self.geometric else None
+        if corridor is not None and not any(len(c) for c in corridor):
+            corridor = None  # e.g. the plain box: checked afterwards, as it always was
+        pos = self._corridor_samples(corridor)
+        z_start = -prob.g if self.warm_start else np.zeros_like(prob.g)
+        for it in range(1, self.max_refinements + 2):
+            z, status = self._solve_qp(prob, samples, pos, corridor, z_start)
+            traj, y = prob.trajectory_of(z)
+            extra = self._violations(traj, floors)
+            more = self._geometric_violations(traj) if corridor is not None else extra[:0, :2]
+            if extra.size == 0 and more.size == 0:
+                cost = float(np.einsum("id,ij,jd->", y, prob.big, y))
+                ms = (time.perf_counter() - t0) * 1e3
+                return Solution(traj, max(cost, 0.0), status, ms, iterations=it)
+            samples, stalled = _merge(samples, extra)
+            if more.size:
+                pos, stalled_pos = _merge_positions(pos, more)
+                stalled = stalled or stalled_pos
+            if stalled:
+                break
+            z_start = z
+        raise TrajectoryInfeasible(
+            f"limits or geometric constraints still violated between samples after {it} QP "
+            f"solves (limits {vmax:g} m/s, {amax:g} m/s²)",
+            status="limits-violated",
+        )
+
+    def _whitened(self, w: np.ndarray, times: np.ndarray, start: BoundaryState) -> _Whitened:
+        """The problem's fixed part for these waypoints, times and start: the Hermite
+        cost, the fixed knot values, and the whitening of the free ones."""
         s_count = times.size
         st = self._structures.get(s_count)
         if st is None:
@@ -306,82 +373,52 @@ class QPMinSnap:
         # solves cost milliseconds each here (a second BLAS thread pool on busy cores)
         linv = np.linalg.inv(np.linalg.cholesky(big[:nf, :nf] * d[:, None] * d[None, :]))
         g = linv @ (d[:, None] * (big[:nf, nf:] @ y_fixed))
+        return _Whitened(st, times, scaling, big, y_fixed, d, linv, g, self.a_inv)
 
-        def trajectory_of(z: np.ndarray) -> tuple[Trajectory, np.ndarray]:
-            y = np.empty((n, 3))
-            y[:nf] = d[:, None] * (linv.T @ z)
-            y[nf:] = y_fixed
-            return Trajectory(st.coefficients(y[st.position], scaling, self.a_inv), times), y
+    def _solve_qp(self, prob: _Whitened, samples, pos, corridor, z_start):
+        """One OSQP solve with the limit rows at ``samples`` and the corridor rows at
+        ``pos``, warm-started at ``z_start``: ``(z, OSQP's status)``.  Raises
+        :class:`TrajectoryInfeasible` unless OSQP reports "solved"."""
+        import osqp
 
-        vmax, amax = self.limits_pair
-        floors = ((vmax * (1 + DYNAMICS_TOL)) ** 2, (amax * (1 + DYNAMICS_TOL)) ** 2)
-        free_traj, _ = trajectory_of(-g)
-        samples = _merge(self._peaks(free_traj), self._uniform(s_count))[0]
-        # the start's velocity and acceleration are given, not chosen: constraining them
-        # to the inner polytope would make a start beyond its 92 % radius infeasible.
-        # They are checked exactly like every other point (a start over a limit still
-        # fails loudly, through the violation check).
-        samples = samples[~((samples[:, 0] == 0) & (samples[:, 1] <= START_TAU))]
-        corridor = self._corridor(w) if self.geometric else None
-        if corridor is not None and not any(len(c) for c in corridor):
-            corridor = None  # e.g. the plain box: checked afterwards, as it always was
-        pos = self._corridor_samples(corridor)
-        z_start = -g if self.warm_start else np.zeros_like(g)
-        for it in range(1, self.max_refinements + 2):
-            gmat, cvec = self._sample_rows(st, samples, times, scaling, d, linv, y_fixed)
-            prow, pbound = self._plane_rows(st, pos, corridor, times, scaling, d, linv, y_fixed)
-            m = samples.shape[0]
-            ws = self._workspace(s_count, nf, m, pbound.size)
-            nd = self.polytope.n_directions
-            ax = np.concatenate(
-                [
-                    np.ones(3 * m),
-                    -np.broadcast_to(gmat[:, None, :], (m, 3, nf)).ravel(),
-                    np.broadcast_to(self.polytope.directions[None], (m, nd, 3)).ravel(),
-                    prow.ravel(),
-                ]
-            )[ws.order]
-            bound = (1.0 - QP_LIMIT_MARGIN) * self.polytope.scale
-            lo = np.concatenate([cvec.ravel(), np.full(m * nd + pbound.size, -np.inf)])
-            hi = np.concatenate([cvec.ravel(), np.full(m * nd, bound), pbound])
-            q = np.concatenate([g.T.ravel(), np.zeros(3 * m)])
-            if ws.solver is None:
-                ws.solver = osqp.OSQP()
-                ws.solver.setup(ws.p, q, ws.a_matrix(ax), lo, hi, **self._settings())
-            else:
-                ws.solver.update(q=q, l=lo, u=hi, Ax=ax)
-            w_start = gmat @ z_start + cvec
-            ws.solver.warm_start(
-                x=np.concatenate([z_start.T.ravel(), w_start.ravel()]), y=np.zeros(ws.n_rows)
-            )
-            res = ws.solver.solve(raise_error=False)  # the status is checked just below
-            if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
-                raise TrajectoryInfeasible(
-                    f"OSQP status '{res.info.status}' after {res.info.iter} iterations "
-                    f"(limits {vmax:g} m/s, {amax:g} m/s²; segment times "
-                    f"{np.array2string(times, precision=3)})",
-                    status=str(res.info.status),
-                )
-            z = res.x[: ws.n_z].reshape(3, nf).T
-            traj, y = trajectory_of(z)
-            extra = self._violations(traj, floors)
-            more = self._geometric_violations(traj) if corridor is not None else extra[:0, :2]
-            if extra.size == 0 and more.size == 0:
-                cost = float(np.einsum("id,ij,jd->", y, big, y))
-                ms = (time.perf_counter() - t0) * 1e3
-                return Solution(traj, max(cost, 0.0), str(res.info.status), ms, iterations=it)
-            samples, stalled = _merge(samples, extra)
-            if more.size:
-                pos, stalled_pos = _merge_positions(pos, more)
-                stalled = stalled or stalled_pos
-            if stalled:
-                break
-            z_start = z
-        raise TrajectoryInfeasible(
-            f"limits or geometric constraints still violated between samples after {it} QP "
-            f"solves (limits {vmax:g} m/s, {amax:g} m/s²)",
-            status="limits-violated",
+        st, times, scaling, d, linv = prob.st, prob.times, prob.scaling, prob.d, prob.linv
+        nf = st.n_free
+        gmat, cvec = self._sample_rows(st, samples, times, scaling, d, linv, prob.y_fixed)
+        prow, pbound = self._plane_rows(st, pos, corridor, times, scaling, d, linv, prob.y_fixed)
+        m = samples.shape[0]
+        ws = self._workspace(times.size, nf, m, pbound.size)
+        nd = self.polytope.n_directions
+        ax = np.concatenate(
+            [
+                np.ones(3 * m),
+                -np.broadcast_to(gmat[:, None, :], (m, 3, nf)).ravel(),
+                np.broadcast_to(self.polytope.directions[None], (m, nd, 3)).ravel(),
+                prow.ravel(),
+            ]
+        )[ws.order]
+        bound = (1.0 - QP_LIMIT_MARGIN) * self.polytope.scale
+        lo = np.concatenate([cvec.ravel(), np.full(m * nd + pbound.size, -np.inf)])
+        hi = np.concatenate([cvec.ravel(), np.full(m * nd, bound), pbound])
+        q = np.concatenate([prob.g.T.ravel(), np.zeros(3 * m)])
+        if ws.solver is None:
+            ws.solver = osqp.OSQP()
+            ws.solver.setup(ws.p, q, ws.a_matrix(ax), lo, hi, **self._settings())
+        else:
+            ws.solver.update(q=q, l=lo, u=hi, Ax=ax)
+        w_start = gmat @ z_start + cvec
+        ws.solver.warm_start(
+            x=np.concatenate([z_start.T.ravel(), w_start.ravel()]), y=np.zeros(ws.n_rows)
         )
+        res = ws.solver.solve(raise_error=False)  # the status is checked just below
+        if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+            vmax, amax = self.limits_pair
+            raise TrajectoryInfeasible(
+                f"OSQP status '{res.info.status}' after {res.info.iter} iterations "
+                f"(limits {vmax:g} m/s, {amax:g} m/s²; segment times "
+                f"{np.array2string(times, precision=3)})",
+                status=str(res.info.status),
+            )
+        return res.x[: ws.n_z].reshape(3, nf).T, str(res.info.status)
 
     # ------------------------------------------------------------------ corridors
 

@@ -180,8 +180,11 @@ class TimingResult:
 
 def _toppra_classes():
     """Path and constraint classes deriving from toppra's (imported lazily)."""
-    from toppra.constraint import DiscretizationType, LinearConstraint
-    from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+    return _grid_path_class(), _speed_norm_class(), _accel_norm_class()
+
+
+def _grid_path_class():
+    """``GridPath``: a toppra geometric path tabulated at the gridpoints."""
     from toppra.interpolator import AbstractGeometricPath
 
     class GridPath(AbstractGeometricPath):
@@ -209,6 +212,13 @@ def _toppra_classes():
         def waypoints(self):
             return self._r, self._tab[0]
 
+    return GridPath
+
+
+def _speed_norm_class():
+    """``SpeedNorm``: toppra's linear constraint form of the Euclidean speed limit."""
+    from toppra.constraint import LinearConstraint
+
     class SpeedNorm(LinearConstraint):
         """``ṙ² <= vlim²`` per gridpoint (unit tangent: the exact Euclidean limit)."""
 
@@ -221,6 +231,15 @@ def _toppra_classes():
             xb = np.zeros((gridpoints.size, 2))
             xb[:, 1] = self.vlim**2
             return None, None, None, None, None, None, xb
+
+    return SpeedNorm
+
+
+def _accel_norm_class():
+    """``AccelNorm``: toppra's linear constraint form of the Euclidean acceleration limit
+    (an inner polygon of the disc)."""
+    from toppra.constraint import DiscretizationType, LinearConstraint
+    from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
     class AccelNorm(LinearConstraint):
         """``|T u + κ x| <= alim`` per gridpoint, as a polygon in the (u, |κ| x) plane.
@@ -259,7 +278,7 @@ def _toppra_classes():
                 identical=True,
             )
 
-    return GridPath, SpeedNorm, AccelNorm
+    return AccelNorm
 
 
 def _arc_between(traj: Trajectory, a: np.ndarray, b: np.ndarray, rule) -> np.ndarray:

@@ -164,6 +164,85 @@ def _banded_cholesky_solve(a, b):
     return ca.vertcat(*x)
 
 
+def _unpack(p, s_count: int, m: int):
+    """The symbolic parameter vector's parts: reference times ``T0`` (S,), waypoints
+    (S+1, 3), start derivatives 1..m (m, 3), ``v_max``, ``a_max``."""
+    import casadi as ca
+
+    t0 = p[:s_count]
+    wp = ca.reshape(p[s_count : s_count + (s_count + 1) * 3], 3, s_count + 1).T
+    off = s_count + (s_count + 1) * 3
+    st_d = ca.reshape(p[off : off + m * 3], 3, m).T  # start derivatives 1..m
+    return t0, wp, st_d, p[off + m * 3], p[off + m * 3 + 1]
+
+
+def _fixed_values(st: Structure, wp, st_d, h):
+    """Fixed scaled knot values, permuted order (as Structure.fixed_values), (n_fixed, 3)."""
+    import casadi as ca
+
+    fixed_rows = []
+    for knot, order in zip(st.fixed_knot, st.fixed_order, strict=True):
+        if order == 0:
+            fixed_rows.append(wp[int(knot), :])
+        elif knot == 0:
+            fixed_rows.append(st_d[int(order) - 1, :] * h[0] ** int(order))
+        else:
+            fixed_rows.append(ca.SX.zeros(1, 3))
+    return ca.vertcat(*fixed_rows)
+
+
+def _reduced_hessian(st: Structure, times, h, hess: np.ndarray, r: int):
+    """The cost matrix over all (permuted) knot values, assembled from the segment
+    Hessians, and each segment's derivative scales."""
+    import casadi as ca
+
+    k = st.k
+    n = st.n_vars
+    big = ca.SX.zeros(n, n)
+    scales = []
+    for s in range(st.n_segments):
+        perm = st.position[st.segment_vars[s]]  # (2k,) permuted indices
+        scale = ca.vertcat(
+            *[(times[s] / h[s + li // k]) ** int(st.orders[li]) for li in range(2 * k)]
+        )
+        scales.append(scale)
+        weight = times[s] ** (1 - 2 * r)
+        for a_i, i in enumerate(perm):
+            for b_i, j in enumerate(perm):
+                if hess[a_i, b_i] != 0.0:
+                    big[int(i), int(j)] += weight * scale[a_i] * hess[a_i, b_i] * scale[b_i]
+    return big, scales
+
+
+def _knot_values(st: Structure, big, y_fixed):
+    """All knot values (permuted order): the reduced system ``K_PP y_P = -K_PF y_F``
+    solved for the free ones, then the fixed ones."""
+    import casadi as ca
+
+    nf = st.n_free
+    if not nf:
+        return y_fixed
+    kpp, kpf = big[:nf, :nf], big[:nf, nf:]
+    y_free = _banded_cholesky_solve(kpp, -ca.mtimes(kpf, y_fixed))
+    return ca.vertcat(y_free, y_fixed)
+
+
+def _segment_polynomials(st: Structure, y_perm, scales, times, a_inv, rows1, rows2):
+    """The stacked segment coefficients (S·C, 3) and the velocity and acceleration at
+    the sample taus (S·M, 3) each."""
+    import casadi as ca
+
+    coeffs, vel, acc = [], [], []
+    for s in range(st.n_segments):
+        perm = st.position[st.segment_vars[s]]
+        d_s = ca.vertcat(*[y_perm[int(i), :] for i in perm]) * ca.repmat(scales[s], 1, 3)
+        c_s = ca.mtimes(ca.DM(a_inv), d_s)  # (C, 3), metres
+        coeffs.append(c_s)
+        vel.append(ca.mtimes(ca.DM(rows1), c_s) / times[s])
+        acc.append(ca.mtimes(ca.DM(rows2), c_s) / times[s] ** 2)
+    return ca.vertcat(*coeffs), ca.vertcat(*vel), ca.vertcat(*acc)
+
+
 class MinSnapModel:
     """Symbolic (CasADi SX) model of the closed-form minimum-derivative trajectory.
 
@@ -193,75 +272,23 @@ class MinSnapModel:
         r, n_c, end = validate_derivative(derivative, n_coeffs, end)
         s_count, n_smp = int(n_segments), int(samples_per_segment)
         st = Structure(s_count, r, n_c, end)
-        k, m, nf = st.k, st.m, st.n_free
+        m = st.m
         self.structure, self.n_segments, self.samples_per_segment = st, s_count, n_smp
         self.n_p = s_count + (s_count + 1) * 3 + m * 3 + 2
         self.taus = np.arange(1, n_smp + 1) / n_smp
         a_inv = endpoint_matrix_inverse(n_c)
         hess = hermite_hessian(n_c, r)
-
-        # the one symbolic polynomial, derivatives by jacobian in tau
-        c_sym, tau = ca.SX.sym("c", n_c), ca.SX.sym("tau")
-        derivs = [sum(c_sym[i] * tau**i for i in range(n_c))]
-        for _ in range(3):
-            derivs.append(ca.jacobian(derivs[-1], tau))
-        self.basis = ca.Function("basis", [c_sym, tau], derivs)
-        # rows of p' and p'' at the sample taus: jacobian of the symbolic derivative in c
-        row_fn = ca.Function(
-            "rows", [tau], [ca.jacobian(derivs[1], c_sym), ca.jacobian(derivs[2], c_sym)]
-        )
-        rows1 = np.vstack([np.array(row_fn(t)[0]) for t in self.taus])  # (M, C)
-        rows2 = np.vstack([np.array(row_fn(t)[1]) for t in self.taus])
+        rows1, rows2 = self._basis_rows(n_c)
 
         u, p = ca.SX.sym("u", s_count), ca.SX.sym("p", self.n_p)
-        t0 = p[:s_count]
-        wp = ca.reshape(p[s_count : s_count + (s_count + 1) * 3], 3, s_count + 1).T
-        off = s_count + (s_count + 1) * 3
-        st_d = ca.reshape(p[off : off + m * 3], 3, m).T  # start derivatives 1..m
-        vmax, amax = p[off + m * 3], p[off + m * 3 + 1]
+        t0, wp, st_d, vmax, amax = _unpack(p, s_count, m)
         times = t0 * u
         h = [times[0]] + [0.5 * (times[j - 1] + times[j]) for j in range(1, s_count)]
         h.append(times[s_count - 1])
-        # fixed scaled knot values, permuted order (as Structure.fixed_values)
-        fixed_rows = []
-        for knot, order in zip(st.fixed_knot, st.fixed_order, strict=True):
-            if order == 0:
-                fixed_rows.append(wp[int(knot), :])
-            elif knot == 0:
-                fixed_rows.append(st_d[int(order) - 1, :] * h[0] ** int(order))
-            else:
-                fixed_rows.append(ca.SX.zeros(1, 3))
-        y_fixed = ca.vertcat(*fixed_rows)  # (n_fixed, 3)
-        # reduced system K_PP y_P = -K_PF y_F, assembled from the segment Hessians
-        n = st.n_vars
-        big = ca.SX.zeros(n, n)
-        scales = []
-        for s in range(s_count):
-            perm = st.position[st.segment_vars[s]]  # (2k,) permuted indices
-            scale = ca.vertcat(
-                *[(times[s] / h[s + li // k]) ** int(st.orders[li]) for li in range(2 * k)]
-            )
-            scales.append(scale)
-            weight = times[s] ** (1 - 2 * r)
-            for a_i, i in enumerate(perm):
-                for b_i, j in enumerate(perm):
-                    if hess[a_i, b_i] != 0.0:
-                        big[int(i), int(j)] += weight * scale[a_i] * hess[a_i, b_i] * scale[b_i]
-        if nf:
-            kpp, kpf = big[:nf, :nf], big[:nf, nf:]
-            y_free = _banded_cholesky_solve(kpp, -ca.mtimes(kpf, y_fixed))
-            y_perm = ca.vertcat(y_free, y_fixed)
-        else:
-            y_perm = y_fixed
-        coeffs, vel, acc = [], [], []
-        for s in range(s_count):
-            perm = st.position[st.segment_vars[s]]
-            d_s = ca.vertcat(*[y_perm[int(i), :] for i in perm]) * ca.repmat(scales[s], 1, 3)
-            c_s = ca.mtimes(ca.DM(a_inv), d_s)  # (C, 3), metres
-            coeffs.append(c_s)
-            vel.append(ca.mtimes(ca.DM(rows1), c_s) / times[s])
-            acc.append(ca.mtimes(ca.DM(rows2), c_s) / times[s] ** 2)
-        coeffs, vel, acc = ca.vertcat(*coeffs), ca.vertcat(*vel), ca.vertcat(*acc)
+        y_fixed = _fixed_values(st, wp, st_d, h)
+        big, scales = _reduced_hessian(st, times, h, hess, r)
+        y_perm = _knot_values(st, big, y_fixed)
+        coeffs, vel, acc = _segment_polynomials(st, y_perm, scales, times, a_inv, rows1, rows2)
         self.coefficients = ca.Function("coefficients", [u, p], [coeffs])
         self.samples = ca.Function("samples", [u, p], [vel, acc])
         speed = ca.sum2(vel**2) / vmax**2
@@ -273,6 +300,24 @@ class MinSnapModel:
             "f": ca.dot(t0, u) / ca.sum1(t0),
             "g": ca.vertcat(speed, accel),
         }
+
+    def _basis_rows(self, n_c: int) -> tuple[np.ndarray, np.ndarray]:
+        """Set :attr:`basis` (the one symbolic polynomial, derivatives by jacobian in
+        τ) and return the rows of p' and p'' at the sample taus, (M, C) each."""
+        import casadi as ca
+
+        c_sym, tau = ca.SX.sym("c", n_c), ca.SX.sym("tau")
+        derivs = [sum(c_sym[i] * tau**i for i in range(n_c))]
+        for _ in range(3):
+            derivs.append(ca.jacobian(derivs[-1], tau))
+        self.basis = ca.Function("basis", [c_sym, tau], derivs)
+        # rows of p' and p'' at the sample taus: jacobian of the symbolic derivative in c
+        row_fn = ca.Function(
+            "rows", [tau], [ca.jacobian(derivs[1], c_sym), ca.jacobian(derivs[2], c_sym)]
+        )
+        rows1 = np.vstack([np.array(row_fn(t)[0]) for t in self.taus])  # (M, C)
+        rows2 = np.vstack([np.array(row_fn(t)[1]) for t in self.taus])
+        return rows1, rows2
 
     def parameters(self, t0, waypoints, start: BoundaryState, limits) -> np.ndarray:
         """The parameter vector ``p`` ((n_p,)) for baseline times ``t0`` ((S,), s),
@@ -426,24 +471,9 @@ class TimeAllocator:
         base = scale_to_limits(generator, w, ramp, self.limits, start)
         t0 = base.trajectory.segment_times
         baseline_duration = float(base.trajectory.duration)
-        t_nlp = time.perf_counter()
-        try:
-            out = solver(
-                x0=np.ones(t0.size),
-                p=mdl.parameters(t0, w, start, self.limits),
-                lbx=np.full(t0.size, self.min_factor),
-                ubx=np.full(t0.size, self.max_factor),
-                lbg=np.full(mdl.n_ineq, -np.inf),
-                ubg=np.ones(mdl.n_ineq),
-            )
-            stats = solver.stats()
-            ipopt_status = str(stats.get("return_status", "unknown"))
-            iterations = int(stats.get("iter_count", 0))
-            success = bool(stats.get("success", False))
-            u = np.array(out["x"]).ravel()[: t0.size]
-        except RuntimeError as exc:  # CasADi raises on evaluation errors
-            ipopt_status, iterations, success, u = f"error: {exc}", 0, False, None
-        nlp_ms = (time.perf_counter() - t_nlp) * 1e3
+        ipopt_status, iterations, success, u, nlp_ms = _run_nlp(
+            solver, mdl, t0, w, start, self.limits, (self.min_factor, self.max_factor)
+        )
 
         def result(sol, status, scale):
             ms = (time.perf_counter() - t_call) * 1e3
@@ -473,3 +503,26 @@ class TimeAllocator:
         if sol.trajectory.duration >= baseline_duration * (1 - IMPROVEMENT_TOL):
             return result(base, "baseline-not-faster", scale)
         return result(sol, "nlp" if success else "nlp-not-converged", scale)
+
+
+def _run_nlp(solver, mdl: MinSnapModel, t0, w, start, limits, bounds):
+    """IPOPT on the factors ``u`` of the baseline times ``t0`` (each in ``bounds``):
+    ``(IPOPT's status, iterations, success, u or None, wall ms)``."""
+    t_nlp = time.perf_counter()
+    try:
+        out = solver(
+            x0=np.ones(t0.size),
+            p=mdl.parameters(t0, w, start, limits),
+            lbx=np.full(t0.size, bounds[0]),
+            ubx=np.full(t0.size, bounds[1]),
+            lbg=np.full(mdl.n_ineq, -np.inf),
+            ubg=np.ones(mdl.n_ineq),
+        )
+        stats = solver.stats()
+        ipopt_status = str(stats.get("return_status", "unknown"))
+        iterations = int(stats.get("iter_count", 0))
+        success = bool(stats.get("success", False))
+        u = np.array(out["x"]).ravel()[: t0.size]
+    except RuntimeError as exc:  # CasADi raises on evaluation errors
+        ipopt_status, iterations, success, u = f"error: {exc}", 0, False, None
+    return ipopt_status, iterations, success, u, (time.perf_counter() - t_nlp) * 1e3

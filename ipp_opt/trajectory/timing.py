@@ -218,6 +218,24 @@ def scale_to_limits(
         raise ValueError(f"tol must be in (0, 1), got {tol!r}")
     if not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    _check_start(start, vmax, amax)
+    homogeneous = generator.time_homogeneous and not (
+        np.any(start.velocity) or np.any(start.acceleration) or np.any(start.jerk)
+    )
+    if homogeneous:
+        return _scale_homogeneous(generator, w, times, start, vmax, amax, allow_shrink, t0)
+    scaler = _Scaler(generator, w, times, start, vmax, amax)
+    lo, hi = _bracket(scaler, tol, allow_shrink, max_iter)
+    best = hi[2]
+    if lo is not None and hi[1] < 1 - tol:
+        best = _regula_falsi(scaler, lo, hi, tol, max_iter)
+    ms = (time.perf_counter() - t0) * 1e3
+    return Solution(best.trajectory, best.cost, best.status, ms, iterations=scaler.n_solves)
+
+
+def _check_start(start: BoundaryState, vmax: float, amax: float) -> None:
+    """Raise ``TrajectoryInfeasible("start-infeasible")`` if the start state is over a
+    limit: no time scaling can fix that."""
     v0, a0 = float(np.linalg.norm(start.velocity)), float(np.linalg.norm(start.acceleration))
     if v0 > vmax * (1 + DYNAMICS_TOL) or a0 > amax * (1 + DYNAMICS_TOL):
         raise TrajectoryInfeasible(
@@ -225,51 +243,65 @@ def scale_to_limits(
             f"limits {vmax:g}, {amax:g}): no time scaling can fix it",
             status="start-infeasible",
         )
-    homogeneous = generator.time_homogeneous and not (
-        np.any(start.velocity) or np.any(start.acceleration) or np.any(start.jerk)
-    )
-    if homogeneous:
-        # Zero boundary derivatives: the optimum for λT is p(t/λ), i.e. the same
-        # normalised-time coefficients. One solve gives the exact scale.
-        sol = generator.solve(w, times, start)
-        rv = sol.trajectory.peak_speed()[0] / vmax
-        ra = sol.trajectory.peak_accel()[0] / amax
-        lam = max(rv, math.sqrt(ra))
-        if not allow_shrink:
-            lam = max(lam, 1.0)
-        if not (math.isfinite(lam) and 0 < lam <= SCALE_MAX_FACTOR):
-            raise TrajectoryInfeasible(
-                f"cannot meet the limits by scaling segment times (scale {lam:.3g})",
-                status="scale-failed",
-            )
-        traj = Trajectory(sol.trajectory.coeffs, lam * times)
-        cost = sol.cost * lam ** (1 - 2 * generator.derivative)
-        ms = (time.perf_counter() - t0) * 1e3
-        return Solution(traj, cost, sol.status, ms, iterations=1)
-    n_solves = 0
 
-    def measure(lam: float):
-        nonlocal n_solves
-        n_solves += 1
-        sol = generator.solve(w, lam * times, start)
-        rv = sol.trajectory.peak_speed()[0] / vmax
-        ra = sol.trajectory.peak_accel()[0] / amax
+
+def _scale_homogeneous(generator, w, times, start, vmax, amax, allow_shrink, t0) -> Solution:
+    """Zero boundary derivatives: the optimum for λT is p(t/λ), i.e. the same
+    normalised-time coefficients. One solve gives the exact scale."""
+    sol = generator.solve(w, times, start)
+    rv = sol.trajectory.peak_speed()[0] / vmax
+    ra = sol.trajectory.peak_accel()[0] / amax
+    lam = max(rv, math.sqrt(ra))
+    if not allow_shrink:
+        lam = max(lam, 1.0)
+    if not (math.isfinite(lam) and 0 < lam <= SCALE_MAX_FACTOR):
+        raise TrajectoryInfeasible(
+            f"cannot meet the limits by scaling segment times (scale {lam:.3g})",
+            status="scale-failed",
+        )
+    traj = Trajectory(sol.trajectory.coeffs, lam * times)
+    cost = sol.cost * lam ** (1 - 2 * generator.derivative)
+    ms = (time.perf_counter() - t0) * 1e3
+    return Solution(traj, cost, sol.status, ms, iterations=1)
+
+
+class _Scaler:
+    """Solves at a time scale λ and measures how far over the limits they are, counting
+    the solves (:func:`scale_to_limits`' general path)."""
+
+    def __init__(self, generator, w, times, start, vmax: float, amax: float) -> None:
+        self.generator, self.w, self.times, self.start = generator, w, times, start
+        self.vmax, self.amax = vmax, amax
+        self.n_solves = 0
+
+    def measure(self, lam: float):
+        """``(worst ratio max(v/v_max, a/a_max), fixed-point step max(v/v_max,
+        sqrt(a/a_max)), solution)`` of the times scaled by ``lam``."""
+        self.n_solves += 1
+        sol = self.generator.solve(self.w, lam * self.times, self.start)
+        rv = sol.trajectory.peak_speed()[0] / self.vmax
+        ra = sol.trajectory.peak_accel()[0] / self.amax
         return max(rv, ra), max(rv, math.sqrt(ra)), sol
 
-    def fail(detail: str):
+    def fail(self, detail: str):
         raise TrajectoryInfeasible(
-            f"cannot meet the limits (v_max {vmax:g} m/s, a_max {amax:g} m/s²) by scaling "
-            f"segment times: {detail} ({n_solves} solves)",
+            f"cannot meet the limits (v_max {self.vmax:g} m/s, a_max {self.amax:g} m/s²) by "
+            f"scaling segment times: {detail} ({self.n_solves} solves)",
             status="scale-failed",
         )
 
+
+def _bracket(scaler: _Scaler, tol: float, allow_shrink: bool, max_iter: int):
+    """Phase 1: fixed-point steps from λ = 1 to a bracket ``lo`` = ``(λ, worst)``
+    infeasible (or ``None``) and ``hi`` = ``(λ, worst, solution)`` feasible.  If
+    stretching makes the ratio worse before it is feasible (a moving start), the ratio
+    is minimised instead; raises when nothing feasible is found."""
     feasible = 1 + DYNAMICS_TOL
-    # Phase 1: bracket [lo (infeasible), hi (feasible)] with fixed-point steps.
     lam = 1.0
-    worst, step, sol = measure(lam)
+    worst, step, sol = scaler.measure(lam)
     lo = hi = None  # (lam, worst[, sol])
     prev = None
-    while n_solves < max_iter:
+    while scaler.n_solves < max_iter:
         if worst <= feasible:
             hi = (lam, worst, sol)
             if worst >= 1 - tol or not allow_shrink or lo is not None:
@@ -278,9 +310,9 @@ def scale_to_limits(
         else:
             if hi is None and prev is not None and worst >= prev[1]:
                 # stretching made it worse (moving start): the ratio has a minimum before
-                lam_min, g_min, sol_min = _minimise_ratio(measure, prev[0] / 2, lam)
+                lam_min, g_min, sol_min = _minimise_ratio(scaler.measure, prev[0] / 2, lam)
                 if g_min > feasible:
-                    fail(f"the best scale x{lam_min:.3g} still exceeds them by x{g_min:.4f}")
+                    scaler.fail(f"the best scale x{lam_min:.3g} still exceeds them by x{g_min:.4f}")
                 hi = (lam_min, g_min, sol_min)
                 break
             stalled = prev is not None and worst > prev[1] * (1 - SCALE_STALL)
@@ -289,38 +321,42 @@ def scale_to_limits(
                 break
             nxt = lam * max(step, 2.0 if stalled else 1.0 + tol)
             if nxt > SCALE_MAX_FACTOR:
-                fail(f"still x{worst:.4f} over at x{lam:.3g}")
+                scaler.fail(f"still x{worst:.4f} over at x{lam:.3g}")
         lam = nxt
-        worst, step, sol = measure(lam)
+        worst, step, sol = scaler.measure(lam)
     if hi is None:
-        fail(f"still x{worst:.4f} over at x{lam:.3g}")
+        scaler.fail(f"still x{worst:.4f} over at x{lam:.3g}")
+    return lo, hi
+
+
+def _regula_falsi(scaler: _Scaler, lo, hi, tol: float, max_iter: int):
+    """Phase 2: Illinois regula falsi on log(worst ratio) vs log(scale) in [lo, hi]
+    (lo faster and infeasible, hi slower and feasible), towards the limit.  Returns the
+    last feasible solution found (the fastest so far)."""
+    feasible = 1 + DYNAMICS_TOL
     best = hi[2]
-    # Phase 2: Illinois regula falsi on log(worst ratio) vs log(scale) in [lo, hi]
-    # (lo faster and infeasible, hi slower and feasible), towards the limit.
-    if lo is not None and hi[1] < 1 - tol:
-        target = math.log(1 - 0.5 * tol)
-        xa, fa = math.log(lo[0]), math.log(lo[1]) - target
-        xb, fb = math.log(hi[0]), math.log(hi[1]) - target
-        side = 0
-        while n_solves < max_iter and xb - xa > math.log1p(tol) and hi[1] < 1 - tol:
-            x = (xa * fb - xb * fa) / (fb - fa)
-            if not xa < x < xb:
-                x = 0.5 * (xa + xb)
-            worst, _, sol = measure(math.exp(x))
-            fx = math.log(worst) - target
-            if worst <= feasible:
-                hi, best = (math.exp(x), worst, sol), sol
-                xb, fb = x, fx
-                if side == -1:
-                    fa *= 0.5
-                side = -1
-            else:
-                xa, fa = x, fx
-                if side == 1:
-                    fb *= 0.5
-                side = 1
-    ms = (time.perf_counter() - t0) * 1e3
-    return Solution(best.trajectory, best.cost, best.status, ms, iterations=n_solves)
+    target = math.log(1 - 0.5 * tol)
+    xa, fa = math.log(lo[0]), math.log(lo[1]) - target
+    xb, fb = math.log(hi[0]), math.log(hi[1]) - target
+    side = 0
+    while scaler.n_solves < max_iter and xb - xa > math.log1p(tol) and hi[1] < 1 - tol:
+        x = (xa * fb - xb * fa) / (fb - fa)
+        if not xa < x < xb:
+            x = 0.5 * (xa + xb)
+        worst, _, sol = scaler.measure(math.exp(x))
+        fx = math.log(worst) - target
+        if worst <= feasible:
+            hi, best = (math.exp(x), worst, sol), sol
+            xb, fb = x, fx
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            xa, fa = x, fx
+            if side == 1:
+                fb *= 0.5
+            side = 1
+    return best
 
 
 def stretch_until_feasible(
