@@ -11,10 +11,17 @@ from ipp_opt.trajectory.feasibility import (
     TrajectoryInfeasible,
     box_excursion,
     check_dynamics,
+    meets_limits,
 )
 from ipp_opt.trajectory.generator import TrajectoryGenerator
 from ipp_opt.trajectory.io import read_waypoints_csv, write_trajectory_csv
-from ipp_opt.trajectory.limits import BasisRows, DynamicLimits, NormPolytope, limit_values
+from ipp_opt.trajectory.limits import (
+    BasisRows,
+    DynamicLimits,
+    NormPolytope,
+    jerk_limit,
+    limit_values,
+)
 from ipp_opt.trajectory.minsnap import BoundaryState, ClosedFormMinSnap, QPMinSnap, Solution
 from ipp_opt.trajectory.polynomial import Trajectory, concatenate
 from ipp_opt.trajectory.time_allocation import AllocationResult, TimeAllocator
@@ -47,7 +54,9 @@ __all__ = [
     "box_excursion",
     "check_dynamics",
     "concatenate",
+    "jerk_limit",
     "limit_values",
+    "meets_limits",
     "read_waypoints_csv",
     "scale_to_limits",
     "stretch_until_feasible",

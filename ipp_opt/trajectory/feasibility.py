@@ -1,4 +1,4 @@
-"""Dynamic feasibility: exact speed and acceleration maxima against the limits."""
+"""Dynamic feasibility: exact speed and acceleration (and jerk) maxima against the limits."""
 
 from __future__ import annotations
 
@@ -6,10 +6,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.trajectory.limits import DYNAMICS_TOL, limit_values
+from ipp_opt.trajectory.limits import DYNAMICS_TOL, jerk_limit, limit_values
 from ipp_opt.trajectory.polynomial import Trajectory
 
-__all__ = ["DYNAMICS_TOL", "DynamicsReport", "TrajectoryInfeasible", "check_dynamics"]
+__all__ = [
+    "DYNAMICS_TOL",
+    "DynamicsReport",
+    "TrajectoryInfeasible",
+    "check_dynamics",
+    "meets_limits",
+]
 
 
 class TrajectoryInfeasible(ValueError):
@@ -103,6 +109,16 @@ def check_dynamics(trajectory: Trajectory, limits, tol: float = DYNAMICS_TOL) ->
         ok=ok,
         tol=tol,
     )
+
+
+def meets_limits(trajectory: Trajectory, limits, tol: float = DYNAMICS_TOL) -> bool:
+    """Whether ``trajectory`` passes :func:`check_dynamics` and, when ``limits`` has a
+    jerk bound (:func:`~ipp_opt.trajectory.limits.jerk_limit`), its exact peak jerk is
+    within ``max_jerk * (1 + tol)`` too."""
+    if not check_dynamics(trajectory, limits, tol).ok:
+        return False
+    jerk = jerk_limit(limits)
+    return jerk is None or trajectory.peak_jerk()[0] <= jerk * (1 + tol)
 
 
 def box_excursion(trajectory: Trajectory, lower, upper) -> float:

@@ -35,6 +35,7 @@ __all__ = [
     "JerkNorm",
     "NormPolytope",
     "icosphere_directions",
+    "jerk_limit",
     "limit_values",
     "limits_of",
     "sphere_directions",
@@ -56,7 +57,7 @@ GEOMETRY_TOL_M = 1e-6
 
 @dataclass(frozen=True)
 class DynamicLimits:
-    """Euclidean speed and acceleration limits of the vehicle.
+    """Euclidean speed and acceleration limits of the vehicle, and optionally jerk.
 
     Parameters
     ----------
@@ -64,20 +65,33 @@ class DynamicLimits:
         Bound on the speed norm ``|v|``, m/s, positive and finite.
     max_accel : float
         Bound on the acceleration norm ``|a|``, m/s², positive and finite.
+    max_jerk : float or None
+        Bound on the jerk norm, m/s³ (``None``: no jerk limit).  Only the time scaling
+        steps read it (:func:`~ipp_opt.trajectory.scale_to_limits`, through
+        :func:`jerk_limit`): slowing down by ``λ`` divides jerk by ``λ³``.
 
     Notes
     -----
     Every function of :mod:`ipp_opt.trajectory` that takes ``limits`` reads only the
-    attributes ``max_speed`` and ``max_accel`` (through :func:`limit_values`), so any
-    object with those two attributes (e.g. the scenario's UAV limits) works too.
+    attributes ``max_speed`` and ``max_accel`` (through :func:`limit_values`), and
+    ``max_jerk`` where it exists (through :func:`jerk_limit`), so any object with those
+    attributes (e.g. the scenario's UAV limits) works too.
     """
 
     max_speed: float
     max_accel: float
+    max_jerk: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "max_speed", positive("max_speed", self.max_speed))
         object.__setattr__(self, "max_accel", positive("max_accel", self.max_accel))
+        if self.max_jerk is not None:
+            object.__setattr__(self, "max_jerk", positive("max_jerk", self.max_jerk))
+
+    def scaled(self, fraction: float) -> DynamicLimits:
+        """These limits at ``fraction`` x each bound (planning headroom)."""
+        jerk = None if self.max_jerk is None else self.max_jerk * fraction
+        return DynamicLimits(self.max_speed * fraction, self.max_accel * fraction, jerk)
 
 
 @dataclass(frozen=True)
@@ -112,7 +126,7 @@ class DerivativeNorm:
             return trajectory.peak_speed()
         if self.order == 2:
             return trajectory.peak_accel()
-        return trajectory._global_peak(3)
+        return trajectory.peak_jerk()
 
     def excess(self, trajectory: Trajectory) -> tuple[float, float]:
         value, t = self.peak(trajectory)
@@ -151,24 +165,32 @@ def AccelNorm(limit: float) -> DerivativeNorm:  # noqa: N802
 
 
 def JerkNorm(limit: float) -> DerivativeNorm:  # noqa: N802
-    """``|j| <= limit`` (m/s³); checked exactly, not enforced by the timing steps."""
+    """``|j| <= limit`` (m/s³); checked exactly, and met by the time scaling steps
+    (:func:`~ipp_opt.trajectory.scale_to_limits`, per-segment stretching), which read
+    it through :func:`limits_of` (slowing down by ``λ`` divides jerk by ``λ³``)."""
     return DerivativeNorm(3, limit)
 
 
-@dataclass(frozen=True)
-class _Limits:
-    max_speed: float
-    max_accel: float
-
-
-def limits_of(constraints: Sequence) -> _Limits:
-    """``max_speed`` and ``max_accel`` of a constraint list (the tightest speed and
-    acceleration norms), for the algorithms that enforce them by timing."""
-    speed = [c.limit for c in constraints if getattr(c, "kind", "") == "dynamic" and c.order == 1]
-    accel = [c.limit for c in constraints if getattr(c, "kind", "") == "dynamic" and c.order == 2]
+def limits_of(constraints: Sequence) -> DynamicLimits:
+    """``max_speed``, ``max_accel`` and ``max_jerk`` (``None`` without a jerk norm) of a
+    constraint list: the tightest norm of each order, for the algorithms that enforce
+    them by timing."""
+    norms = [c for c in constraints if getattr(c, "kind", "") == "dynamic"]
+    speed = [c.limit for c in norms if getattr(c, "order", None) == 1]
+    accel = [c.limit for c in norms if getattr(c, "order", None) == 2]
+    jerk = [c.limit for c in norms if getattr(c, "order", None) == 3]
     if not speed or not accel:
         raise ValueError("constraints must include a speed norm and an acceleration norm")
-    return _Limits(min(speed), min(accel))
+    return DynamicLimits(min(speed), min(accel), min(jerk) if jerk else None)
+
+
+def jerk_limit(limits) -> float | None:
+    """The jerk bound (m/s³) of a limits-like object (its ``max_jerk``; a constraint list's
+    tightest jerk norm), or ``None`` when it has none."""
+    if isinstance(limits, (list, tuple)):
+        limits = limits_of(limits)
+    jerk = getattr(limits, "max_jerk", None)
+    return None if jerk is None else positive("max_jerk", jerk)
 
 
 def limit_values(limits) -> tuple[float, float]:

@@ -258,6 +258,10 @@ class Trajectory:
         """Exact global maximum acceleration norm (m/s²) and its time (s)."""
         return self._global_peak(2)
 
+    def peak_jerk(self) -> tuple[float, float]:
+        """Exact global maximum jerk norm (m/s³) and its time (s)."""
+        return self._global_peak(3)
+
     def speed_peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact per-segment maximum speed and where it occurs.
 
@@ -295,6 +299,10 @@ class Trajectory:
     def max_accel(self) -> np.ndarray:
         """(S,) array, m/s²: exact maximum acceleration norm per segment."""
         return self._norm_peaks(2)[0]
+
+    def max_jerk(self) -> np.ndarray:
+        """(S,) array, m/s³: exact maximum jerk norm per segment."""
+        return self._norm_peaks(3)[0]
 
     # ------------------------------------------------------------------ cost
 

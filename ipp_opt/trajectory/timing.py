@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ipp_opt.trajectory.feasibility import DYNAMICS_TOL, TrajectoryInfeasible
-from ipp_opt.trajectory.limits import limit_values
+from ipp_opt.trajectory.limits import jerk_limit, limit_values
 from ipp_opt.trajectory.polynomial import Trajectory
 from ipp_opt.trajectory.problem import (
     BoundaryState,
@@ -188,6 +188,8 @@ def scale_to_limits(
     segment_times : (N - 1,) array, s
         Initial times, e.g. from :func:`velocity_ramp_times`.
     limits : object with ``max_speed`` (m/s) and ``max_accel`` (m/s²)
+        and optionally ``max_jerk`` (m/s³, e.g. :class:`DynamicLimits`): then jerk is
+        met too (``∝ 1/λ³``: the update takes ``cbrt(j/j_max)`` as well).
     start : BoundaryState, optional
         Moving start; its speed and acceleration must be within the limits.
     allow_shrink : bool
@@ -201,7 +203,7 @@ def scale_to_limits(
     Returns
     -------
     Solution
-        Passes :func:`~ipp_opt.trajectory.feasibility.check_dynamics`;
+        Passes :func:`~ipp_opt.trajectory.feasibility.meets_limits`;
         ``iterations`` counts the solves and ``solve_ms`` their total time.
 
     Raises
@@ -213,24 +215,31 @@ def scale_to_limits(
     t0 = time.perf_counter()
     vmax, amax = limit_values(limits)
     w, times, start = validate_inputs(waypoints, segment_times, start)
-    tol = float(tol)
-    if not 0 < tol < 1:
-        raise ValueError(f"tol must be in (0, 1), got {tol!r}")
-    if not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    tol = _check_settings(tol, max_iter)
     _check_start(start, vmax, amax)
     homogeneous = generator.time_homogeneous and not (
         np.any(start.velocity) or np.any(start.acceleration) or np.any(start.jerk)
     )
+    jmax = jerk_limit(limits)
     if homogeneous:
-        return _scale_homogeneous(generator, w, times, start, vmax, amax, allow_shrink, t0)
-    scaler = _Scaler(generator, w, times, start, vmax, amax)
+        return _scale_homogeneous(generator, w, times, start, (vmax, amax, jmax), allow_shrink, t0)
+    scaler = _Scaler(generator, w, times, start, vmax, amax, jmax)
     lo, hi = _bracket(scaler, tol, allow_shrink, max_iter)
     best = hi[2]
     if lo is not None and hi[1] < 1 - tol:
         best = _regula_falsi(scaler, lo, hi, tol, max_iter)
     ms = (time.perf_counter() - t0) * 1e3
     return Solution(best.trajectory, best.cost, best.status, ms, iterations=scaler.n_solves)
+
+
+def _check_settings(tol, max_iter) -> float:
+    """``tol`` as a float in (0, 1); raise unless ``max_iter`` is a positive integer."""
+    tol = float(tol)
+    if not 0 < tol < 1:
+        raise ValueError(f"tol must be in (0, 1), got {tol!r}")
+    if not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    return tol
 
 
 def _check_start(start: BoundaryState, vmax: float, amax: float) -> None:
@@ -245,13 +254,17 @@ def _check_start(start: BoundaryState, vmax: float, amax: float) -> None:
         )
 
 
-def _scale_homogeneous(generator, w, times, start, vmax, amax, allow_shrink, t0) -> Solution:
+def _scale_homogeneous(generator, w, times, start, limits, allow_shrink, t0) -> Solution:
     """Zero boundary derivatives: the optimum for λT is p(t/λ), i.e. the same
-    normalised-time coefficients. One solve gives the exact scale."""
+    normalised-time coefficients. One solve gives the exact scale (``limits``:
+    ``(v_max, a_max, j_max or None)``)."""
+    vmax, amax, jmax = limits
     sol = generator.solve(w, times, start)
     rv = sol.trajectory.peak_speed()[0] / vmax
     ra = sol.trajectory.peak_accel()[0] / amax
     lam = max(rv, math.sqrt(ra))
+    if jmax is not None:  # jerk ∝ 1/λ³
+        lam = max(lam, (sol.trajectory.peak_jerk()[0] / jmax) ** (1.0 / 3.0))
     if not allow_shrink:
         lam = max(lam, 1.0)
     if not (math.isfinite(lam) and 0 < lam <= SCALE_MAX_FACTOR):
@@ -269,19 +282,22 @@ class _Scaler:
     """Solves at a time scale λ and measures how far over the limits they are, counting
     the solves (:func:`scale_to_limits`' general path)."""
 
-    def __init__(self, generator, w, times, start, vmax: float, amax: float) -> None:
+    def __init__(self, generator, w, times, start, vmax: float, amax: float, jmax=None) -> None:
         self.generator, self.w, self.times, self.start = generator, w, times, start
-        self.vmax, self.amax = vmax, amax
+        self.vmax, self.amax, self.jmax = vmax, amax, jmax
         self.n_solves = 0
 
     def measure(self, lam: float):
-        """``(worst ratio max(v/v_max, a/a_max), fixed-point step max(v/v_max,
-        sqrt(a/a_max)), solution)`` of the times scaled by ``lam``."""
+        """``(worst ratio max(v/v_max, a/a_max[, j/j_max]), fixed-point step max(v/v_max,
+        sqrt(a/a_max)[, cbrt(j/j_max)]), solution)`` of the times scaled by ``lam``."""
         self.n_solves += 1
         sol = self.generator.solve(self.w, lam * self.times, self.start)
         rv = sol.trajectory.peak_speed()[0] / self.vmax
         ra = sol.trajectory.peak_accel()[0] / self.amax
-        return max(rv, ra), max(rv, math.sqrt(ra)), sol
+        if self.jmax is None:
+            return max(rv, ra), max(rv, math.sqrt(ra)), sol
+        rj = sol.trajectory.peak_jerk()[0] / self.jmax
+        return max(rv, ra, rj), max(rv, math.sqrt(ra), rj ** (1.0 / 3.0)), sol
 
     def fail(self, detail: str):
         raise TrajectoryInfeasible(
