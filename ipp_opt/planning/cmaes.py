@@ -112,38 +112,46 @@ class CMAES:
         x0 = np.asarray(x0, dtype=float).reshape(-1, 3)
         # (H, 3) coordinates that move: the free rows, on this optimiser's axes
         free = np.asarray(free, dtype=bool)[:, None] & AXES[self.axes][None, :]
+        f0 = float(cost(x0))
+        if int(free.sum()) == 0:
+            return OptimiserResult(x0, f0, 1, 0, "nothing to optimise", False)
+        lo, hi, start = self._box(x0, free, lower, upper)
+        scorer = _Scorer(cost, x0, free, decode)
+        import cma  # lazily: pycma imports scipy.stats and matplotlib.pyplot (~1 s)
+
+        es = cma.CMAEvolutionStrategy(start, 1.0, self._options(x0, free, lo, hi, rng))
+        best_x, best_f, evals = x0, f0, 1
+        while not es.stop():
+            zs = es.ask()
+            fs = []
+            for z in zs:
+                f, new = scorer.score(scorer.full(z))
+                fs.append(f)
+                evals += new
+            es.tell(zs, fs)
+            i = int(np.argmin(fs))
+            if fs[i] < best_f:
+                best_f, best_x = fs[i], scorer.full(zs[i])
+        status = ",".join(f"{k}" for k in es.stop()) or "stopped"
+        return OptimiserResult(best_x, best_f, evals, int(es.countiter), status, best_f < f0)
+
+    def _box(self, x0, free, lower, upper):
+        """``(lo, hi, start)`` of the free coordinates: the box (within the trust region
+        around ``x0``, if any) and the start moved just inside it."""
         lower = np.broadcast_to(np.asarray(lower, float), x0.shape)
         upper = np.broadcast_to(np.asarray(upper, float), x0.shape)
-        f0 = float(cost(x0))
-        n_free = int(free.sum())
-        if n_free == 0:
-            return OptimiserResult(x0, f0, 1, 0, "nothing to optimise", False)
         lo, hi = lower[free], upper[free]
         if self.radius is not None:  # the trust region around the start
             lo = np.maximum(lo, np.minimum(x0[free], hi) - self.radius)
             hi = np.minimum(hi, np.maximum(x0[free], lo) + self.radius)
         inset = BOUND_INSET * (hi - lo)
-        start = np.clip(x0[free], lo + inset, hi - inset)
+        return lo, hi, np.clip(x0[free], lo + inset, hi - inset)
+
+    def _options(self, x0, free, lo, hi, rng) -> dict:
+        """pycma's options: the box, the step sizes, the budget, and ``randn`` bound to
+        the mission's generator ``rng``."""
         stds = np.broadcast_to(np.asarray(self.sigma), x0.shape)[free]
-
-        seen: dict[bytes, float] = {}
-
-        def full(z):
-            x = x0.copy()
-            x[free] = np.asarray(z)
-            return x if decode is None else decode(x)
-
-        def score(x) -> tuple[float, bool]:
-            """(cost, whether it was computed now) of a decoded candidate."""
-            key = x.tobytes()
-            if key in seen:
-                return seen[key], False
-            f = float(cost(x))
-            f = f if np.isfinite(f) else 1e12
-            seen[key] = f
-            return f, True
-
-        opts = {
+        return {
             "bounds": [lo.tolist(), hi.tolist()],
             "CMA_stds": stds.tolist(),
             "popsize": int(self.popsize),
@@ -156,20 +164,28 @@ class CMAES:
             "tolfun": 1e-11,
             "tolflatfitness": 3,
         }
-        import cma  # lazily: pycma imports scipy.stats and matplotlib.pyplot (~1 s)
 
-        es = cma.CMAEvolutionStrategy(start, 1.0, opts)
-        best_x, best_f, evals = x0, f0, 1
-        while not es.stop():
-            zs = es.ask()
-            fs = []
-            for z in zs:
-                f, new = score(full(z))
-                fs.append(f)
-                evals += new
-            es.tell(zs, fs)
-            i = int(np.argmin(fs))
-            if fs[i] < best_f:
-                best_f, best_x = fs[i], full(zs[i])
-        status = ",".join(f"{k}" for k in es.stop()) or "stopped"
-        return OptimiserResult(best_x, best_f, evals, int(es.countiter), status, best_f < f0)
+
+class _Scorer:
+    """Candidates of :meth:`CMAES.minimise`: the free coordinates ``z`` put into ``x0``
+    and decoded (:meth:`full`), and their cost, each distinct one computed once
+    (:meth:`score`)."""
+
+    def __init__(self, cost, x0, free, decode) -> None:
+        self.cost, self.x0, self.free, self.decode = cost, x0, free, decode
+        self.seen: dict[bytes, float] = {}
+
+    def full(self, z):
+        x = self.x0.copy()
+        x[self.free] = np.asarray(z)
+        return x if self.decode is None else self.decode(x)
+
+    def score(self, x) -> tuple[float, bool]:
+        """(cost, whether it was computed now) of a decoded candidate."""
+        key = x.tobytes()
+        if key in self.seen:
+            return self.seen[key], False
+        f = float(self.cost(x))
+        f = f if np.isfinite(f) else 1e12
+        self.seen[key] = f
+        return f, True
