@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
+from ipp_opt.constraints import limits_of
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
@@ -47,7 +48,8 @@ class AcceptanceContext:
     ((M, 3), m), the ``remaining_s`` budget, the evaluator ``ev`` (image times,
     scoring), the planner's generator ``rng`` (fresh draws come from it), and the
     planner's trajectory ``generator``, ``horizon`` and ``n_intermediate`` (for a
-    continuation that flies greedy plans as the planner does)."""
+    continuation that flies greedy plans as the planner does), and the mission's
+    ``constraints`` (``None``: the scenario's own)."""
 
     scenario: object
     grid: OccupancyGrid
@@ -59,6 +61,11 @@ class AcceptanceContext:
     generator: object = None
     horizon: int = 7
     n_intermediate: int = 1
+    constraints: tuple | None = None
+
+    def __post_init__(self):
+        if self.constraints is None:
+            object.__setattr__(self, "constraints", self.scenario.constraints)
 
 
 CONTINUATIONS = ("hops", "plans")
@@ -207,81 +214,41 @@ class Rollout:
         sims = _fresh_sims(context, self.draws)
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
-        curves: dict = {}
-
-        def totals(label):
-            """Per draw, the candidate's gain plus its continuation's (and its curve)."""
-            cand = candidates[label]
-            poses, flown = _poses(context, cand)
-            end = cand.trajectory.waypoints[-1]
-            left = context.remaining_s - flown
-            shots = context.ev.image_times(flown)  # the times of ``poses``
-            per_draw = []
-            for s, seq in zip(sims, seeds, strict=True):
-                rng = np.random.default_rng(seq)
-                if self.checks == "every-image":  # the value after every image
-                    each, after = s.run_each(poses) if len(poses) else (np.zeros(0), s.logodds)
-                    gain = float(each.sum())
-                    marks: list = []
-                    phase = (context.ev.first_image_s - flown) % context.scenario.camera.period_s
-                    later = plan_continuation(
-                        context, after, end, left, rng, images=marks, phase_s=phase
-                    )
-                    t_k = np.concatenate([[0.0], shots, [flown + e for e, _ in marks]])
-                    v_k = np.concatenate([[0.0], np.cumsum(each), [gain + v for _, v in marks]])
-                    curves.setdefault(label, []).append((t_k, v_k))
-                    per_draw.append(gain + later)
-                    continue
-                gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
-                if self.continuation == "plans":
-                    ends: list = []
-                    later = plan_continuation(context, after, end, left, rng, ends)
-                    t_k = np.array([0.0, flown] + [flown + e for e, _ in ends])
-                    v_k = np.array([0.0, gain] + [gain + v for _, v in ends])
-                    curves.setdefault(label, []).append((t_k, v_k))
-                else:
-                    later = greedy_continuation(context, after, end, left, rng)
-                per_draw.append(gain + later)
-            return np.array(per_draw)
-
-        def own_margin(label):
-            """The margin over greedy's curve at the candidate's own image times before
-            its end, where its full curve is its own images' (the continuation starts at
-            its end): an upper bound of the every-image margin, so only a negative one
-            decides."""
-            poses, flown = _poses(context, candidates[label])
-            shots = context.ev.image_times(flown)
-            each = [s.run_each(poses)[0] if len(poses) else np.zeros(0) for s in sims]
-            own = [(np.append(0.0, shots), np.append(0.0, np.cumsum(e))) for e in each]
-            checks = shots[(shots > 0.0) & (shots < flown - 1e-6)]
-            pair = {"greedy": curves["greedy"], "optimised": own}
-            return _step_margin(pair, context.remaining_s, self.confidence, checks)
-
+        roll = _Rollouts(self, context, candidates, sims, seeds)
         if self.dominance and "greedy" in candidates and len(candidates) > 1:
-            # the optimised plan, then the shrunk ones in order, until one dominates
-            info = {"rollout_greedy": float(totals("greedy").mean())}
-            for label in candidates:
-                if label == "greedy":
+            return self._first_dominant(roll, candidates)
+        return self._best_total(roll, candidates)
+
+    def _first_dominant(self, roll: _Rollouts, candidates: dict) -> tuple[str, dict]:
+        """The optimised plan, then the shrunk ones in order, until one dominates
+        greedy's value curve; greedy if none does."""
+        info = {"rollout_greedy": float(roll.totals("greedy").mean())}
+        for label in candidates:
+            if label == "greedy":
+                continue
+            key = "" if label == "optimised" else f"_{label}"
+            if self.checks == "every-image" and SKIP_BEHIND:
+                # behind already during its own images: it fails whatever its
+                # continuation does, so that is not rolled out (the same decision)
+                early = roll.own_margin(label)
+                if early < 0.0:
+                    info[f"rollout_dominance_margin{key}"] = early
                     continue
-                key = "" if label == "optimised" else f"_{label}"
-                if self.checks == "every-image" and SKIP_BEHIND:
-                    # behind already during its own images: it fails whatever its
-                    # continuation does, so that is not rolled out (the same decision)
-                    early = own_margin(label)
-                    if early < 0.0:
-                        info[f"rollout_dominance_margin{key}"] = early
-                        continue
-                info[f"rollout_{label}"] = float(totals(label).mean())
-                pair = {"greedy": curves["greedy"], "optimised": curves[label]}
-                if self.checks == "every-image":
-                    margin = _step_margin(pair, context.remaining_s, self.confidence)
-                else:
-                    margin = _dominance_margin(pair, context.remaining_s, self.confidence)
-                info[f"rollout_dominance_margin{key}"] = margin
-                if margin >= 0.0:
-                    return label, info
-            return "greedy", info
-        values = {label: totals(label) for label in candidates}
+            info[f"rollout_{label}"] = float(roll.totals(label).mean())
+            pair = {"greedy": roll.curves["greedy"], "optimised": roll.curves[label]}
+            if self.checks == "every-image":
+                margin = _step_margin(pair, roll.context.remaining_s, self.confidence)
+            else:
+                margin = _dominance_margin(pair, roll.context.remaining_s, self.confidence)
+            info[f"rollout_dominance_margin{key}"] = margin
+            if margin >= 0.0:
+                return label, info
+        return "greedy", info
+
+    def _best_total(self, roll: _Rollouts, candidates: dict) -> tuple[str, dict]:
+        """The candidate with the higher mean total or, with ``confidence``, the
+        optimised one only if its paired advantage's lower bound is above zero."""
+        values = {label: roll.totals(label) for label in candidates}
         total = {k: float(v.mean()) for k, v in values.items()}
         info = {f"rollout_{k}": v for k, v in total.items()}
         if self.confidence is not None and {"greedy", "optimised"} <= set(values):
@@ -298,6 +265,76 @@ class Rollout:
         ``"optimised-<a>"`` a fraction ``a`` of the way from ``greedy``'s waypoints to
         ``optimised``'s, for each ``a`` in ``shrink``."""
         return {f"optimised-{a:g}": greedy + a * (optimised - greedy) for a in self.shrink}
+
+
+class _Rollouts:
+    """One :meth:`Rollout.choose` call's rollouts: per candidate and draw, its simulated
+    gain plus its continuation's (:meth:`totals`), and the value curves they trace
+    (``curves[label]``: one ``(times, values)`` per draw)."""
+
+    def __init__(self, rule: Rollout, context: AcceptanceContext, candidates, sims, seeds):
+        self.rule, self.context, self.candidates = rule, context, candidates
+        self.sims, self.seeds = sims, seeds
+        self.curves: dict = {}
+
+    def totals(self, label) -> np.ndarray:
+        """Per draw, the candidate's gain plus its continuation's (and its curve)."""
+        context = self.context
+        cand = self.candidates[label]
+        poses, flown = _poses(context, cand)
+        end = cand.trajectory.waypoints[-1]
+        left = context.remaining_s - flown
+        shots = context.ev.image_times(flown)  # the times of ``poses``
+        per_draw = []
+        for s, seq in zip(self.sims, self.seeds, strict=True):
+            rng = np.random.default_rng(seq)
+            if self.rule.checks == "every-image":  # the value after every image
+                per_draw.append(self._every_image(label, s, rng, poses, shots, flown, end, left))
+            else:
+                per_draw.append(self._after_plans(label, s, rng, poses, flown, end, left))
+        return np.array(per_draw)
+
+    def _every_image(self, label, s, rng, poses, shots, flown, end, left) -> float:
+        """One draw's total, its curve the value after every image (the plan's, then the
+        continuation's on the mission's camera clock)."""
+        context = self.context
+        each, after = s.run_each(poses) if len(poses) else (np.zeros(0), s.logodds)
+        gain = float(each.sum())
+        marks: list = []
+        phase = (context.ev.first_image_s - flown) % context.scenario.camera.period_s
+        later = plan_continuation(context, after, end, left, rng, images=marks, phase_s=phase)
+        t_k = np.concatenate([[0.0], shots, [flown + e for e, _ in marks]])
+        v_k = np.concatenate([[0.0], np.cumsum(each), [gain + v for _, v in marks]])
+        self.curves.setdefault(label, []).append((t_k, v_k))
+        return gain + later
+
+    def _after_plans(self, label, s, rng, poses, flown, end, left) -> float:
+        """One draw's total; with plan continuations its curve the value at every plan's
+        end."""
+        context = self.context
+        gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
+        if self.rule.continuation != "plans":
+            return gain + greedy_continuation(context, after, end, left, rng)
+        ends: list = []
+        later = plan_continuation(context, after, end, left, rng, ends)
+        t_k = np.array([0.0, flown] + [flown + e for e, _ in ends])
+        v_k = np.array([0.0, gain] + [gain + v for _, v in ends])
+        self.curves.setdefault(label, []).append((t_k, v_k))
+        return gain + later
+
+    def own_margin(self, label) -> float:
+        """The margin over greedy's curve at the candidate's own image times before
+        its end, where its full curve is its own images' (the continuation starts at
+        its end): an upper bound of the every-image margin, so only a negative one
+        decides."""
+        context, sims = self.context, self.sims
+        poses, flown = _poses(context, self.candidates[label])
+        shots = context.ev.image_times(flown)
+        each = [s.run_each(poses)[0] if len(poses) else np.zeros(0) for s in sims]
+        own = [(np.append(0.0, shots), np.append(0.0, np.cumsum(e))) for e in each]
+        checks = shots[(shots > 0.0) & (shots < flown - 1e-6)]
+        pair = {"greedy": self.curves["greedy"], "optimised": own}
+        return _step_margin(pair, context.remaining_s, self.rule.confidence, checks)
 
 
 def greedy_continuation(
@@ -321,6 +358,7 @@ def greedy_continuation(
     units)."""
     sc = context.scenario
     period = sc.camera.period_s
+    limits = limits_of(context.constraints)
     prev = np.asarray(position, float)
     logodds = np.asarray(logodds)
     total, clock = 0.0, 0.0  # seconds flown; images at every multiple of the period
@@ -329,7 +367,7 @@ def greedy_continuation(
             logodds.shape, clamp=context.grid.clamp, logodds=logodds, inside=context.grid.inside
         )
         sim = MLSimulation(sc.sensor, grid, context.cell_value, "expected")
-        i, rate, hop_s = best_next(sim, context.lattice, prev, sc.limits, period)
+        i, rate, hop_s = best_next(sim, context.lattice, prev, limits, period)
         if not np.isfinite(rate) or rate <= 0.0:
             break
         target = context.lattice[i]
@@ -457,11 +495,19 @@ def plan_continuation(
             context.horizon,
             context.n_intermediate,
             "expected",
+            constraints=context.constraints,
         )
         sim = MLSimulation(sc.sensor, grid, context.cell_value, "sampled", rng)
         first = (phase_s - clock) % period
         ev = PathEvaluator(
-            sc, sim, context.generator, BoundaryState(pos), first, 1.0, time_s - clock
+            sc,
+            sim,
+            context.generator,
+            BoundaryState(pos),
+            first,
+            1.0,
+            time_s - clock,
+            constraints=context.constraints,
         )
         cand = ev.evaluate(vps.waypoints)
         flown = min(cand.trajectory.duration, time_s - clock)

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ipp_opt.constraints import DerivativeNorm, NoFlyZone, Region, limits_of
 from ipp_opt.planning.flyable import BOX_TOL_M, flight_box
 from ipp_opt.planning.planner import PlanResult
 from ipp_opt.trajectory import (
@@ -47,6 +48,7 @@ from ipp_opt.trajectory import (
     Trajectory,
     box_excursion,
     check_dynamics,
+    meets_limits,
 )
 
 MAX_PERIODS = 1_000  # per leg; a leg that needs more is a configuration error
@@ -259,9 +261,15 @@ class Lawnmower:
         first_image_s: float,
         rng: np.random.Generator,
         objective_rng: np.random.Generator | None = None,
+        constraints=None,
     ) -> PlanResult:
+        """The whole coverage mission from ``state`` at mission time ``t`` (s).
+        ``constraints``: the mission's list (``None``: the scenario's own); each leg
+        gets the fewest camera periods that meet its speed, acceleration and jerk
+        norms (:meth:`unenforceable` says which constraints it cannot take)."""
         wall0 = time.perf_counter()
-        lim = scenario.limits
+        constraints = scenario.constraints if constraints is None else tuple(constraints)
+        lim = limits_of(constraints)
         period = scenario.camera.period_s
         side_x = 2 * float(scenario.camera.half_extent(self.altitude)[0])
         box = flight_box(scenario)
@@ -287,7 +295,7 @@ class Lawnmower:
                 if _at_rest(state):
                     raise
                 # brake to rest along the velocity, then fly the plan from there
-                stop, n = self._brake(scenario, state, first_image_s, period, box)
+                stop, n = self._brake(scenario, state, first_image_s, period, box, lim)
                 start = "brake"
                 legs.append([pts[0], stop, first_image_s, n, False])
                 pts, lane_flags, _ = self._points(scenario, BoundaryState(stop))
@@ -302,14 +310,35 @@ class Lawnmower:
                 a, b, lead, period, lim, side_x, lane_flags[k], state if first else None, box
             )
             legs.append([a, b, lead, n, lane_flags[k]])
-        return self._finish(scenario, state, t, first_image_s, wall0, corners, legs, start)
+        return self._finish(scenario, state, t, first_image_s, wall0, corners, legs, start, lim)
 
-    def _brake(self, scenario, state, lead, period, box) -> tuple[np.ndarray, int]:
+    def unenforceable(self, scenario, constraints) -> tuple[str, ...]:
+        """The constraints the lawnmower does not enforce, each as ``"<name>: <why>"``:
+        it meets any speed, acceleration or jerk norm (by the periods per leg), and the
+        field's own boundary and zones (its lanes are laid from them); another region or
+        zone, or anything else, is refused."""
+        f = scenario.field
+        own = [getattr(f, "region", None), *getattr(f, "zones", ())]
+        out = []
+        for c in constraints:
+            if isinstance(c, DerivativeNorm):
+                continue
+            if isinstance(c, Region | NoFlyZone):
+                if not any(c.polygon is p for p in own):
+                    out.append(
+                        f"{c.name}: the lawnmower lays its lanes from the field's own boundary "
+                        f"and no-fly zones"
+                    )
+                continue
+            out.append(f"{getattr(c, 'name', c)!s}: the lawnmower does not enforce it")
+        return tuple(out)
+
+    def _brake(self, scenario, state, lead, period, box, lim) -> tuple[np.ndarray, int]:
         """A stop point along the velocity that the first leg reaches inside the
         boundary and outside the zones, and its periods; ``ValueError`` if none."""
         from ipp_opt.planning.lattice import clear
 
-        f, lim = scenario.field, scenario.limits
+        f = scenario.field
         pos = np.asarray(state.position, float)
         speed = float(np.linalg.norm(state.velocity))
         ahead = state.velocity / max(speed, 1e-12)
@@ -330,8 +359,9 @@ class Lawnmower:
             f"field.no_fly within the limits"
         )
 
-    def _finish(self, scenario, state, t, first_image_s, wall0, corners, legs, start) -> PlanResult:
-        lim = scenario.limits
+    def _finish(
+        self, scenario, state, t, first_image_s, wall0, corners, legs, start, lim
+    ) -> PlanResult:
         period = scenario.camera.period_s
         need = sum(lead + n * period for _, _, lead, n, _ in legs)
         remaining = scenario.budget_s - t
@@ -346,9 +376,8 @@ class Lawnmower:
             for k, (a, b, lead, n, _) in enumerate(legs)
         ]
         traj = Trajectory.concatenate(pieces)
-        report = check_dynamics(traj, lim)
-        if not report.ok:  # cannot happen by construction; say so loudly if it does
-            raise RuntimeError(f"lawnmower plan breaks the limits: {report}")
+        if not meets_limits(traj, lim):  # cannot happen by construction; say so loudly
+            raise RuntimeError(f"lawnmower plan breaks the limits: {check_dynamics(traj, lim)}")
         if not scenario.field.is_rectangle:
             depth, when = _excursion(traj, scenario.field)
             if depth > EXCURSION_TOL_M:  # cannot happen by construction either
@@ -394,7 +423,7 @@ class Lawnmower:
             if duration <= 0:
                 continue
             traj = self._leg(a, b, duration, start)
-            if not check_dynamics(traj, lim).ok or box_excursion(traj, *box) > BOX_TOL_M:
+            if not meets_limits(traj, lim) or box_excursion(traj, *box) > BOX_TOL_M:
                 continue
             if field is not None and _excursion(traj, field)[0] > EXCURSION_TOL_M:
                 continue

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.constraints import for_scenario, geometric
+from ipp_opt.constraints import geometric, limits_of
 from ipp_opt.planning.objectives import rate
 from ipp_opt.planning.routing import needs_routing, route_knots
 from ipp_opt.simulate import MLSimulation
-from ipp_opt.trajectory import BoundaryState, DynamicLimits, Trajectory, velocity_ramp_times
+from ipp_opt.trajectory import BoundaryState, Trajectory, velocity_ramp_times
 
 PENALTY_PER_METRE = 50.0  # utility units lost per metre of excursion outside the box
 PENALTY_PER_RATIO = 50.0  # utility units lost per unit of limit excess after stretching
@@ -104,6 +104,10 @@ class PathEvaluator:
         belief a candidate leaves is worth to the next step; its gain and time are
         added to the candidate's before the rate is taken (only while budget is
         left after the candidate).
+    constraints : the mission's constraint list (default: the scenario's own,
+        :attr:`Scenario.constraints`): the timing aims at ``limit_fraction`` x its
+        tightest speed, acceleration (and jerk) norms (:attr:`limits`), and its
+        geometric constraints are routed around and penalised.
     """
 
     def __init__(
@@ -117,6 +121,7 @@ class PathEvaluator:
         remaining_s: float = np.inf,
         terminal=None,
         time_shape=None,
+        constraints=None,
     ):
         self.scenario = scenario
         self.sim = sim
@@ -130,11 +135,13 @@ class PathEvaluator:
         f, lim = scenario.field, scenario.limits
         self.lower = np.array([0.0, 0.0, lim.min_altitude])
         self.upper = np.array([f.size_x, f.size_y, lim.max_altitude])
-        self.geometric = geometric(for_scenario(scenario))
+        self.constraints = scenario.constraints if constraints is None else tuple(constraints)
+        self.limits = limits_of(self.constraints)
+        self.geometric = geometric(self.constraints)
         self._route = needs_routing(self.geometric)
         self.evaluations = 0
         self.limit_fraction = float(limit_fraction)
-        self.target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
+        self.target = self.limits.scaled(limit_fraction)
         # time scaling is exact only when no start derivative is fixed away from zero
         self._from_rest = not (
             np.any(start.velocity)
@@ -161,7 +168,7 @@ class PathEvaluator:
         if self._route:  # around no-fly zones, as the flown plan will be
             routed = route_knots(pts, self.geometric)
             pts = pts if isinstance(routed, str) else routed[0]
-        times = velocity_ramp_times(pts, self.scenario.limits)
+        times = velocity_ramp_times(pts, self.limits)
         if self.time_shape is not None and self.time_shape.shape == times.shape:
             times = times * self.time_shape
         traj = self.generator.solve(pts, times, self.start).trajectory
@@ -203,8 +210,22 @@ class PathEvaluator:
         v2 = (v * v).sum(axis=2).max()
         a2 = (a * a).sum(axis=2).max()
         ratio = max(np.sqrt(v2) / self.target.max_speed, a2**0.25 / np.sqrt(self.target.max_accel))
+        if self.target.max_jerk is not None:  # jerk scales with 1/stretch^3
+            ratio = max(ratio, self._jerk_stretch(traj))
         out = sum(c.penalty(p, v, a) for c in self.geometric)
         return float(ratio), float(out)
+
+    def _jerk_stretch(self, traj: Trajectory) -> float:
+        """The stretch that brings the sampled jerk to the target's jerk limit."""
+        n = traj.coeffs.shape[1]
+        k = np.arange(n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            b3 = np.where(
+                k >= 3, k * (k - 1) * (k - 2) * self._tau[:, None] ** np.maximum(k - 3, 0), 0.0
+            )
+        j = np.matmul(b3, traj.coeffs) / (traj.segment_times**3)[:, None, None]
+        j2 = (j * j).sum(axis=2).max()
+        return float(j2 ** (1.0 / 6.0) / self.target.max_jerk ** (1.0 / 3.0))
 
     def image_times(self, duration: float) -> np.ndarray:
         """(K,) seconds after the plan starts at which the camera fires."""

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ipp_opt.constraints import check, for_scenario, geometric
+from ipp_opt.constraints import check, geometric, limits_of
 from ipp_opt.planning.evaluation import path_points
 from ipp_opt.planning.routing import admissible, route_knots
 from ipp_opt.trajectory import (
@@ -49,6 +49,7 @@ from ipp_opt.trajectory import (
     Trajectory,
     TrajectoryInfeasible,
     check_dynamics,
+    meets_limits,
     scale_to_limits,
     stretch_until_feasible,
     velocity_ramp_times,
@@ -120,14 +121,16 @@ class NLPTiming:
     _last: list = field(default_factory=list, init=False, repr=False)
 
     def time_shape(
-        self, scenario, generator, state, waypoints, limit_fraction
+        self, scenario, generator, state, waypoints, limit_fraction, limits=None
     ) -> np.ndarray | None:
         """(S,) ratios of the NLP's segment times to the velocity-ramp times for the
         path from ``state`` through ``waypoints`` ((H, 3) m), normalised to a mean of
-        1, or ``None`` if the NLP did not improve on uniform timing."""
-        lim = scenario.limits
-        target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
-        pts = path_points(state.position, waypoints, lim.max_altitude)
+        1, or ``None`` if the NLP did not improve on uniform timing.  ``limits``: the
+        mission's (:func:`~ipp_opt.constraints.limits_of` its constraints; default the
+        scenario's)."""
+        lim = limits_of(scenario.constraints) if limits is None else limits
+        target = lim.scaled(limit_fraction)
+        pts = path_points(state.position, waypoints, scenario.limits.max_altitude)
         try:
             res = self.allocate(target, generator, pts, state)
         except (ValueError, TrajectoryInfeasible):
@@ -213,17 +216,21 @@ def stretch_segments(generator, waypoints, segment_times, limits, start=None):
     """Stretch only the segments whose exact maxima break the limits.
 
     Each round re-solves and multiplies the time of every violating segment by
-    ``max(v / v_max, sqrt(a / a_max)) * STRETCH_STEP``.  Returns the first
-    solution within the limits (``check_dynamics`` tolerance); raises
-    ``ValueError`` after ``STRETCH_MAX_ITER`` rounds.
+    ``max(v / v_max, sqrt(a / a_max)[, cbrt(j / j_max)]) * STRETCH_STEP`` (jerk when
+    ``limits.max_jerk`` is set).  Returns the first solution within the limits
+    (:func:`~ipp_opt.trajectory.meets_limits`); raises ``ValueError`` after
+    ``STRETCH_MAX_ITER`` rounds.
     """
     times = np.array(segment_times, dtype=float)
     vmax, amax = limits.max_speed, limits.max_accel
+    jmax = getattr(limits, "max_jerk", None)
     for _ in range(STRETCH_MAX_ITER):
         sol = generator.solve(waypoints, times, start)
         tr = sol.trajectory
         ratio = np.maximum(tr.max_speed() / vmax, np.sqrt(tr.max_accel() / amax))
-        if check_dynamics(tr, limits).ok:
+        if jmax is not None:
+            ratio = np.maximum(ratio, np.cbrt(tr.max_jerk() / jmax))
+        if meets_limits(tr, limits):
             return sol
         bad = ratio > 1.0
         times[bad] *= ratio[bad] * STRETCH_STEP
@@ -264,99 +271,146 @@ def make_flyable(
     timing : optional :class:`NLPTiming`: a path made flyable by time scaling or
         stretching is then re-timed by the segment-timing NLP when that is faster
         (``Flyable.timing == "nlp"``).
-    constraints : the mission's constraints (default
-        :func:`ipp_opt.constraints.for_scenario`); the geometric ones are checked
-        exactly, and the knots are first routed around zones and inside a non-convex
-        boundary (:func:`~ipp_opt.planning.routing.route_knots`).
+    constraints : the mission's constraint list (default: the scenario's own,
+        :attr:`Scenario.constraints`).  The timing steps meet its tightest speed,
+        acceleration and jerk norms; its geometric constraints are checked exactly,
+        and the knots are first routed around zones and inside a non-convex boundary
+        (:func:`~ipp_opt.planning.routing.route_knots`).  Every constraint of the list
+        is checked exactly on the result.
     repairs : which repairs to try, in which order (default :class:`Repairs`).
 
     Returns
     -------
     ``(Flyable, None)``, or ``(None, reason)`` naming why every attempt failed.
     """
-    lim = scenario.limits
-    geo = geometric(for_scenario(scenario) if constraints is None else constraints)
-    target = DynamicLimits(lim.max_speed * limit_fraction, lim.max_accel * limit_fraction)
-    routed = route_knots(path_points(state.position, waypoints, lim.max_altitude), geo)
+    constraints = scenario.constraints if constraints is None else tuple(constraints)
+    att = _Attempts(constraints, limit_fraction)
+    top = scenario.limits.max_altitude
+    routed = route_knots(path_points(state.position, waypoints, top), att.geo)
     if isinstance(routed, str):
         return None, f"route: {routed}"
     repairs = Repairs() if repairs is None else repairs
-    knots, index = [routed[0]], routed[1]
+    att.knots, att.index = [routed[0]], routed[1]
     for _ in range(repairs.rounds):
-        knots.append(densify(knots[-1]))
-    errors: list[str] = []
-    geo_failed = False
+        att.knots.append(densify(att.knots[-1]))
+    timings, qps = _makers(generator, state, att, repairs, limit_fraction)
+    for i, pts in enumerate(att.knots):  # timing first, densifying only when the geometry needs it
+        for label, make in timings:
+            if (got := att.attempt(label, i, pts, make)) is not None:
+                if timing is not None:
+                    got = _faster(timing, att, generator, pts, state, got)
+                return got, None
+        if not att.geo_failed:
+            break  # the limits, not the geometry, failed: more knots will not help
+    for i, pts in enumerate(att.knots if att.geo_failed else att.knots[:1]):
+        for label, make in qps:
+            if (got := att.attempt(label, i, pts, make)) is not None:
+                return got, None
+    return None, "; ".join(att.errors)
 
-    def attempt(label, rounds, pts, make):
-        nonlocal geo_failed
+
+class _Attempts:
+    """One :func:`make_flyable` call's constraints, knot sets and failures so far.
+
+    ``limits``: the tightest dynamic norms (``limits_of``), ``target`` the timing's aim
+    (``limit_fraction`` x them), ``others`` the dynamic constraints :func:`check_dynamics`
+    does not cover (a jerk norm), ``geo`` the geometric ones; ``knots`` the routed
+    knots and their densified versions, ``index`` each planned knot's place among
+    them; ``errors`` every failed attempt's reason, ``geo_failed`` whether a geometric
+    check failed (then densifying may help)."""
+
+    def __init__(self, constraints, limit_fraction: float) -> None:
+        self.limits = limits_of(constraints)
+        self.target = self.limits.scaled(limit_fraction)
+        self.others = tuple(
+            c for c in constraints if c.kind == "dynamic" and getattr(c, "order", 0) not in (1, 2)
+        )
+        self.geo = geometric(constraints)
+        self.knots: list[np.ndarray] = []
+        self.index = None
+        self.errors: list[str] = []
+        self.geo_failed = False
+
+    def attempt(self, label, rounds, pts, make) -> Flyable | None:
+        """``make(knots, velocity-ramp times)``'s trajectory as a :class:`Flyable` if it
+        meets every constraint; else ``None``, the reason recorded."""
         repair = f"densify-{rounds}" if rounds else "planned knots"
         try:
-            traj = make(pts, velocity_ramp_times(pts, lim)).trajectory
+            traj = make(pts, velocity_ramp_times(pts, self.limits)).trajectory
         except (ValueError, TrajectoryInfeasible) as exc:
-            errors.append(f"{label}/{repair}: {exc}")
+            self.errors.append(f"{label}/{repair}: {exc}")
             return None
-        report = check_dynamics(traj, lim)
-        if not report.ok:
-            errors.append(
-                f"{label}/{repair}: speed {report.max_speed:.4g} m/s, "
-                f"accel {report.max_accel:.4g} m/s^2"
-            )
+        why = self.dynamics_failure(traj)
+        if why is not None:
+            self.errors.append(f"{label}/{repair}: {why}")
             return None
-        where = check(traj, geo)
+        where = check(traj, self.geo)
         if not where.ok:
-            geo_failed = True
-            errors.append(f"{label}/{repair}: {where.failures()}")
+            self.geo_failed = True
+            self.errors.append(f"{label}/{repair}: {where.failures()}")
             return None
-        return Flyable(traj, label, rounds, index * 2**rounds, len(knots[0]) - len(index))
+        detours = len(self.knots[0]) - len(self.index)
+        return Flyable(traj, label, rounds, self.index * 2**rounds, detours)
 
+    def dynamics_failure(self, traj) -> str | None:
+        """Why ``traj`` breaks a dynamic constraint (exact), or ``None``."""
+        report = check_dynamics(traj, self.limits)
+        if not report.ok:
+            return f"speed {report.max_speed:.4g} m/s, accel {report.max_accel:.4g} m/s^2"
+        more = check(traj, self.others)
+        return None if more.ok else more.failures()
+
+
+def _makers(generator, state, att: _Attempts, repairs: Repairs, limit_fraction: float):
+    """``(timings, qps)``: the repairs as ``(label, make(knots, times))``, in the order
+    tried: the timing steps of ``repairs.steps`` at the target, then the QP at the
+    target and (when there is headroom) at the limits themselves."""
+    target = att.target
     makers = {
         "scale": lambda p, t: scale_to_limits(generator, p, t, target, start=state),
         "stretch": lambda p, t: stretch_segments(generator, p, t, target, start=state),
     }
     timings = tuple((s, makers[s]) for s in repairs.steps if s in makers)
     qp_limits = (
-        () if "qp" not in repairs.steps else ((target,) if limit_fraction >= 1.0 else (target, lim))
+        ()
+        if "qp" not in repairs.steps
+        else ((target,) if limit_fraction >= 1.0 else (target, att.limits))
     )
     qps = tuple(
         (
             "qp",
-            lambda p, t, q=q: stretch_until_feasible(generator.constrained(q, geo), p, t, state),
+            lambda p, t, q=q: stretch_until_feasible(
+                generator.constrained(q, att.geo), p, t, state
+            ),
         )
         for q in qp_limits
     )
-    for i, pts in enumerate(knots):  # timing first, densifying only when the geometry needs it
-        for label, make in timings:
-            if (got := attempt(label, i, pts, make)) is not None:
-                if timing is not None:
-                    got = _faster(timing, target, generator, pts, state, got, lim, geo)
-                return got, None
-        if not geo_failed:
-            break  # the limits, not the geometry, failed: more knots will not help
-    for i, pts in enumerate(knots if geo_failed else knots[:1]):
-        for label, make in qps:
-            if (got := attempt(label, i, pts, make)) is not None:
-                return got, None
-    return None, "; ".join(errors)
+    return timings, qps
 
 
-def _faster(timing, target, generator, pts, state, got: Flyable, lim, geo) -> Flyable:
-    """``got`` re-timed by the NLP (``timing`` at the ``target`` limits) if that is faster
+def _faster(timing, att: _Attempts, generator, pts, state, got: Flyable) -> Flyable:
+    """``got`` re-timed by the NLP (``timing`` at the target limits) if that is faster
     and passes the exact checks."""
     try:
-        traj = timing.allocate(target, generator, pts, state).solution.trajectory
+        traj = timing.allocate(att.target, generator, pts, state).solution.trajectory
     except (ValueError, TrajectoryInfeasible):
         return got
     if (
         traj.duration < got.trajectory.duration
-        and check_dynamics(traj, lim).ok
-        and check(traj, geo).ok
+        and att.dynamics_failure(traj) is None
+        and check(traj, att.geo).ok
     ):
         return dataclasses.replace(got, trajectory=traj, timing="nlp")
     return got
 
 
 def safe_plan(
-    scenario, generator, state: BoundaryState, targets, limit_fraction: float = 1.0
+    scenario,
+    generator,
+    state: BoundaryState,
+    targets,
+    limit_fraction: float = 1.0,
+    constraints=None,
 ) -> tuple[Trajectory, str] | None:
     """A short plan that is always flyable when one exists: ``(trajectory, kind)``.
 
@@ -366,25 +420,30 @@ def safe_plan(
     from a moving state a brake to rest along the velocity; and at rest a hover
     for one camera period (``kind`` ``"straight"``, ``"brake"``, ``"hover"``).
     Returns ``None`` if even these fail (a moving state that cannot stop inside
-    the box).
+    the box).  ``constraints``: the mission's list (default: the scenario's own),
+    handed to :func:`make_flyable`.
     """
     lo, hi = flight_box(scenario)
     inset = np.minimum(SAFE_INSET_M, 0.25 * (hi - lo))
     clip_lo, clip_hi = lo + inset, hi - inset
     pos = state.position
     targets = np.clip(np.asarray(targets, float).reshape(-1, 3), clip_lo, clip_hi)
-    geo = geometric(for_scenario(scenario))
-    targets = targets[admissible(targets, geo)]  # over the boundary, outside the zones
+    constraints = scenario.constraints if constraints is None else tuple(constraints)
+    targets = targets[
+        admissible(targets, geometric(constraints))
+    ]  # over the boundary, outside the zones
     targets = targets[np.argsort(np.linalg.norm(targets - pos, axis=1), kind="stable")]
     at_rest = all(np.linalg.norm(state.derivative(k)) <= REST_TOL for k in (1, 2, 3))
     tries = [("straight", p) for p in targets if np.linalg.norm(p - pos) > 10 * BOX_TOL_M]
     if not at_rest:
         speed = float(np.linalg.norm(state.velocity))
-        stop_m = speed**2 / scenario.limits.max_accel  # twice a bang-bang stop: room to spare
+        stop_m = speed**2 / limits_of(constraints).max_accel  # twice a bang-bang stop
         ahead = pos + state.velocity / max(speed, REST_TOL) * stop_m
         tries.append(("brake", np.clip(ahead, clip_lo, clip_hi)))
     for kind, p in tries:  # make_flyable routes, densifies and checks every constraint
-        got, _ = make_flyable(scenario, generator, state, p[None, :], limit_fraction)
+        got, _ = make_flyable(
+            scenario, generator, state, p[None, :], limit_fraction, constraints=constraints
+        )
         if got is not None:
             return got.trajectory, kind
     if at_rest:

@@ -5,14 +5,15 @@
 and :meth:`Formulation.plan` turns the mission's current state into a
 :class:`PlanResult`.  Swap a part with ``dataclasses.replace``.
 
-The plan handed to execution is always dynamically feasible: the optimised and
-the greedy viewpoints are both re-timed exactly (:func:`_flyable`: uniform time
-scaling, per-segment stretching, then the OSQP QP with the limits as
-constraints), checked with :func:`ipp_opt.trajectory.check_dynamics` and kept
-inside the field and the altitude range on dense sampling, and the one whose
-flown utility is higher is returned; if neither can be made flyable the call
-raises :class:`PlanningError`.  TOPP-RA reports how far the plan is from
-time-optimal and whether its time-optimal traversal fits the remaining budget.
+The plan handed to execution is always feasible: the optimised and the greedy
+viewpoints are both made flyable (:func:`~ipp_opt.planning.flyable.make_flyable`:
+routing, uniform time scaling, per-segment stretching, densifying, then the OSQP QP with
+the limits as constraints), checked exactly against every constraint of the mission's
+list (which the mission builds once and hands to :meth:`Formulation.plan`), and the one
+the acceptance rule prefers is returned; if neither can be made flyable a safe plan is,
+and when even that fails the call raises :class:`PlanningError`.  TOPP-RA reports how far
+the plan is from time-optimal and whether its time-optimal traversal fits the remaining
+budget.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ipp_opt.constraints import DerivativeNorm, NoFlyZone, Region, geometric, limits_of
 from ipp_opt.planning.acceptance import AcceptanceContext, ReplanDraws
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.evaluation import HEADROOM, PathEvaluator
@@ -36,6 +38,7 @@ from ipp_opt.planning.flyable import (
 from ipp_opt.planning.lattice import Lattice, LatticeDecoder
 from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.refine import RefineContext
+from ipp_opt.planning.routing import admissible
 from ipp_opt.planning.viewpoints import select_viewpoints
 from ipp_opt.simulate import GAIN_MODELS, MLSimulation
 from ipp_opt.trajectory import (
@@ -43,7 +46,6 @@ from ipp_opt.trajectory import (
     ClosedFormMinSnap,
     TimeOptimal,
     Trajectory,
-    TrajectoryInfeasible,
 )
 
 __all__ = ["BOX_TOL_M", "Formulation", "PlanResult", "PlanningError", "flight_box"]
@@ -190,6 +192,7 @@ class Formulation:
         first_image_s: float,
         rng: np.random.Generator,
         objective_rng: np.random.Generator | None = None,
+        constraints=None,
     ) -> PlanResult:
         """Plan from ``state`` at mission time ``t`` (s) with the belief ``grid``.
 
@@ -198,10 +201,14 @@ class Formulation:
         the acceptance rule).  ``objective_rng``: the objective's draws (which objective
         a time-varying one picks); the mission passes one per replan from its own
         stream, so the draws are common to all formulations; ``None`` draws from ``rng``.
+        ``constraints``: the mission's constraint list, handed to every step that
+        plans, repairs or checks (the mission builds it once; ``None``: the scenario's
+        own, :attr:`Scenario.constraints`).
         """
         wall0 = time.perf_counter()
+        constraints = scenario.constraints if constraints is None else tuple(constraints)
         draws = rng if objective_rng is None else objective_rng
-        lattice = self.lattice.points(scenario.field, scenario.camera)
+        lattice = self._lattice(scenario, constraints)
         vps = select_viewpoints(
             scenario,
             grid,
@@ -213,26 +220,11 @@ class Formulation:
             self.horizon,
             self.n_intermediate,
             "expected" if self.gain == "sampled" else self.gain,
+            constraints=constraints,
         )
         scoring = self.objective.at(t, scenario.budget_s, draws)
         sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.gain, rng)
-        # whole plans end at rest, so the next replan starts at rest and plans may use
-        # the full limits; a plan cut short hands a moving state on: leave headroom
-        fraction = 1.0 if self.replan_after is None and self.generator.ends_at_rest else HEADROOM
-        ev = PathEvaluator(
-            scenario,
-            sim,
-            self.generator,
-            state,
-            first_image_s,
-            fraction,
-            scenario.budget_s - t,
-            self.terminal(lattice) if self.terminal is not None else None,
-            # candidates timed like the flown plan: the NLP's time shape on the greedy path
-            None
-            if self.timing is None
-            else self.timing.time_shape(scenario, self.generator, state, vps.waypoints, fraction),
-        )
+        ev = self._evaluator(scenario, sim, state, t, first_image_s, lattice, vps, constraints)
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}
         best = self._optimise(ev, vps, greedy, rng, status, lattice)
@@ -249,12 +241,13 @@ class Formulation:
             generator=self.generator,
             horizon=self.horizon,
             n_intermediate=self.n_intermediate,
+            constraints=constraints,
         )
         final, knot_of, before = self._flown(scenario, state, ev, greedy, best, accept, status)
         traj = final.trajectory
         status["dynamics"] = "ok"
         if self.retimer is not None:
-            status.update(_toppra_report(self.retimer, traj, scenario, scenario.budget_s - t))
+            status.update(_toppra_report(self.retimer, traj, ev.limits, scenario.budget_s - t))
         return PlanResult(
             trajectory=traj,
             execute_s=self._execute_s(traj, knot_of, scenario.camera.period_s),
@@ -266,6 +259,67 @@ class Formulation:
             evaluations=ev.evaluations,
             wall_s=time.perf_counter() - wall0,
             status=status,
+        )
+
+    def unenforceable(self, scenario, constraints) -> tuple[str, ...]:
+        """The constraints of the list no part of this formulation enforces, each as
+        ``"<name>: <why>"`` (empty: every one is met by the flown plans).  Speed and
+        acceleration norms are met by every timing step and the QP, a jerk norm by time
+        scaling or stretching (a :class:`Repairs` with ``"scale"`` or ``"stretch"``),
+        no-fly zones by routing, one region (the field boundary) by routing and the
+        checks; anything else is refused."""
+        out = []
+        regions = 0
+        for c in constraints:
+            if isinstance(c, DerivativeNorm):
+                if c.order == 3 and not {"scale", "stretch"} & set(self.repairs.steps):
+                    out.append(
+                        f"{c.name}: a jerk norm is met by time scaling or stretching, and "
+                        f"repairs.steps {self.repairs.steps!r} has neither"
+                    )
+            elif isinstance(c, Region):
+                regions += 1
+                if regions > 1:
+                    out.append(f"{c.name}: the planner routes inside one region only")
+            elif not isinstance(c, NoFlyZone):
+                out.append(f"{getattr(c, 'name', c)!s}: no part of the planner enforces it")
+        return tuple(out)
+
+    def _lattice(self, scenario, constraints) -> np.ndarray:
+        """The lattice's viewpoints that the geometric constraints admit (all of them
+        for the scenario's own constraints: the lattice keeps clear of its zones)."""
+        points = self.lattice.points(scenario.field, scenario.camera)
+        keep = admissible(points, geometric(constraints))
+        if not keep.any():
+            raise ValueError("no lattice viewpoint lies outside the geometric constraints")
+        return points[keep]
+
+    def _evaluator(self, scenario, sim, state, t, first_image_s, lattice, vps, constraints):
+        """The replan's :class:`PathEvaluator`: candidates timed like the flown plan."""
+        # whole plans end at rest, so the next replan starts at rest and plans may use
+        # the full limits; a plan cut short hands a moving state on: leave headroom
+        fraction = 1.0 if self.replan_after is None and self.generator.ends_at_rest else HEADROOM
+        shape = None  # candidates timed like the flown plan: the NLP's time shape on greedy
+        if self.timing is not None:
+            shape = self.timing.time_shape(
+                scenario,
+                self.generator,
+                state,
+                vps.waypoints,
+                fraction,
+                limits=limits_of(constraints),
+            )
+        return PathEvaluator(
+            scenario,
+            sim,
+            self.generator,
+            state,
+            first_image_s,
+            fraction,
+            scenario.budget_s - t,
+            self.terminal(lattice) if self.terminal is not None else None,
+            shape,
+            constraints=constraints,
         )
 
     def _optimise(self, ev, vps, greedy, rng, status, lattice):
@@ -303,6 +357,7 @@ class Formulation:
                 self.generator,
                 ev.limit_fraction,
                 lambda w: ev.evaluate(w).utility,
+                constraints=ev.constraints,
             )
         )
         status.update(
@@ -340,6 +395,7 @@ class Formulation:
                 cand.waypoints,
                 ev.limit_fraction,
                 self.timing,
+                constraints=ev.constraints,
                 repairs=self.repairs,
             )
             if got is None:
@@ -357,7 +413,14 @@ class Formulation:
             final, got = flown[path]
             status.update(path=path, repair=got.repair, timing=got.timing)
             return final, got.knot_of, before
-        safe = safe_plan(scenario, self.generator, state, greedy.waypoints, ev.limit_fraction)
+        safe = safe_plan(
+            scenario,
+            self.generator,
+            state,
+            greedy.waypoints,
+            ev.limit_fraction,
+            constraints=ev.constraints,
+        )
         if safe is None:
             raise PlanningError(
                 f"no feasible plan from {np.round(state.position, 3).tolist()}: "
@@ -382,13 +445,13 @@ class Formulation:
         return float(execute)
 
 
-def _toppra_report(retimer, traj, scenario, remaining_s: float) -> dict:
-    """TOPP-RA's report on the flown plan (a report only: its failure must not lose a
-    flyable plan): return code, time-optimal duration, gap, and whether it fits the
-    ``remaining_s`` budget."""
+def _toppra_report(retimer, traj, limits, remaining_s: float) -> dict:
+    """TOPP-RA's report on the flown plan under the speed and acceleration ``limits`` (a
+    report only: its failure must not lose a flyable plan): return code, time-optimal
+    duration, gap, and whether it fits the ``remaining_s`` budget."""
     try:
-        timing = retimer.retime(traj, scenario.limits)
-    except TrajectoryInfeasible as exc:
+        timing = retimer.retime(traj, limits)
+    except ValueError as exc:  # TrajectoryInfeasible, or a hover (a path that does not move)
         return {"toppra": f"failed: {exc}", "fits_budget": None}
     return {
         "toppra": timing.return_code,

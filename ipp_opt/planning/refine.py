@@ -64,6 +64,7 @@ class RefineContext:
     limit_fraction : in (0, 1] — plans are timed to this fraction of the limits.
     true_utility : callable (H, 3) -> float — the planner's discrete objective
         (``PathEvaluator.evaluate(w).utility``).
+    constraints : the mission's constraint list (``None``: the scenario's own).
     """
 
     scenario: object
@@ -77,6 +78,7 @@ class RefineContext:
     generator: object
     limit_fraction: float
     true_utility: Callable[[np.ndarray], float]
+    constraints: tuple | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,6 +211,7 @@ class SurrogateRefinement:
             context.first_image_s,
             context.limit_fraction,
             context.remaining_s,
+            constraints=context.constraints,
         )
         ev.period_s = float(context.period_s)
         traj, _ = ev.trajectory(w0)

@@ -41,7 +41,7 @@ class NextImage:
         inside = None if ev.sim.inside is None else ev.sim.inside > 0
         grid = OccupancyGrid(logodds.shape, clamp=ev.sim.clamp, logodds=logodds, inside=inside)
         sim = MLSimulation(sc.sensor, grid, ev.sim.cell_value, "expected")
-        i, rate, hop_s = best_next(sim, self.points, np.asarray(end, float), sc.limits, ev.period_s)
+        i, rate, hop_s = best_next(sim, self.points, np.asarray(end, float), ev.limits, ev.period_s)
         if not np.isfinite(rate) or rate <= 0.0:
             return 0.0, 0.0
         step = max(hop_s, ev.period_s)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
-from ipp_opt.constraints import for_scenario, geometric
+from ipp_opt.constraints import geometric, limits_of
 from ipp_opt.planning.routing import points_between
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import velocity_ramp_times
@@ -58,6 +58,7 @@ def select_viewpoints(
     horizon: int = 7,
     n_intermediate: int = 1,
     gain: str = "ml",
+    constraints=None,
 ) -> Viewpoints:
     """Fill a horizon of ``horizon`` viewpoints greedily.
 
@@ -78,6 +79,9 @@ def select_viewpoints(
     t : seconds of mission time at the replan.
     gain : how a simulated image is valued, ``"ml"`` or ``"expected"`` (see
         :class:`ipp_opt.simulate.MLSimulation`).
+    constraints : the mission's constraint list (default: the scenario's own): travel
+        times at its tightest speed and acceleration norms, intermediate points routed
+        around its geometric constraints.
     """
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon!r}")
@@ -85,10 +89,11 @@ def select_viewpoints(
         raise ValueError(f"n_intermediate must be >= 0, got {n_intermediate!r}")
     candidates = np.asarray(candidates, dtype=float).reshape(-1, 3)
     sensor = scenario.sensor
-    limits = scenario.limits
+    constraints = scenario.constraints if constraints is None else constraints
+    limits = limits_of(constraints)
     period = scenario.camera.period_s
     prev = np.asarray(position, dtype=float)
-    geo = geometric(for_scenario(scenario))
+    geo = geometric(constraints)
     logodds = grid.logodds
     t_plan = float(t)
     points: list[np.ndarray] = []
