@@ -1,14 +1,17 @@
 """Constraints as objects: what a flown trajectory must satisfy, each stated once.
 
 Following toppra (constraints are objects in a list, every algorithm takes the list),
-a mission's constraints come from :func:`for_scenario` and are passed around as a
-tuple.  Two kinds:
+a mission's constraints are one tuple, built once by
+:func:`~ipp_opt.planning.mission.run_mission` — the scenario's own (:func:`for_scenario`)
+plus any the caller adds — and handed to every part that plans, repairs or checks; a
+constraint the formulation cannot enforce is refused before the mission starts.  Two kinds:
 
 ``dynamic`` — :class:`DerivativeNorm` (:func:`SpeedNorm`, :func:`AccelNorm`,
     :func:`JerkNorm`): a bound on the Euclidean norm of the ``order``-th time
     derivative.  Slowing a trajectory down by ``λ`` divides it by ``λ^order``, so
-    timing alone can meet it; time scaling, stretching, the timing NLP, the QP and
-    TOPP-RA read their limits from these (:func:`limits_of`).
+    timing alone can meet it; time scaling and stretching read all three from these
+    (:func:`limits_of`: the tightest of each order), the timing NLP, the QP and TOPP-RA
+    the speed and acceleration norms (their results are checked against a jerk norm).
 ``geometric`` — :class:`Region` (the field boundary polygon × the altitude range) and
     :class:`NoFlyZone` (a polygon prism of full height): a bound on where the path
     goes, unchanged by timing; the planner routes, densifies or rejects.
