@@ -35,9 +35,11 @@ def _env():
 
 
 def _default_sigint():
-    # a shell without job control starts background jobs with SIGINT ignored; undo that,
-    # so the child sees Ctrl-C as a terminal would deliver it
+    # a shell without job control starts background jobs with SIGINT ignored, and nohup
+    # ignores SIGHUP; undo both, so the child sees Ctrl-C and a closing terminal as a
+    # terminal would deliver them (the nohup case has a test of its own)
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:

@@ -260,6 +260,12 @@ def _fake(formulation, seed, entropy):
     return {"status": "ok", "formulation": formulation, "seed": seed, "metrics": cols}
 
 
+# The intervals use scipy's t quantile, whose last digits differ between scipy releases
+# (1.11 against 1.17: 4e-11 relative at 2 degrees of freedom); the literals are the
+# quantiles to 16 digits. A wrong interval (another quantile, n for n - 1) is off by >1 %.
+T_QUANTILE_RTOL = 1e-9
+
+
 def test_means_intervals_and_paired_ratios_by_hand():
     spec = _spec(seeds=(0, 1, 2, 3), names=("information-none", "lawnmower"))
     trials = {("information-none", s): _fake("information-none", s, 50 * (s + 1)) for s in range(4)}
@@ -270,11 +276,11 @@ def test_means_intervals_and_paired_ratios_by_hand():
     assert (mean, n) == (125.0, 4)
     sd = np.std([50, 100, 150, 200], ddof=1)
     half = 3.1824463052837078 * sd / 2  # t(0.975, 3) * sd / sqrt(4)
-    assert (lo, hi) == pytest.approx((125 - half, 125 + half), rel=1e-12)
+    assert (lo, hi) == pytest.approx((125 - half, 125 + half), rel=T_QUANTILE_RTOL)
     # ratios only on seeds both flew: 0.5, 1.0, 1.5
     mean, lo, hi, n = at[("information-none", "entropy_bits_ratio_lawnmower")]
     assert n == 3 and mean == pytest.approx(1.0)
-    assert hi - mean == pytest.approx(4.302652729749462 * 0.5 / math.sqrt(3), rel=1e-12)
+    assert hi - mean == pytest.approx(4.302652729749462 * 0.5 / math.sqrt(3), rel=T_QUANTILE_RTOL)
     assert ("lawnmower", "entropy_bits_ratio_lawnmower") not in at
     mean, lo, hi, n = at[("lawnmower", "f1")]
     assert (mean, lo, hi, n) == (0.5, 0.5, 0.5, 3)
@@ -313,7 +319,6 @@ def _files(root: Path) -> dict[str, bytes]:
 
 def test_the_lock_file_pins_every_runtime_dependency_and_no_dev_tool():
     import tomllib
-    from importlib import metadata
 
     from packaging.requirements import Requirement
 
@@ -329,10 +334,11 @@ def test_the_lock_file_pins_every_runtime_dependency_and_no_dev_tool():
         assert req.specifier.contains(pins[req.name.lower()]), (req, pins[req.name.lower()])
     for dev in ("pytest", "hypothesis", "ruff", "dask", "distributed", "minsnap-trajectories"):
         assert dev not in pins, dev
-    # the packages a sweep records are pinned at the versions installed here (make's venv)
+    # the packages a sweep records are all pinned (at versions pyproject allows, above);
+    # not compared with what is installed: a fresh machine may resolve newer releases
     for name in sweep.VERSION_PACKAGES:
         if name != "ipp-opt":
-            assert pins[name] == metadata.version(name), name
+            assert name in pins, name
 
 
 def test_resuming_with_other_versions_is_refused_unless_asked(reference, tmp_path, capsys):
