@@ -148,10 +148,10 @@ def test_importing_the_figure_module_does_not_import_matplotlib():
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
-EXAMPLES = [
+EXAMPLES = [  # each a small study in a subprocess: Figs. 3 and 4 run in the slow tier
     ("fig1_paths.py", ["fig1_paths"]),
-    ("fig3_objectives.py", ["fig3_objectives"]),
-    ("fig4_optimisers.py", ["fig4_optimisers"]),
+    pytest.param("fig3_objectives.py", ["fig3_objectives"], marks=pytest.mark.slow),
+    pytest.param("fig4_optimisers.py", ["fig4_optimisers"], marks=pytest.mark.slow),
 ]
 
 

@@ -156,7 +156,7 @@ BUDGET_S = 30.0  # short missions: a few replans each
 
 
 @st.composite
-def scenarios(draw):
+def scenarios(draw, budget_s=BUDGET_S):
     cell = draw(st.sampled_from([0.5, 1.0]))
     nx, ny = draw(st.integers(30, 160)), draw(st.integers(30, 160))
     field = FieldSpec(nx * cell, ny * cell, cell)
@@ -184,14 +184,17 @@ def scenarios(draw):
         field=field,
         limits=limits,
         camera=camera,
-        budget_s=BUDGET_S,
+        budget_s=budget_s,
         start=StartState(pos),
     )
     return sc if weeds is None else dataclasses.replace(sc, weeds=weeds)
 
 
-@pytest.mark.parametrize("examples", [1, pytest.param(4, marks=pytest.mark.slow)])
-def test_random_valid_scenarios_finish_for_every_formulation(examples):
+# fast tier: one scenario, 20 s missions (two or three replans); slow tier: four, 30 s
+@pytest.mark.parametrize(
+    "examples, budget_s", [(1, 20.0), pytest.param(4, BUDGET_S, marks=pytest.mark.slow)]
+)
+def test_random_valid_scenarios_finish_for_every_formulation(examples, budget_s):
     # every seed formulation, and one of each added part (they share the rest)
     names = [n for n in formulations.names() if not n.endswith(("-rollout", "-refined", "-nlp"))]
     extra = [
@@ -207,7 +210,7 @@ def test_random_valid_scenarios_finish_for_every_formulation(examples):
         deadline=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     )
-    @given(scenario=scenarios(), seed=st.integers(0, 2**16))
+    @given(scenario=scenarios(budget_s), seed=st.integers(0, 2**16))
     def every_formulation_finishes(scenario, seed):
         for f in [*(formulations.get(n) for n in names), *extra]:
             name = f.name

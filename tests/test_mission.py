@@ -54,7 +54,19 @@ def assert_flyable(result, scenario):
     assert np.all(p >= lo - 1e-12) and np.all(p <= hi + 1e-12)  # extent really bounds it
 
 
-@pytest.mark.parametrize("name", formulations.names())
+# the presets in the fast tier, the catalogue's research variants (the same parts,
+# recombined) in the slow tier
+@pytest.mark.parametrize(
+    "name",
+    [
+        *formulations.presets(),
+        *(
+            pytest.param(n, marks=pytest.mark.slow)
+            for n in formulations.names()
+            if n not in formulations.presets()
+        ),
+    ],
+)
 def test_short_mission_of_every_formulation(name):
     result = run_mission(SHORT, fast(name), seed=1)
     assert result.formulation == name

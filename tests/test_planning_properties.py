@@ -4,6 +4,7 @@ flyable on dense sampling, or says clearly that it cannot (PlanningError)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -51,15 +52,19 @@ def assert_flyable(traj, state):
     assert np.allclose(a0, state.acceleration, atol=1e-9)
 
 
-@settings(max_examples=40, deadline=None)
-@given(state=states, waypoints=points)
-def test_flyable_paths_meet_the_limits_or_say_why(state, waypoints):
-    got, why = make_flyable(SCEN, GEN, state, np.array(waypoints))
-    if got is None:
-        assert isinstance(why, str) and why
-    else:
-        assert got.timing in ("scale", "stretch", "qp")
-        assert_flyable(got.trajectory, state)
+@pytest.mark.parametrize("examples", [15, pytest.param(60, marks=pytest.mark.slow)])
+def test_flyable_paths_meet_the_limits_or_say_why(examples):
+    @settings(max_examples=examples, deadline=None)
+    @given(state=states, waypoints=points)
+    def flyable_or_why(state, waypoints):
+        got, why = make_flyable(SCEN, GEN, state, np.array(waypoints))
+        if got is None:
+            assert isinstance(why, str) and why
+        else:
+            assert got.timing in ("scale", "stretch", "qp")
+            assert_flyable(got.trajectory, state)
+
+    flyable_or_why()
 
 
 # found in review: TOPP-RA (a report only) failed here and used to abort the plan

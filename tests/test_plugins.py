@@ -47,7 +47,8 @@ def _docs_commands():
     return [shlex.split(ln[2:]) for ln in lines if ln.startswith("$ ")]
 
 
-def test_the_docs_plugin_example_runs_in_mission_show_and_sweeps(tmp_path):
+@pytest.mark.parametrize("on_dask", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_the_docs_plugin_example_runs_in_mission_show_and_sweeps(tmp_path, on_dask):
     files = dict(re.findall(r"```(?:python|toml) title=([\w.-]+)\n(.*?)```", SECTION, re.S))
     assert set(files) == {"weed_plugin.py", "weed-squared.toml"}
     for name, text in files.items():
@@ -82,6 +83,8 @@ def test_the_docs_plugin_example_runs_in_mission_show_and_sweeps(tmp_path):
     # the table show printed reads back, with the plugin
     _cli(["--plugin", "weed_plugin.py", "formulations", "show", "shown.toml"], tmp_path)
 
+    if not on_dask:
+        return
     pytest.importorskip("distributed")
     i = study.index("--jobs")
     on_dask = [*study[:i], "--dask-local", "1", *study[i + 2 :]]

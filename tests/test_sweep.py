@@ -85,17 +85,17 @@ def test_summary_csv_columns_and_content(reference):
     assert "## Replans and failures" in md and "| lawnmower | 3 | 0 |" in md
 
 
-def test_one_process_two_processes_and_dask_agree(reference, tmp_path):
-    pytest.importorskip("distributed")
+@pytest.mark.parametrize(
+    "kind", ["local", pytest.param("dask-local", marks=pytest.mark.slow)]
+)  # a local Dask cluster takes 10 s to start: the slow tier
+def test_one_process_two_processes_and_dask_agree(reference, tmp_path, kind):
+    if kind == "dask-local":
+        pytest.importorskip("distributed")
     expected = (reference / "summary.csv").read_text()
-    for name, backend in (
-        ("two", sweep.Backend("local", 2)),
-        ("dask", sweep.Backend("dask-local", 2)),
-    ):
-        out = tmp_path / name
-        report = sweep.run_sweep(out, _spec(), backend, progress=False)
-        assert report.computed == 6, name
-        assert (out / "summary.csv").read_text() == expected, name
+    out = tmp_path / kind
+    report = sweep.run_sweep(out, _spec(), sweep.Backend(kind, 2), progress=False)
+    assert report.computed == 6, kind
+    assert (out / "summary.csv").read_text() == expected, kind
 
 
 def test_killed_sweep_resumes_without_recomputing(reference, tmp_path):
