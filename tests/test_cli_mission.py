@@ -123,3 +123,23 @@ def test_mission_reads_a_scenario_file_and_records_it(tmp_path, capsys):
     out2 = tmp_path / "run2"
     assert main([*args, "--budget", "20", "--out", str(out2), "--no-progress"]) == 0
     assert json.loads((out2 / "summary.json").read_text())["budget_s"] == 20.0
+
+
+def test_no_feasible_first_plan_is_a_one_line_error_not_an_internal_one(
+    tmp_path, capsys, monkeypatch
+):
+    from ipp_opt.planning.flyable import PlanningError
+    from ipp_opt.planning.planner import Formulation
+
+    def plan(self, *args, **kwargs):
+        raise PlanningError("no feasible plan from this state")
+
+    monkeypatch.setattr(Formulation, "plan", plan)
+    out = tmp_path / "m"
+    argv = ["mission", "--formulation", "information-none", "--budget", "10", "--no-reference",
+            "--no-progress", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "internal error" not in err, err
+    assert err.startswith("ipp-opt mission: error: information-none: no feasible plan"), err
+    assert "[start]" in err and not out.exists()

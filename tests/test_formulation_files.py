@@ -434,6 +434,10 @@ def test_a_sweep_records_the_parts_and_refuses_a_resume_when_they_changed(tmp_pa
     assert _sweep(tmp_path, out, "--formulations", "lawnmower", "--formulation-file", str(f)) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "formulation 'quick-local': its parts differ" in err, err
+    # Fig. 1 of a label that only the formulation file defines flies as the sweep flew it
+    f.write_text(f.read_text().replace("popsize = 5", "popsize = 4"))
+    assert main(["figures", str(out), "--fig1-formulation", "quick-local"]) == 0
+    assert (out / "figures" / "fig1_paths.png").exists()
     # only files, no --formulations: only the files are run
     assert _sweep(tmp_path, tmp_path / "t", "--formulation-file", str(f)) == 0
     assert json.loads((tmp_path / "t" / "sweep.json").read_text())["formulations"] == [

@@ -115,10 +115,12 @@ def _fig1_plan(args, spec):
         raise ValueError(f"--fig1-seed must lie in [0, 2^63 - 1], got {args.fig1_seed}")
     adaptive = [n for n in spec.formulations if n != REFERENCE]
     if args.fig1_formulation is not None:
-        try:
-            (name,) = parse_formulations([args.fig1_formulation])
-        except ValueError as exc:
-            raise ValueError(f"--fig1-formulation: {exc}") from None
+        name = args.fig1_formulation
+        if name not in spec.formulations:  # a label of the sweep (a file's too) is known
+            try:
+                (name,) = parse_formulations([name])
+            except ValueError as exc:
+                raise ValueError(f"--fig1-formulation: {exc}") from None
         if name == REFERENCE:
             raise ValueError(
                 f"--fig1-formulation must be an adaptive planner, not {REFERENCE!r} (Fig. 1 "
@@ -138,8 +140,10 @@ def _fig1(spec, name, seed, stem):
     from ipp_opt.planning.mission import run_mission
 
     scenario = spec.scenario
+    # a label of the sweep flies as the sweep flew it (a formulation file's too)
+    planner = spec.formulation(name) if name in spec.formulations else formulations.get(name)
     results = [
         run_mission(scenario, formulations.get(REFERENCE), seed=seed),
-        run_mission(scenario, formulations.get(name), seed=seed),
+        run_mission(scenario, planner, seed=seed),
     ]
     return fig1_paths(results, scenario, stem)

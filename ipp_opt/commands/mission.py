@@ -451,6 +451,7 @@ def run(args) -> int:
         write_summary_json,
         write_trajectory_csv,
     )
+    from ipp_opt.planning.flyable import PlanningError
     from ipp_opt.planning.mission import run_mission
 
     show_bar = sys.stderr.isatty() if args.progress is None else args.progress
@@ -462,6 +463,12 @@ def run(args) -> int:
             received.check()  # a signal whose exception a library swallowed ends it here
 
     def mission(f, label):
+        try:
+            return fly(f, label)
+        except PlanningError as exc:  # no feasible first plan: the scenario's start is at fault
+            raise ValueError(f"{label}: {exc} (check the scenario's [start])") from None
+
+    def fly(f, label):
         if not show_bar:
             return run_mission(scenario, f, seed=args.seed, progress=checkpoint)
         from tqdm import tqdm
