@@ -102,9 +102,10 @@ def register(subparsers) -> None:
     p.add_argument(
         "--scenario",
         default=None,
-        metavar="FILE",
-        help="the mission's scenario TOML: needed when MISSION_DIR has no summary.json "
-        "(it records the field's boundary, no-fly zones and camera); otherwise it must "
+        metavar="FILE|NAME",
+        help="the mission's scenario TOML (or a suite scenario's NAME): needed when "
+        "MISSION_DIR has no summary.json (it records the field's boundary, no-fly zones and "
+        "camera); otherwise it must "
         "match the record",
     )
     p.add_argument(
@@ -167,9 +168,9 @@ def run(args) -> int:
     out = check_out(args.out, folder)
     scenario = None
     if args.scenario is not None:
-        from ipp_opt import scenario_io
+        from ipp_opt import scenario_io, suite
 
-        scenario = scenario_io.load(args.scenario)
+        scenario = scenario_io.load(suite.resolve(args.scenario))
 
     mission = read_mission(folder, camera_period_s=period, scenario=scenario)
     traj, images = mission.trajectory, mission.images

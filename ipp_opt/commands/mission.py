@@ -87,9 +87,10 @@ def register(subparsers):
     p.add_argument(
         "--scenario",
         default=None,
-        metavar="FILE.toml",
-        help="scenario file (keys: the Scenario fields, see `ipp-opt scenario --default`); "
-        "default: the seed paper's scenario",
+        metavar="FILE.toml|NAME",
+        help="scenario file (keys: the Scenario fields, see `ipp-opt scenario --default`) or "
+        "a suite scenario's NAME (`ipp-opt scenario --list`); default: the seed paper's "
+        "scenario",
     )
     p.add_argument(
         "--budget",
@@ -176,9 +177,10 @@ def build_scenario(args):
 def read_scenario(path):
     """The scenario in the TOML file ``path``; a ``[formulation]`` table in it is left to
     ``--formulation-file`` (a study may keep both in one file)."""
+    from ipp_opt import suite
     from ipp_opt.formulation_io import load_scenario
 
-    return load_scenario(path)
+    return load_scenario(suite.resolve(path))
 
 
 def read_formulation(args):

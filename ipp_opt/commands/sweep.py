@@ -20,7 +20,21 @@ def register(subparsers):
         f"Limits: {MAX_SEEDS:,} seeds, {MAX_TRIALS:,} trials (formulations x seeds), "
         f"{MAX_JOBS:,} workers. See docs/experiments.md.",
     )
-    p.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the seed's)")
+    scen = p.add_mutually_exclusive_group()
+    scen.add_argument(
+        "--scenario",
+        metavar="FILE|NAME",
+        help="scenario TOML or a suite scenario's NAME (default: the seed's)",
+    )
+    scen.add_argument(
+        "--suite",
+        nargs="?",
+        const="",
+        metavar="A,B,...",
+        help="run the shipped suite's scenarios (all, or the names given; `ipp-opt scenario "
+        "--list`): one sweep folder per scenario under --out, each with its own budget, "
+        "and --out/suite.json (docs/suite.md)",
+    )
     p.add_argument(
         "--formulations",
         metavar="A,B,...",
@@ -97,6 +111,7 @@ def run(args) -> int:
             for flag, v in (
                 ("--out", args.out),
                 ("--scenario", args.scenario),
+                ("--suite", args.suite),
                 ("--formulations", args.formulations),
                 ("--formulation-file", args.formulation_file),
                 ("--seeds", args.seeds),
@@ -126,6 +141,10 @@ def run(args) -> int:
         return 0
     if args.out is None:
         raise ValueError("--out DIR is required (or --summarise DIR)")
+    if args.suite is not None and args.budget is not None:
+        raise ValueError(
+            "--budget cannot be used with --suite: each suite scenario flies its own budget"
+        )
     if args.dask_dashboard is not None and args.dask_local is None:
         raise ValueError(
             f"--dask-dashboard {args.dask_dashboard!r} needs --dask-local (a cluster this run "
@@ -160,9 +179,12 @@ def run(args) -> int:
         )
     else:
         backend = sweep.Backend("local", _positive_int("--jobs", args.jobs, MAX_JOBS))
+    if args.suite is not None:
+        return _run_suite(args, studied, seeds, backend)
+    from ipp_opt import suite
     from ipp_opt.formulation_io import load_scenario
 
-    scenario = load_scenario(args.scenario) if args.scenario else Scenario()
+    scenario = load_scenario(suite.resolve(args.scenario)) if args.scenario else Scenario()
     if args.budget is not None:
         if not math.isfinite(args.budget) or args.budget <= 0:
             raise ValueError(f"--budget must be a positive number of seconds, got {args.budget}")
@@ -197,4 +219,40 @@ def run(args) -> int:
         print(f"  failed: {f} seed {s}: {err}")
     if len(report.failed) > 10:
         print(f"  ... and {len(report.failed) - 10} more (see {args.out}/summary.md)")
+    return 0
+
+
+def _run_suite(args, studied, seeds, backend) -> int:
+    from ipp_opt import suite
+    from ipp_opt.experiments import sweep
+
+    names = suite.parse_names(args.suite)
+    specs = sweep.suite_specs({n: suite.load(n) for n in names}, studied, seeds)
+
+    def started(name, spec):
+        if not getattr(args, "quiet", False):
+            print(
+                f"sweep --suite: {name}: {len(spec.formulations)} formulations x "
+                f"{len(seeds)} seeds, budget {spec.scenario.budget_s:g} s, on "
+                f"{backend.describe()} -> {args.out}/{name}",
+                file=sys.stderr,
+            )
+
+    reports = sweep.run_suite(
+        args.out,
+        specs,
+        backend,
+        progress=args.progress,
+        retry_failed=args.retry_failed,
+        allow_version_change=args.allow_version_change,
+        on_scenario=started,
+    )
+    for name, report in reports.items():
+        print(
+            f"{name}: {report.total} trials: {report.computed} run, {report.skipped} already "
+            f"done, {len(report.failed)} failed; wrote {args.out}/{name}/summary.csv, summary.md"
+        )
+        for f, s, err in report.failed[:3]:
+            print(f"  failed: {f} seed {s}: {err}")
+    print(f"wrote {args.out}/suite.json ({len(reports)} scenarios)")
     return 0

@@ -558,3 +558,120 @@ def run_sweep(
     order = {k: i for i, k in enumerate(spec.trials())}
     failed.sort(key=lambda x: order[(x[0], x[1])])
     return SweepReport(len(order), len(order) - len(todo), len(todo), tuple(failed))
+
+
+# ------------------------------------------------------------------------ suite studies
+
+SUITE_SCHEMA = "ipp-opt-suite/1"
+SUITE_FILE = "suite.json"
+
+
+def read_suite(out) -> dict:
+    """``out/suite.json`` as a dict: ``schema`` and ``scenarios``, a list of ``{"name",
+    "sha256"}`` (the SHA-256 of the scenario's TOML as its sweep records it)."""
+    path = Path(out) / SUITE_FILE
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{Path(out)} is not a suite study folder (no {SUITE_FILE})") from None
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path} cannot be read: {exc}") from None
+    if not isinstance(data, dict) or data.get("schema") != SUITE_SCHEMA:
+        raise ValueError(f"{path} is not an {SUITE_SCHEMA} file")
+    return data
+
+
+def suite_specs(scenarios: dict, formulations, seeds) -> dict[str, SweepSpec]:
+    """``{name: SweepSpec}``: every scenario of ``scenarios`` (name -> Scenario) with the
+    same formulations and seeds; each name must be a valid folder name."""
+    from ipp_opt.experiments.trials import LABEL
+
+    specs = {}
+    for name, scenario in scenarios.items():
+        if not LABEL.fullmatch(name):
+            raise ValueError(f"suite scenario name {name!r} is not a valid folder name")
+        specs[name] = SweepSpec.create(scenario, formulations, seeds)
+    check_trial_count(len(specs) * len(next(iter(specs.values())).formulations), len(seeds))
+    return specs
+
+
+def _check_suite_out(out, specs: dict[str, SweepSpec], allow_version_change: bool) -> Path:
+    out = check_out_suite(out)
+    listed = {n: spec.scenario_sha256 for n, spec in specs.items()}
+    if (out / SUITE_FILE).exists():
+        recorded = {e["name"]: e["sha256"] for e in read_suite(out)["scenarios"]}
+        if recorded != listed:
+            raise ValueError(
+                f"{out} is a suite study of other scenarios ({', '.join(recorded)}); "
+                "resume it with the same --suite names and scenarios, or choose a new folder"
+            )
+    for name, spec in specs.items():
+        check_resume(out / name, spec, allow_version_change)
+    return out
+
+
+def check_out_suite(out) -> Path:
+    """``out`` as a :class:`Path` if a suite study may write there: new, empty or a suite
+    study folder (``suite.json``); never a sweep folder or a folder inside one."""
+    text = os.fspath(out)
+    if not str(text).strip():
+        raise ValueError(f"--out must name a folder, got {text!r}")
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {text!r} exists and is not a folder")
+    if (out / "sweep.json").exists():
+        raise ValueError(f"--out {text!r} is a sweep folder, not a suite study folder")
+    owner = sweep_owner(out)
+    if owner is not None:
+        raise ValueError(
+            f"--out {text!r} is the {owner[1]} of the sweep folder {str(owner[0])!r}; "
+            "choose a folder outside it"
+        )
+    if out.is_dir() and not (out / SUITE_FILE).exists():
+        entries = sorted(p.name for p in out.iterdir() if not _left_by_a_sweep(p.name))
+        if entries:
+            raise ValueError(
+                f"--out {text!r} is not empty and holds no {SUITE_FILE} (holds "
+                f"{', '.join(entries[:3])}{', ...' if len(entries) > 3 else ''}); choose a new "
+                "or empty folder, or a suite study folder to resume"
+            )
+    return out
+
+
+def run_suite(
+    out,
+    specs: dict[str, SweepSpec],
+    backend: Backend | None = None,
+    progress: bool | None = None,
+    retry_failed: bool = False,
+    allow_version_change: bool = False,
+    on_scenario: Callable[[str, SweepSpec], None] | None = None,
+    plugins=None,
+) -> dict[str, SweepReport]:
+    """Run a suite study into ``out``: one sweep folder ``out/<name>/`` per scenario
+    (:func:`run_sweep`, so resume, ``--summarise`` and ``ipp-opt compare`` work on each
+    unchanged), and ``out/suite.json`` listing the scenarios and their SHA-256s.  Every
+    scenario's folder is checked before anything is written; rerunning resumes."""
+    backend = Backend() if backend is None else backend
+    out = _check_suite_out(out, specs, allow_version_change)
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / SUITE_FILE).exists():
+        record = {
+            "schema": SUITE_SCHEMA,
+            "scenarios": [{"name": n, "sha256": s.scenario_sha256} for n, s in specs.items()],
+        }
+        atomic_write_text(out / SUITE_FILE, json.dumps(record, indent=2) + "\n")
+    reports = {}
+    for name, spec in specs.items():
+        if on_scenario is not None:
+            on_scenario(name, spec)
+        reports[name] = run_sweep(
+            out / name,
+            spec,
+            backend,
+            progress=progress,
+            retry_failed=retry_failed,
+            allow_version_change=allow_version_change,
+            plugins=plugins,
+        )
+    return reports

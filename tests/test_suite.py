@@ -1,0 +1,145 @@
+"""The shipped scenario suite: every scenario loads, validates, can start a mission and
+flies a short one; --scenario NAME in mission and sweep; sweep --suite and its resume."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+
+import pytest
+
+import formulations
+from ipp_opt import scenario_io, suite
+from ipp_opt.cli import main
+from ipp_opt.experiments import sweep
+from ipp_opt.planning.mission import run_mission
+from ipp_opt.planning.start import check_mission_start
+from ipp_opt.scenario import Scenario
+from ipp_opt.scenario_io import same
+
+SHORT_S = 10.0  # s: a mission long enough to take a few images and replan
+
+
+def test_suite_lists_at_least_eight_scenarios_each_with_a_file_and_a_reason():
+    listed = suite.entries()
+    assert len(listed) >= 8 and len(set(suite.names())) == len(listed)
+    for name, why in listed:
+        assert suite.path(name).is_file() and why.strip() and "\n" not in why
+    assert same(suite.load("seed"), Scenario())
+
+
+def test_suite_spans_what_the_suite_promises():
+    s = {n: suite.load(n) for n in suite.names()}
+    areas = [x.field.size_x * x.field.size_y for x in s.values()]
+    assert 10_000 in areas and max(areas) >= 40_000
+    weeds = {type(x.weeds).__name__ for x in s.values()}
+    assert {"PoissonWeeds", "ThomasClusters", "MaskFile"} <= weeds
+    speeds = {x.limits.max_speed for x in s.values()}
+    assert 3.0 in speeds and max(speeds) >= 5.0
+    assert len({x.camera.frequency_hz for x in s.values()}) >= 3
+    assert len({x.camera.fov_x_deg for x in s.values()}) >= 3
+    budgets = [x.budget_s for x in s.values()]
+    assert min(budgets) == 300.0 and max(budgets) >= 1200.0
+    assert any(x.field.boundary is not None and x.field.no_fly for x in s.values())
+
+
+@pytest.mark.parametrize("name", suite.names())
+def test_every_suite_scenario_validates_and_can_start(name):
+    scenario = suite.load(name)
+    check_mission_start(scenario)
+    again = scenario_io.loads(scenario_io.dumps(scenario, inline_mask=True))
+    assert same(again, scenario)
+
+
+def test_every_suite_scenario_flies_a_short_mission():
+    start = time.perf_counter()
+    for name in suite.names():
+        scenario = dataclasses.replace(suite.load(name), budget_s=SHORT_S)
+        result = run_mission(scenario, formulations.get("information-none"), seed=0)
+        assert len(result.images) >= 2, name
+    assert time.perf_counter() - start < 60.0
+
+
+def test_scenario_list_and_name(capsys):
+    assert main(["scenario", "--list"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [ln.split()[0] for ln in lines] == list(suite.names())
+    assert main(["scenario", "crop-rows-mask"]) == 0
+    out = capsys.readouterr().out
+    assert 'kind = "mask"' in out and "crop_rows_mask.npy" in out
+
+
+def test_an_unknown_name_is_a_one_line_error(capsys):
+    assert main(["scenario", "no-such-scenario"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no-such-scenario" in err and "--list" in err
+
+
+def test_mission_takes_a_suite_name(tmp_path):
+    out = tmp_path / "m"
+    code = main(["mission", "--scenario", "l-shaped-nofly", "--budget", "10",
+                 "--formulation", "information-none", "--no-reference", "--out", str(out),
+                 "--no-progress"])  # fmt: skip
+    assert code == 0
+    recorded = json.loads((out / "summary.json").read_text())
+    assert "boundary" in json.dumps(recorded["scenario"])
+
+
+def test_sweep_takes_a_suite_name(tmp_path):
+    out = tmp_path / "s"
+    code = main(["sweep", "--scenario", "fast-uav-dense", "--budget", "10", "--formulations",
+                 "lawnmower", "--seeds", "0", "--jobs", "1", "--out", str(out),
+                 "--no-progress"])  # fmt: skip
+    assert code == 0
+    spec = sweep.read_settings(out)
+    assert spec.scenario.limits.max_speed == 5.0 and spec.scenario.budget_s == 10.0
+
+
+def test_sweep_suite_refuses_budget_and_scenario(tmp_path, capsys):
+    assert main(["sweep", "--suite", "--budget", "10", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--budget" in err and "own budget" in err
+    assert not (tmp_path / "x").exists()
+    assert main(["sweep", "--suite", "seed,nope", "--out", str(tmp_path / "y")]) == 2
+    assert "nope" in capsys.readouterr().err
+
+
+def _tiny_specs(names=("seed", "l-shaped-nofly"), seeds=(0, 1)):
+    scenarios = {n: dataclasses.replace(suite.load(n), budget_s=SHORT_S) for n in names}
+    return sweep.suite_specs(scenarios, ("information-none", "lawnmower"), seeds)
+
+
+def test_suite_study_runs_and_resumes(tmp_path):
+    out = tmp_path / "study"
+    specs = _tiny_specs()
+    reports = sweep.run_suite(out, specs, sweep.Backend("local", 1), progress=False)
+    assert {n: (r.total, r.computed, len(r.failed)) for n, r in reports.items()} == {
+        "seed": (4, 4, 0),
+        "l-shaped-nofly": (4, 4, 0),
+    }
+    listed = sweep.read_suite(out)["scenarios"]
+    assert [e["name"] for e in listed] == ["seed", "l-shaped-nofly"]
+    for e in listed:
+        sub = out / e["name"]
+        assert (sub / "summary.csv").is_file() and (sub / "summary.md").is_file()
+        assert sweep.read_settings(sub).scenario_sha256 == e["sha256"]
+    (out / "seed" / "trials" / "lawnmower" / "seed-1.json").unlink()
+    again = sweep.run_suite(out, specs, sweep.Backend("local", 1), progress=False)
+    assert (again["seed"].computed, again["seed"].skipped) == (1, 3)
+    assert (again["l-shaped-nofly"].computed, again["l-shaped-nofly"].skipped) == (0, 4)
+    # another set of scenarios into the same folder is refused, nothing written
+    other = _tiny_specs(names=("seed",))
+    with pytest.raises(ValueError, match="other scenarios"):
+        sweep.run_suite(out, other, sweep.Backend("local", 1), progress=False)
+
+
+def test_suite_study_refuses_a_sweep_folder_and_a_busy_folder(tmp_path):
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("x")
+    with pytest.raises(ValueError, match="not empty"):
+        sweep.check_out_suite(tmp_path / "busy")
+    (tmp_path / "sw").mkdir()
+    (tmp_path / "sw" / "sweep.json").write_text("{}")
+    with pytest.raises(ValueError, match="sweep folder"):
+        sweep.check_out_suite(tmp_path / "sw")
