@@ -9,10 +9,21 @@ from ipp_opt.commands import (
     export,
     figures,
     formulations,
+    leaderboard,
     mission,
     scenario,
     sweep,
     trajectory,
 )
 
-SUBCOMMANDS = (mission, trajectory, formulations, scenario, sweep, compare, figures, export)
+SUBCOMMANDS = (
+    mission,
+    trajectory,
+    formulations,
+    scenario,
+    sweep,
+    compare,
+    leaderboard,
+    figures,
+    export,
+)

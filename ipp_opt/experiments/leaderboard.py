@@ -1,0 +1,240 @@
+"""The leaderboard of a suite study (or of one sweep): per scenario and formulation,
+how close each formulation comes to the best, paired by seed.
+
+Per scenario (a sweep folder; budget B), on the seeds every formulation finished:
+
+- ``ratio`` at B/3, 2B/3 and B: the mean entropy over the lawnmower's mean entropy at
+  that time (NaN without a ``lawnmower`` in the sweep);
+- ``diff`` at the same three times: the mean paired difference of entropy (bits) to the
+  scenario's *best* formulation (the lowest mean entropy at B), with a 95 % band
+  simultaneous over the three times (:func:`~ipp_opt.experiments.stats.sup_t_band`,
+  bootstrap drawn from a fixed seed, so the numbers are reproducible); 0 for the best;
+- ``f1`` at B (mean), ``replan_median_s`` (the median ``wall_s`` over every replan of
+  those trials) and ``rank`` (1 = lowest mean entropy at B; ties share the mean rank);
+
+and over the suite each formulation's mean rank (over the scenarios it was run on).
+:func:`write` puts ``leaderboard.md``, ``leaderboard.csv`` and ``leaderboard.png`` in a
+folder; ``ipp-opt leaderboard DIR`` runs it (docs/suite.md).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ipp_opt._files import atomic_write_text
+
+__all__ = ["COLUMNS", "FRACTIONS", "mean_ranks", "scenario_rows", "study_folders", "write"]
+
+REFERENCE = "lawnmower"
+FRACTIONS = (1 / 3, 2 / 3, 1.0)  # of the budget
+TAGS = ("B/3", "2B/3", "B")
+BAND_SEED = 0  # the bootstrap of the simultaneous bands: fixed, so reruns agree
+COLUMNS = (
+    "scenario", "formulation", "n", "entropy_B",
+    "ratio_B3", "ratio_2B3", "ratio_B",
+    "diff_B3", "diff_B3_low", "diff_B3_high",
+    "diff_2B3", "diff_2B3_low", "diff_2B3_high",
+    "diff_B", "diff_B_low", "diff_B_high",
+    "f1_B", "replan_median_s", "rank",
+)  # fmt: skip
+_KEYS = ("B3", "2B3", "B")
+
+
+def study_folders(path) -> dict[str, Path]:
+    """``{scenario name: sweep folder}`` of a suite study folder (its ``suite.json``'s
+    order) or of one sweep folder (named after the folder); else ``ValueError``."""
+    from ipp_opt.experiments.sweep import SUITE_FILE, read_suite
+
+    path = Path(path)
+    if not path.is_dir():
+        raise ValueError(f"{path} is not a folder")
+    if (path / SUITE_FILE).is_file():
+        folders = {e["name"]: path / e["name"] for e in read_suite(path)["scenarios"]}
+        absent = [n for n, p in folders.items() if not (p / "sweep.json").is_file()]
+        if absent:
+            raise ValueError(f"{path}: the suite study has no sweep yet for {', '.join(absent)}")
+        return folders
+    if (path / "sweep.json").is_file():
+        return {path.resolve().name: path}
+    raise ValueError(
+        f"{path} is neither a suite study folder (suite.json) nor a sweep folder (sweep.json)"
+    )
+
+
+def scenario_rows(folder, scenario: str = "") -> list[dict]:
+    """The leaderboard rows (:data:`COLUMNS`) of the sweep folder ``folder``, in rank
+    order."""
+    from scipy.stats import rankdata
+
+    from ipp_opt.experiments.compare import paired_curves
+    from ipp_opt.experiments.stats import sup_t_band
+    from ipp_opt.experiments.trials import read_settings, read_trials
+
+    spec = read_settings(folder)
+    trials = read_trials(folder, spec)
+    ok = {f for (f, _), r in trials.items() if r["status"] == "ok"}
+    names = [f for f in spec.formulations if f in ok]
+    if not names:
+        raise ValueError(f"{folder}: no finished trials")
+    pc = paired_curves([folder], names, "entropy_bits")
+    f1 = paired_curves([folder], names, "f1")
+    budget = float(pc.grid[-1])
+    idx = [int(np.argmin(np.abs(pc.grid - fr * budget))) for fr in FRACTIONS]
+    ent = {f: pc.values[f][:, idx] for f in names}  # (n, 3)
+    mean_b = np.array([ent[f][:, -1].mean() for f in names])
+    best = names[int(np.argmin(mean_b))]
+    ranks = rankdata(mean_b, method="average")
+    ref = ent[REFERENCE].mean(axis=0) if REFERENCE in ent else np.full(3, np.nan)
+    rows = []
+    for i, f in enumerate(names):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = ent[f].mean(axis=0) / ref
+        d = ent[f] - ent[best]
+        if f == best:
+            mean, lo, hi = np.zeros(3), np.zeros(3), np.zeros(3)
+        elif d.shape[0] >= 2:
+            mean, lo, hi, _ = sup_t_band(d, np.random.default_rng(BAND_SEED))
+        else:
+            mean, lo, hi = d.mean(axis=0), np.full(3, np.nan), np.full(3, np.nan)
+        walls = [
+            rp["wall_s"]
+            for s in pc.seeds
+            for rp in trials[(f, s)]["summary"]["replans"]
+            if rp.get("wall_s") is not None
+        ]
+        row = {
+            "scenario": scenario or Path(folder).resolve().name,
+            "formulation": f,
+            "n": len(pc.seeds),
+            "entropy_B": float(mean_b[i]),
+            "f1_B": float(f1.values[f][:, -1].mean()),
+            "replan_median_s": float(np.median(walls)) if walls else math.nan,
+            "rank": float(ranks[i]),
+        }
+        for k, key in enumerate(_KEYS):
+            row[f"ratio_{key}"] = float(ratio[k])
+            row[f"diff_{key}"] = float(mean[k])
+            row[f"diff_{key}_low"] = float(lo[k])
+            row[f"diff_{key}_high"] = float(hi[k])
+        rows.append(row)
+    rows.sort(key=lambda r: (r["rank"], r["formulation"]))
+    return rows
+
+
+def mean_ranks(rows: list[dict]) -> list[tuple[str, float, int]]:
+    """``(formulation, mean rank, scenarios)`` over the suite, best first."""
+    by: dict[str, list[float]] = {}
+    for r in rows:
+        by.setdefault(r["formulation"], []).append(r["rank"])
+    out = [(f, float(np.mean(v)), len(v)) for f, v in by.items()]
+    return sorted(out, key=lambda x: (x[1], x[0]))
+
+
+def _num(v) -> str:
+    return "" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.6g}"
+
+
+def _csv(rows) -> str:
+    lines = [",".join(COLUMNS)]
+    lines += [",".join(str(r[c]) if c in ("scenario", "formulation") else _num(r[c])
+                       for c in COLUMNS) for r in rows]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def _f(v, fmt) -> str:
+    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+
+def _markdown(rows, folders) -> str:
+    text = [
+        "# Leaderboard",
+        "",
+        f"{len(folders)} scenario(s). Per scenario, on the seeds every formulation finished: "
+        "the entropy ratio to the lawnmower at B/3, 2B/3 and B (B the scenario's budget); "
+        "the mean paired difference of entropy (bits) to the scenario's best formulation "
+        "(lowest mean entropy at B) with a 95 % band simultaneous over the three times; F1 at "
+        "B; the median replan wall time; the rank by mean entropy at B.",
+        "",
+        "## Mean rank over the suite",
+        "",
+        "| formulation | mean rank | scenarios |",
+        "|---|---:|---:|",
+    ]
+    text += [f"| {f} | {m:.2f} | {k} |" for f, m, k in mean_ranks(rows)]
+    for name in folders:
+        sub = [r for r in rows if r["scenario"] == name]
+        text += [
+            "",
+            f"## {name} (n = {sub[0]['n'] if sub else 0} seeds)",
+            "",
+            "| rank | formulation | ratio B/3 | ratio 2B/3 | ratio B | Δ best B/3 | Δ best 2B/3 "
+            "| Δ best B | F1 at B | replan median s |",
+            "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in sub:
+            diffs = [
+                f"{_f(r[f'diff_{k}'], '.1f')} [{_f(r[f'diff_{k}_low'], '.1f')}, "
+                f"{_f(r[f'diff_{k}_high'], '.1f')}]"
+                for k in _KEYS
+            ]
+            text.append(
+                f"| {r['rank']:g} | {r['formulation']} | "
+                + " | ".join(_f(r[f"ratio_{k}"], ".3f") for k in _KEYS)
+                + " | "
+                + " | ".join(diffs)
+                + f" | {_f(r['f1_B'], '.3f')} | {_f(r['replan_median_s'], '.3g')} |"
+            )
+    return "\n".join(text) + "\n"
+
+
+def plot(rows, folders, path) -> None:
+    """``leaderboard.png``: the entropy ratio to the lawnmower at B, scenario x
+    formulation, and the mean ranks."""
+    from matplotlib.figure import Figure
+
+    order = [f for f, _, _ in mean_ranks(rows)]
+    names = list(folders)
+    grid = np.full((len(names), len(order)), np.nan)
+    for r in rows:
+        grid[names.index(r["scenario"]), order.index(r["formulation"])] = r["ratio_B"]
+    fig = Figure(figsize=(8 + 0.9 * len(order), 2.5 + 0.45 * len(names)))
+    a, b = fig.subplots(1, 2, gridspec_kw={"width_ratios": [max(len(order), 1), 3]})
+    im = a.imshow(grid, cmap="viridis_r", aspect="auto")
+    a.set_xticks(range(len(order)), order, rotation=45, ha="right")
+    a.set_yticks(range(len(names)), names)
+    for i in range(len(names)):
+        for j in range(len(order)):
+            if np.isfinite(grid[i, j]):
+                a.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                       color="w")  # fmt: skip
+    a.set_title("entropy at B / lawnmower's")
+    fig.colorbar(im, ax=a)
+    ranks = mean_ranks(rows)
+    b.barh([f for f, _, _ in ranks][::-1], [m for _, m, _ in ranks][::-1])
+    b.set_xlabel("mean rank (1 = best)")
+    fig.tight_layout()
+    tmp = Path(path).with_name(f".{Path(path).name}.tmp")
+    fig.savefig(tmp, dpi=120, format="png")
+    tmp.replace(path)
+
+
+def write(study, out=None) -> tuple[Path, Path, Path]:
+    """Write ``leaderboard.md``, ``.csv`` and ``.png`` of the study folder ``study`` into
+    ``out`` (default: ``study``); returns their paths."""
+    folders = study_folders(study)
+    rows = []
+    for name, folder in folders.items():
+        try:
+            rows += scenario_rows(folder, name)
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
+    out = Path(study if out is None else out)
+    out.mkdir(parents=True, exist_ok=True)
+    md, csv, png = (out / f"leaderboard.{x}" for x in ("md", "csv", "png"))
+    atomic_write_text(csv, _csv(rows))
+    atomic_write_text(md, _markdown(rows, folders))
+    plot(rows, folders, png)
+    return md, csv, png

@@ -1,0 +1,152 @@
+"""The leaderboard on a synthetic suite study with a known answer (trial files written
+by hand: formulation A's entropy is 70 % of the lawnmower's, B's 90 %, plus noise), and
+its errors."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from ipp_opt.cli import main
+from ipp_opt.experiments import leaderboard, sweep
+from ipp_opt.experiments.stats import METRICS
+from ipp_opt.scenario import Scenario
+
+BUDGET_S = 30.0  # s: the grid is 0, 5, ..., 30; B/3, 2B/3, B = 10, 20, 30 s
+A, B, L = "information-local", "information-none", "lawnmower"
+SEEDS = tuple(range(8))
+NOISE = 5.0  # bits, sd of each formulation's own noise
+F1 = {A: 0.8, B: 0.6, L: 0.4}
+WALLS = (0.1, 0.2, 0.3)  # s, every trial's replans: the median is 0.2
+
+
+def _lawnmower(t):
+    return 1000.0 - 10.0 * np.asarray(t)
+
+
+def _fake_sweep(out, factors, rng):
+    """A sweep folder whose formulation f has entropy factors[f] * lawnmower + noise."""
+    spec = sweep.SweepSpec.create(
+        dataclasses.replace(Scenario(), budget_s=BUDGET_S), list(factors), SEEDS
+    )
+    sweep.prepare(out, spec)
+    t = np.arange(0.0, BUDGET_S + 1, 5.0)
+    for s in SEEDS:
+        for f, k in factors.items():
+            metrics = {m: [0.5] * len(t) for m in METRICS}
+            metrics["t"] = t.tolist()
+            noise = 0.0 if f == L else rng.normal(0.0, NOISE, len(t))
+            metrics["entropy_bits"] = (k * _lawnmower(t) + noise).tolist()
+            metrics["f1"] = [F1[f]] * len(t)
+            rec = {
+                "schema": sweep.TRIAL_SCHEMA,
+                "formulation": f,
+                "seed": s,
+                "scenario_sha256": spec.scenario_sha256,
+                "status": "ok",
+                "error": None,
+                "traceback": None,
+                "summary": {"replans": [{"wall_s": w} for w in WALLS]},
+                "metrics": metrics,
+                "images": [],
+            }
+            sweep.write_trial(out, rec)
+    return spec
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    rng = np.random.default_rng(7)
+    one = _fake_sweep(out / "one", {A: 0.7, B: 0.9, L: 1.0}, rng)
+    two = _fake_sweep(out / "two", {A: 0.9, B: 0.7, L: 1.0}, rng)
+    record = {
+        "schema": sweep.SUITE_SCHEMA,
+        "scenarios": [
+            {"name": "one", "sha256": one.scenario_sha256},
+            {"name": "two", "sha256": two.scenario_sha256},
+        ],
+    }
+    (out / sweep.SUITE_FILE).write_text(json.dumps(record))
+    return out
+
+
+def test_rows_hold_the_known_ratios_differences_f1_replans_and_ranks(study):
+    rows = leaderboard.scenario_rows(study / "one", "one")
+    assert [r["formulation"] for r in rows] == [A, B, L]
+    assert [r["rank"] for r in rows] == [1.0, 2.0, 3.0]
+    times = np.array([10.0, 20.0, 30.0])
+    se_bound = NOISE * np.sqrt(2) / np.sqrt(len(SEEDS))  # sd of a paired difference / sqrt n
+    for r, k in zip(rows, (0.7, 0.9, 1.0), strict=True):
+        assert r["n"] == len(SEEDS)
+        ratios = [r["ratio_B3"], r["ratio_2B3"], r["ratio_B"]]
+        np.testing.assert_allclose(ratios, k, atol=4 * NOISE / np.sqrt(len(SEEDS)) / 700)
+        truth = (k - 0.7) * _lawnmower(times)  # the difference to the best, A
+        for key, want in zip(("B3", "2B3", "B"), truth, strict=True):
+            lo, mid, hi = r[f"diff_{key}_low"], r[f"diff_{key}"], r[f"diff_{key}_high"]
+            assert lo <= want <= hi and lo <= mid <= hi
+            if r["formulation"] == A:
+                assert lo == mid == hi == 0.0
+            else:  # simultaneous: at least the pointwise t-interval, and not absurdly wide
+                half = (hi - lo) / 2
+                assert half < 6 * se_bound
+        assert r["f1_B"] == pytest.approx(F1[r["formulation"]])
+        assert r["replan_median_s"] == pytest.approx(0.2)
+
+
+def test_the_simultaneous_band_is_at_least_the_pointwise_interval(study):
+    rows = {r["formulation"]: r for r in leaderboard.scenario_rows(study / "one")}
+    spec = sweep.read_settings(study / "one")
+    trials = sweep.read_trials(study / "one", spec)
+    d = np.array(
+        [
+            trials[(B, s)]["metrics"]["entropy_bits"][-1]
+            - trials[(A, s)]["metrics"]["entropy_bits"][-1]
+            for s in SEEDS
+        ]
+    )
+    half_t = sps.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))
+    r = rows[B]
+    assert r["diff_B"] == pytest.approx(d.mean())
+    assert (r["diff_B_high"] - r["diff_B_low"]) / 2 >= half_t * (1 - 1e-12)
+
+
+def test_mean_ranks_over_the_suite_and_the_files(study, tmp_path, capsys):
+    assert main(["leaderboard", str(study), "--out", str(tmp_path)]) == 0
+    assert "leaderboard.png" in capsys.readouterr().out
+    with open(tmp_path / "leaderboard.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 6 and tuple(rows[0]) == leaderboard.COLUMNS
+    ranks = leaderboard.mean_ranks(
+        [{"formulation": r["formulation"], "rank": float(r["rank"])} for r in rows]
+    )
+    assert ranks == [(B, 1.5, 2), (A, 1.5, 2), (L, 3.0, 2)] or ranks == [
+        (A, 1.5, 2),
+        (B, 1.5, 2),
+        (L, 3.0, 2),
+    ]
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert "## one" in md and "## two" in md and "Mean rank" in md
+    assert (tmp_path / "leaderboard.png").stat().st_size > 1000
+
+
+def test_a_single_sweep_folder_is_a_one_scenario_leaderboard(study, capsys):
+    assert main(["leaderboard", str(study / "two")]) == 0
+    with open(study / "two" / "leaderboard.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["formulation"] for r in rows] == [B, A, L] and {r["scenario"] for r in rows} == {
+        "two"
+    }
+
+
+def test_a_folder_that_is_neither_is_a_one_line_error(tmp_path, capsys):
+    assert main(["leaderboard", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "neither a suite study folder" in err
+    assert main(["leaderboard", str(tmp_path / "nope")]) == 2
+    assert "not a folder" in capsys.readouterr().err
