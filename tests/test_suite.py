@@ -143,3 +143,23 @@ def test_suite_study_refuses_a_sweep_folder_and_a_busy_folder(tmp_path):
     (tmp_path / "sw" / "sweep.json").write_text("{}")
     with pytest.raises(ValueError, match="sweep folder"):
         sweep.check_out_suite(tmp_path / "sw")
+
+
+def test_sweep_suite_on_the_command_line_runs_resumes_and_summarises(tmp_path, monkeypatch, capsys):
+    real = suite.load
+    monkeypatch.setattr(suite, "load", lambda n: dataclasses.replace(real(n), budget_s=SHORT_S))
+    out = tmp_path / "study"
+    argv = ["sweep", "--suite", "seed,crop-rows-mask", "--formulations",
+            "information-none,lawnmower", "--seeds", "0,1", "--jobs", "1", "--out", str(out),
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "seed: 4 trials: 4 run" in text and "crop-rows-mask: 4 trials: 4 run" in text
+    assert [e["name"] for e in sweep.read_suite(out)["scenarios"]] == ["seed", "crop-rows-mask"]
+    assert main(argv) == 0
+    assert "crop-rows-mask: 4 trials: 0 run, 4 already done" in capsys.readouterr().out
+    (out / "seed" / "summary.md").unlink()
+    assert main(["sweep", "--summarise", str(out)]) == 0
+    assert (out / "seed" / "summary.md").is_file()
+    assert main(["leaderboard", str(out)]) == 0
+    assert (out / "leaderboard.csv").read_text().count("\n") == 1 + 4

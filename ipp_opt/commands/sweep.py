@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 from ipp_opt.experiments.sweep import MAX_JOBS, MAX_SEEDS, MAX_TRIALS
 
@@ -129,6 +130,19 @@ def run(args) -> int:
         if conflicting:
             raise ValueError(f"--summarise takes only DIR, not {', '.join(conflicting)}")
         src = args.summarise
+        if (Path(src) / sweep.SUITE_FILE).is_file():  # a suite study: each scenario's sweep
+            for entry in sweep.read_suite(src)["scenarios"]:
+                sub = Path(src) / entry["name"]
+                sweep.read_settings(sub)
+                with exclusive_lock(sub / sweep.LOCK_NAME, f"--summarise {str(sub)!r}"):
+                    path, corrupt, missing = summarise_report(sub)
+                note = problems_text(corrupt, missing)
+                if note:
+                    logging.getLogger("ipp_opt.experiments.sweep").warning("%s: %s", sub, note)
+                print(
+                    f"wrote {path}, {path.parent / 'entropy_cdf.csv'}, {path.parent / 'summary.md'}"
+                )
+            return 0
         sweep.read_settings(src)  # a clear error, and no lock file, if DIR is not a sweep
         with exclusive_lock(f"{src}/{sweep.LOCK_NAME}", f"--summarise {src!r}"):
             path, corrupt, missing = summarise_report(src)
