@@ -84,6 +84,12 @@ def test_mission_takes_a_suite_name(tmp_path):
     assert code == 0
     recorded = json.loads((out / "summary.json").read_text())
     assert "boundary" in json.dumps(recorded["scenario"])
+    (out / "summary.json").unlink()  # export then needs the scenario: by its suite name
+    plan = out / "plan.plan"
+    assert main(["export", str(out), "--origin", "47.0,8.0", "--scenario", "l-shaped-nofly",
+                 "--out", str(plan)]) == 0  # fmt: skip
+    fence = json.loads(plan.read_text())["geoFence"]["polygons"]
+    assert [p["inclusion"] for p in fence] == [True, False, False]  # the L and its 2 zones
 
 
 def test_sweep_takes_a_suite_name(tmp_path):
