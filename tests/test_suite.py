@@ -169,3 +169,17 @@ def test_sweep_suite_on_the_command_line_runs_resumes_and_summarises(tmp_path, m
     assert (out / "seed" / "summary.md").is_file()
     assert main(["leaderboard", str(out)]) == 0
     assert (out / "leaderboard.csv").read_text().count("\n") == 1 + 4
+
+
+def test_the_crop_row_mask_is_what_its_script_makes():
+    import runpy
+    from pathlib import Path
+
+    import numpy as np
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "make_crop_rows_mask.py"
+    made = runpy.run_path(str(script))["make_mask"]()
+    shipped = np.load(suite.FOLDER / "crop_rows_mask.npy")
+    assert shipped.dtype == bool and np.array_equal(made, shipped)
+    scenario = suite.load("crop-rows-mask")
+    assert shipped.shape == scenario.field.shape
