@@ -447,19 +447,31 @@ def test_own_image_margin_bounds_the_full_margin_from_above(seed, draws, confide
     assert early >= whole - 1e-9
 
 
-def test_the_every_image_shortcut_changes_no_decision(monkeypatch):
+@dataclasses.dataclass(frozen=True)
+class _EveryRollout:
+    """An acceptance rule: ``rule`` with ``skip_behind=False`` (every candidate's
+    continuation rolled out)."""
+
+    rule: Rollout
+
+    def choose(self, context, candidates):
+        return self.rule.choose(context, candidates, skip_behind=False)
+
+    def extra_candidates(self, greedy, optimised):
+        return self.rule.extra_candidates(greedy, optimised)
+
+
+def test_the_every_image_shortcut_changes_no_decision():
     """Skipping the continuation of a candidate already behind during its own images is
     exact: with and without it the replans fly the same plan."""
-    import ipp_opt.planning.acceptance as acceptance
-
     f = formulations.get("information-global-dominant-every-nlp")
+    variants = {True: f, False: dataclasses.replace(f, acceptance=_EveryRollout(f.acceptance))}
     start = BoundaryState(np.array([25.0, 25.0, 15.0]))
     skipped = 0
     for seed, t in [(5, 0.0), (8, 150.0), (2, 50.0), (9, 100.0)]:
         runs = {}
-        for skip in (True, False):
-            monkeypatch.setattr(acceptance, "SKIP_BEHIND", skip)
-            runs[skip] = f.plan(SCEN, fresh_grid(seed), start, t, 0.0, np.random.default_rng(seed))
+        for skip, g in variants.items():
+            runs[skip] = g.plan(SCEN, fresh_grid(seed), start, t, 0.0, np.random.default_rng(seed))
         fast, full = runs[True], runs[False]
         assert fast.status["path"] == full.status["path"]
         assert np.array_equal(fast.waypoints, full.waypoints)

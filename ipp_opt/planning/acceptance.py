@@ -36,6 +36,7 @@ from ipp_opt.belief import OccupancyGrid
 from ipp_opt.constraints import limits_of
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.objectives import TimeVarying
+from ipp_opt.planning.parts import Objective
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState
@@ -79,6 +80,10 @@ class ReplanDraws:
     def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
         return max(candidates, key=lambda k: candidates[k].utility), {}
 
+    def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
+        """None: only the greedy and the optimised plans are offered."""
+        return {}
+
 
 def _fresh_sims(context: AcceptanceContext, draws: int) -> list[MLSimulation]:
     """``draws`` sampled-gain simulations on fresh uniforms, one generator each,
@@ -116,6 +121,10 @@ class HoldOut:
             score[label] = float(np.mean(gains)) / max(flown, period)
         best = max(score, key=score.get)
         return best, {f"holdout_{k}": v for k, v in score.items()}
+
+    def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
+        """None: only the greedy and the optimised plans are offered."""
+        return {}
 
 
 @dataclass(frozen=True)
@@ -185,8 +194,7 @@ class Rollout:
                 f"shrink={self.shrink!r}, dominance={self.dominance!r}"
             )
         if self.value is not None and (
-            isinstance(self.value, TimeVarying)
-            or not callable(getattr(self.value, "cell_value", None))
+            isinstance(self.value, TimeVarying) or not isinstance(self.value, Objective)
         ):
             raise ValueError(
                 "acceptance.value must be None or an objective with a fixed cell value "
@@ -206,7 +214,13 @@ class Rollout:
                     f"confidence={self.confidence!r}, draws={self.draws!r}"
                 )
 
-    def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
+    def choose(
+        self, context: AcceptanceContext, candidates: dict, *, skip_behind: bool = True
+    ) -> tuple[str, dict]:
+        """``(label, info)`` (see the class docstring).  ``skip_behind`` (with
+        ``checks="every-image"``): do not roll out the continuation of a candidate already
+        behind greedy's during its own images (an exact shortcut: the same decisions;
+        ``False`` rolls every one out, as tests do to check that)."""
         if self.value is not None:  # measure in this objective, not the replan's
             context = dataclasses.replace(
                 context, cell_value=self.value.cell_value(context.scenario)
@@ -216,10 +230,12 @@ class Rollout:
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
         roll = _Rollouts(self, context, candidates, sims, seeds)
         if self.dominance and "greedy" in candidates and len(candidates) > 1:
-            return self._first_dominant(roll, candidates)
+            return self._first_dominant(roll, candidates, skip_behind)
         return self._best_total(roll, candidates)
 
-    def _first_dominant(self, roll: _Rollouts, candidates: dict) -> tuple[str, dict]:
+    def _first_dominant(
+        self, roll: _Rollouts, candidates: dict, skip_behind: bool = True
+    ) -> tuple[str, dict]:
         """The optimised plan, then the shrunk ones in order, until one dominates
         greedy's value curve; greedy if none does."""
         info = {"rollout_greedy": float(roll.totals("greedy").mean())}
@@ -227,7 +243,7 @@ class Rollout:
             if label == "greedy":
                 continue
             key = "" if label == "optimised" else f"_{label}"
-            if self.checks == "every-image" and SKIP_BEHIND:
+            if self.checks == "every-image" and skip_behind:
                 # behind already during its own images: it fails whatever its
                 # continuation does, so that is not rolled out (the same decision)
                 early = roll.own_margin(label)
@@ -386,9 +402,6 @@ def greedy_continuation(
 
 
 CHECK_EVERY_S = 25.0  # the dominance test compares the value curves this often
-# the every-image rule skips the continuation of a candidate behind during its own images
-# (an exact shortcut: the same decisions; tests turn it off to check that)
-SKIP_BEHIND = True
 
 
 def _dominance_margin(curves: dict, remaining_s: float, confidence: float | None = None) -> float:

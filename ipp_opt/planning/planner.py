@@ -37,6 +37,17 @@ from ipp_opt.planning.flyable import (
 )
 from ipp_opt.planning.lattice import Lattice, LatticeDecoder
 from ipp_opt.planning.objectives import TimeVarying
+from ipp_opt.planning.parts import (
+    AcceptanceRule,
+    Objective,
+    Optimiser,
+    Refinement,
+    RepairSteps,
+    Retimer,
+    TerminalFactory,
+    Timing,
+    TrajectoryGenerator,
+)
 from ipp_opt.planning.refine import RefineContext
 from ipp_opt.planning.routing import admissible
 from ipp_opt.planning.viewpoints import select_viewpoints
@@ -144,27 +155,29 @@ class Formulation:
         :class:`~ipp_opt.planning.flyable.NLPTiming` (near time-optimal, IPOPT);
         ``None`` (the default) flies the uniformly scaled plan.
     refine : optional gradient refinement after the optimiser (or after greedy),
-        e.g. :class:`~ipp_opt.planning.refine.SurrogateRefinement`; ``None`` (the
+        e.g. :class:`~ipp_opt.planning.refine.SurrogateRefinement` (information replans
+        only: with a time-varying objective its classification draws are not refined,
+        and an objective it cannot refine at all is refused here); ``None`` (the
         default) skips it.
     repairs : :class:`~ipp_opt.planning.flyable.Repairs`, the flyable-plan repairs
         and their order (default: scale, stretch, densify, qp).
     """
 
     name: str = "time-varying-global"
-    objective: object = field(default_factory=TimeVarying)
-    optimiser: CMAES | None = field(default_factory=CMAES)
-    generator: object = field(default_factory=ClosedFormMinSnap)
-    retimer: object = field(default_factory=lambda: ToppraCheck())
+    objective: Objective = field(default_factory=TimeVarying)
+    optimiser: Optimiser | None = field(default_factory=CMAES)
+    generator: TrajectoryGenerator = field(default_factory=ClosedFormMinSnap)
+    retimer: Retimer | None = field(default_factory=lambda: ToppraCheck())
     lattice: Lattice = field(default_factory=Lattice)
     horizon: int = 7
     n_intermediate: int = 1
     gain: str = "sampled"
     replan_after: int | None = None
-    acceptance: object = field(default_factory=ReplanDraws)
-    refine: object | None = None
-    terminal: object | None = None
-    timing: object | None = None
-    repairs: Repairs = field(default_factory=Repairs)
+    acceptance: AcceptanceRule = field(default_factory=ReplanDraws)
+    refine: Refinement | None = None
+    terminal: TerminalFactory | None = None
+    timing: Timing | None = None
+    repairs: RepairSteps = field(default_factory=Repairs)
 
     def __post_init__(self):
         if self.gain not in GAIN_MODELS:
@@ -182,6 +195,11 @@ class Formulation:
             lo = 1 if name == "horizon" else 0
             if isinstance(v, bool) or int(v) != v or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if self.refine is not None and not self.refine.refines(self.objective):
+            raise ValueError(
+                f"refine {type(self.refine).__name__} refines no replan scored with the "
+                f"objective {self.objective!r}: drop the refinement or change the objective"
+            )
 
     def plan(
         self,
@@ -328,7 +346,7 @@ class Formulation:
             status["optimiser"] = "none"
             return greedy
         decode = None
-        if getattr(self.optimiser, "lattice", False):  # search sequences of lattice points
+        if self.optimiser.lattice:  # search sequences of lattice points
             decode = LatticeDecoder(lattice, vps.is_global, ev.start.position, ev.geometric)
         res = self.optimiser.minimise(
             ev.cost,
@@ -374,7 +392,7 @@ class Formulation:
 
     def _flown(self, scenario, state, ev, greedy, best, accept, status):
         """The plan to fly: the greedy and the optimised paths (and the acceptance rule's
-        ``extra_candidates``, if it has them) made flyable (exact timing, repairs,
+        ``extra_candidates``) made flyable (exact timing, repairs,
         checks), one chosen by the acceptance rule; if none can be flown, a safe plan.
         Returns ``(candidate, knot_of, greedy utility)`` (knot_of: the trajectory knot of
         the start and of each viewpoint, ``None`` for a safe plan flown whole; the
@@ -384,8 +402,9 @@ class Formulation:
         tries = [("greedy", greedy)]
         if best is not greedy:
             tries.append(("optimised", best))
-            extra = getattr(self.acceptance, "extra_candidates", None)
-            for label, w in (extra(greedy.waypoints, best.waypoints) if extra else {}).items():
+            for label, w in self.acceptance.extra_candidates(
+                greedy.waypoints, best.waypoints
+            ).items():
                 tries.append((label, ev.evaluate(w)))
         for label, cand in tries:
             got, why = make_flyable(

@@ -37,7 +37,8 @@ import numpy as np
 
 from ipp_opt._ipopt import ipopt_options
 from ipp_opt.planning.evaluation import PathEvaluator, path_points
-from ipp_opt.planning.objectives import Information
+from ipp_opt.planning.objectives import Information, TimeVarying
+from ipp_opt.planning.parts import Objective
 from ipp_opt.planning.surrogate import DEFAULT_SHARPNESS, InformationSurrogate
 
 SIGMOID_TAIL = 8.0  # footprint sigmoids are below e^-8 beyond this many 1/sharpness outside
@@ -69,7 +70,7 @@ class RefineContext:
 
     scenario: object
     grid: object
-    objective: object
+    objective: Objective
     start: object
     waypoints: np.ndarray
     first_image_s: float
@@ -184,6 +185,19 @@ class SurrogateRefinement:
         _positive("tol", self.tol)
         _positive("max_wall_s", self.max_wall_s)
 
+    def refines(self, objective) -> bool:
+        """Whether it refines any replan scored with ``objective``: an
+        :class:`~ipp_opt.planning.objectives.Information` one, or a
+        :class:`~ipp_opt.planning.objectives.TimeVarying` one with an information part
+        (then only the replans whose draw is information are refined; the others are
+        recorded ``refine = "skipped: ..."``)."""
+        if isinstance(objective, TimeVarying):
+            return any(
+                isinstance(o, Information)
+                for o in (objective.information, objective.classification)
+            )
+        return isinstance(objective, Information)
+
     def refine(self, context: RefineContext) -> RefineResult:
         """Refine ``context.waypoints``; see the module docstring."""
         wall0 = time.perf_counter()
@@ -200,8 +214,7 @@ class SurrogateRefinement:
             )
 
         if not isinstance(context.objective, Information):
-            name = getattr(context.objective, "name", type(context.objective).__name__)
-            return skipped(f"objective {name!r} has no smooth surrogate")
+            return skipped(f"objective {context.objective.name!r} has no smooth surrogate")
         sc = context.scenario
         ev = PathEvaluator(
             sc,
