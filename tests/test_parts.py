@@ -144,7 +144,8 @@ def test_the_docs_part_interfaces_are_the_codes():
     section = doc.split("## Part interfaces", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"`(\w+)\.(\w+)\(([^`]*)\)`", section)
     documented = {(p, m) for p, m, _ in rows}
-    want = {(proto.__name__, m) for proto in SLOTS.values() for m in _methods(proto)}
+    protocols = [*SLOTS.values(), parts.TerminalValue]
+    want = {(proto.__name__, m) for proto in protocols for m in _methods(proto)}
     assert documented == want
     for protocol, method, args in rows:
         assert args == _signature(getattr(getattr(parts, protocol), method)), (protocol, method)
