@@ -62,7 +62,7 @@ def test_the_names_are_the_old_registrys():
 @pytest.mark.parametrize("name", sorted(OLD))
 def test_every_formulation_is_the_old_one_and_reads_back_as_itself(name):
     f = formulations.get(name)
-    assert repr(f) == OLD[name]["repr"]
+    assert repr(f) == repr(old(name))  # the old spellings read as the new (checks="plans")
     assert formulation_io.same(f, old(name))
     text = formulation_io.dumps(f)
     back = formulation_io.loads(text)
@@ -84,7 +84,7 @@ def test_show_prints_a_table_that_runs_as_the_same_formulation(name, tmp_path, c
     assert out.startswith(f"# {formulations.describe(name)}\n")
     path = tmp_path / "f.toml"
     path.write_text(out)
-    assert repr(formulations.from_file(path)) == OLD[name]["repr"]
+    assert repr(formulations.from_file(path)) == repr(old(name))
 
 
 def test_the_catalogue_files_are_short_and_named_by_their_file():

@@ -149,3 +149,16 @@ def test_the_docs_part_interfaces_are_the_codes():
     assert documented == want
     for protocol, method, args in rows:
         assert args == _signature(getattr(getattr(parts, protocol), method)), (protocol, method)
+
+
+def test_the_old_spelling_of_checks_is_read_as_the_new():
+    from ipp_opt import formulation_io
+
+    assert Rollout().checks == "plan-ends"
+    old = Rollout(continuation="plans", dominance=True, checks="plans")
+    assert old == Rollout(continuation="plans", dominance=True)
+    f = dataclasses.replace(formulations.get("information-global-dominant-nlp"))
+    text = formulation_io.dumps(f)
+    assert 'checks = "plan-ends"' in text
+    back = formulation_io.loads(text.replace('checks = "plan-ends"', 'checks = "plans"'))
+    assert formulation_io.same(back, f) and back.acceptance.checks == "plan-ends"

@@ -70,7 +70,9 @@ class AcceptanceContext:
 
 
 CONTINUATIONS = ("hops", "plans")
-CHECKS = ("plans", "every-image")
+CHECKS = ("plan-ends", "every-image")
+# old spellings of Rollout.checks, still read ("plans" was also a continuation's name)
+OLD_CHECKS = {"plans": "plan-ends"}
 
 
 @dataclass(frozen=True)
@@ -163,7 +165,8 @@ class Rollout:
     waypoints to the optimised ones (:meth:`extra_candidates`, labels
     ``"optimised-<fraction>"``), tried in order; the first that dominates is flown.
 
-    ``checks`` (with ``dominance``): ``"plans"`` (default) compares the curves, linear
+    ``checks`` (with ``dominance``): ``"plan-ends"`` (default; the old spelling
+    ``"plans"`` is read as it) compares the curves, linear
     between plan ends, every :data:`CHECK_EVERY_S` from when both plans have ended;
     ``"every-image"`` compares the value after every image, from the plan's first to
     the end of the budget (each image's gain from
@@ -179,13 +182,14 @@ class Rollout:
     dominance: bool = False
     value: object | None = None
     shrink: tuple[float, ...] = ()
-    checks: str = "plans"
+    checks: str = "plan-ends"
 
     def __post_init__(self):
         _check_draws(self.draws)
+        object.__setattr__(self, "checks", OLD_CHECKS.get(self.checks, self.checks))
         if self.checks not in CHECKS:
             raise ValueError(f"acceptance.checks must be one of {CHECKS}, got {self.checks!r}")
-        if self.checks != "plans" and not self.dominance:
+        if self.checks != "plan-ends" and not self.dominance:
             raise ValueError(f"acceptance.checks={self.checks!r} needs acceptance.dominance=True")
         shrink = tuple(self.shrink)
         if shrink and (not self.dominance or not all(0.0 < a < 1.0 for a in shrink)):
