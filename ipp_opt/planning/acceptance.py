@@ -35,8 +35,7 @@ import numpy as np
 from ipp_opt.belief import OccupancyGrid
 from ipp_opt.constraints import limits_of
 from ipp_opt.planning.evaluation import PathEvaluator
-from ipp_opt.planning.objectives import TimeVarying
-from ipp_opt.planning.parts import Objective
+from ipp_opt.planning.objectives import Objective, TimeVarying
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState

@@ -16,11 +16,38 @@ if it changes with time, ``at(t, budget_s, rng)`` (docs/formulations.md).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ipp_opt.belief import entropy_bits, logit
+
+
+@runtime_checkable
+class Objective(Protocol):
+    """What a unit of information is (:mod:`ipp_opt.planning.objectives`).
+
+    Attributes
+    ----------
+    name : str
+        Recorded as the replan's ``objective``.
+    """
+
+    name: str
+
+    def at(self, t: float, budget_s: float, rng: np.random.Generator) -> Objective:
+        """The objective to score with at mission time ``t`` (s) of a ``budget_s`` (s)
+        mission; a fixed objective returns itself, a time-varying one draws from ``rng``.
+        """
+        ...
+
+    def cell_value(self, scenario) -> Callable[[np.ndarray], np.ndarray]:
+        """A function of a log-odds array (float32 or float64, any shape) giving the
+        per-cell value (same shape) whose drop is the gain.  May raise ``TypeError``
+        for an objective that must be resolved with :meth:`at` first."""
+        ...
 
 
 def rate(gain: float, time_s: float, min_time_s: float) -> float:

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
+from ipp_opt.planning.objectives import Objective
 from ipp_opt.trajectory.generator import TrajectoryGenerator
 
 if TYPE_CHECKING:
@@ -37,31 +38,6 @@ __all__ = [
     "Timing",
     "TrajectoryGenerator",
 ]
-
-
-@runtime_checkable
-class Objective(Protocol):
-    """What a unit of information is (:mod:`ipp_opt.planning.objectives`).
-
-    Attributes
-    ----------
-    name : str
-        Recorded as the replan's ``objective``.
-    """
-
-    name: str
-
-    def at(self, t: float, budget_s: float, rng: np.random.Generator) -> Objective:
-        """The objective to score with at mission time ``t`` (s) of a ``budget_s`` (s)
-        mission; a fixed objective returns itself, a time-varying one draws from ``rng``.
-        """
-        ...
-
-    def cell_value(self, scenario) -> Callable[[np.ndarray], np.ndarray]:
-        """A function of a log-odds array (float32 or float64, any shape) giving the
-        per-cell value (same shape) whose drop is the gain.  May raise ``TypeError``
-        for an objective that must be resolved with :meth:`at` first."""
-        ...
 
 
 @runtime_checkable

@@ -37,8 +37,7 @@ import numpy as np
 
 from ipp_opt._ipopt import ipopt_options
 from ipp_opt.planning.evaluation import PathEvaluator, path_points
-from ipp_opt.planning.objectives import Information, TimeVarying
-from ipp_opt.planning.parts import Objective
+from ipp_opt.planning.objectives import Information, Objective, TimeVarying
 from ipp_opt.planning.surrogate import DEFAULT_SHARPNESS, InformationSurrogate
 
 SIGMOID_TAIL = 8.0  # footprint sigmoids are below e^-8 beyond this many 1/sharpness outside
