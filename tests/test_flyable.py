@@ -190,9 +190,9 @@ def scenarios(draw, budget_s=BUDGET_S):
     return sc if weeds is None else dataclasses.replace(sc, weeds=weeds)
 
 
-# fast tier: one scenario, 20 s missions (two or three replans); slow tier: four, 30 s
+# fast tier: one scenario, 12 s missions (a replan or two); slow tier: four, 30 s
 @pytest.mark.parametrize(
-    "examples, budget_s", [(1, 20.0), pytest.param(4, BUDGET_S, marks=pytest.mark.slow)]
+    "examples, budget_s", [(1, 12.0), pytest.param(4, BUDGET_S, marks=pytest.mark.slow)]
 )
 def test_random_valid_scenarios_finish_for_every_formulation(examples, budget_s):
     # every seed formulation, and one of each added part (they share the rest)

@@ -117,8 +117,15 @@ SMOOTH = {"information-global-rollout"}
 
 # information-global-refined was recorded too, but IPOPT's wall-time limit
 # (SurrogateRefinement.max_wall_s = 0.25 s) makes its missions depend on the machine's load
+FLY_FAST = {"information-global-rollout", "classification-global"}  # the rest: slow tier
+
+
 @pytest.mark.parametrize(
-    "name", sorted(set(BEFORE["fingerprints"]) - {"information-global-refined"})
+    "name",
+    [
+        n if n in FLY_FAST else pytest.param(n, marks=pytest.mark.slow)
+        for n in sorted(set(BEFORE["fingerprints"]) - {"information-global-refined"})
+    ],
 )
 def test_missions_fly_as_before(name):
     from goldens import COARSE, METRIC_RTOL, METRICS, decisions, numbers

@@ -47,8 +47,8 @@ def _docs_commands():
     return [shlex.split(ln[2:]) for ln in lines if ln.startswith("$ ")]
 
 
-@pytest.mark.parametrize("on_dask", [False, pytest.param(True, marks=pytest.mark.slow)])
-def test_the_docs_plugin_example_runs_in_mission_show_and_sweeps(tmp_path, on_dask):
+@pytest.mark.parametrize("sweeps", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_the_docs_plugin_example_runs_in_mission_show_and_sweeps(tmp_path, sweeps):
     files = dict(re.findall(r"```(?:python|toml) title=([\w.-]+)\n(.*?)```", SECTION, re.S))
     assert set(files) == {"weed_plugin.py", "weed-squared.toml"}
     for name, text in files.items():
@@ -70,6 +70,10 @@ def test_the_docs_plugin_example_runs_in_mission_show_and_sweeps(tmp_path, on_da
     summary = json.loads((tmp_path / "out" / "weed" / "summary.json").read_text())
     assert summary["formulation"] == "weed-weighted-local" and summary["budget_s"] == 10.0
 
+    # the table show printed reads back, with the plugin
+    _cli(["--plugin", "weed_plugin.py", "formulations", "show", "shown.toml"], tmp_path)
+    if not sweeps:  # the sweeps (spawned processes, Dask) are the slow tier's
+        return
     assert "--jobs" in study  # spawned local processes import the plugin themselves
     _cli(short(study), tmp_path)
     local = tmp_path / "out" / "weed-study"
@@ -80,11 +84,6 @@ def test_the_docs_plugin_example_runs_in_mission_show_and_sweeps(tmp_path, on_da
         for seed in (0, 1):
             rec = json.loads((local / "trials" / f / f"seed-{seed}.json").read_text())
             assert rec["status"] == "ok", rec["error"]
-    # the table show printed reads back, with the plugin
-    _cli(["--plugin", "weed_plugin.py", "formulations", "show", "shown.toml"], tmp_path)
-
-    if not on_dask:
-        return
     pytest.importorskip("distributed")
     i = study.index("--jobs")
     on_dask = [*study[:i], "--dask-local", "1", *study[i + 2 :]]

@@ -73,7 +73,7 @@ def l_field_scenario(budget_s=80.0) -> Scenario:
     "name",
     [
         "information-none",
-        "information-global",
+        pytest.param("information-global", marks=pytest.mark.slow),
         pytest.param("time-varying-local-rollout", marks=pytest.mark.slow),
     ],
 )
