@@ -61,6 +61,7 @@ from ipp_opt.experiments.trials import (  # noqa: F401 - re-exported: the sweep 
     check_trial_count,
     parse_formulations,
     parse_seeds,
+    read_schema_json,
     read_settings,
     read_settings_json,
     read_trial,
@@ -86,6 +87,16 @@ _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 # ------------------------------------------------------------------------- settings
 
 
+def _out_folder(out) -> tuple[str, Path]:
+    """``(text, path)`` of an ``--out`` that may name a folder: not empty, not a file."""
+    text = os.fspath(out)
+    if not str(text).strip():
+        raise ValueError(f"--out must name a folder, got {text!r}")
+    if Path(text).exists() and not Path(text).is_dir():
+        raise ValueError(f"--out {text!r} exists and is not a folder")
+    return text, Path(text)
+
+
 def check_out(out) -> Path:
     """``out`` as a :class:`Path` if a sweep may write there, else ``ValueError``.
 
@@ -93,12 +104,7 @@ def check_out(out) -> Path:
     existing file, a non-empty folder of something else and a path that belongs to
     another sweep folder (:func:`sweep_owner`) are refused.  Nothing is written.
     """
-    text = os.fspath(out)
-    if not str(text).strip():
-        raise ValueError(f"--out must name a folder, got {text!r}")
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {text!r} exists and is not a folder")
+    text, out = _out_folder(out)
     owner = sweep_owner(out)
     if owner is not None:
         raise ValueError(
@@ -569,16 +575,7 @@ SUITE_FILE = "suite.json"
 def read_suite(out) -> dict:
     """``out/suite.json`` as a dict: ``schema`` and ``scenarios``, a list of ``{"name",
     "sha256"}`` (the SHA-256 of the scenario's TOML as its sweep records it)."""
-    path = Path(out) / SUITE_FILE
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{Path(out)} is not a suite study folder (no {SUITE_FILE})") from None
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path} cannot be read: {exc}") from None
-    if not isinstance(data, dict) or data.get("schema") != SUITE_SCHEMA:
-        raise ValueError(f"{path} is not an {SUITE_SCHEMA} file")
-    return data
+    return read_schema_json(out, SUITE_FILE, SUITE_SCHEMA, "suite study folder")
 
 
 def suite_specs(scenarios: dict, formulations, seeds) -> dict[str, SweepSpec]:
@@ -613,12 +610,7 @@ def _check_suite_out(out, specs: dict[str, SweepSpec], allow_version_change: boo
 def check_out_suite(out) -> Path:
     """``out`` as a :class:`Path` if a suite study may write there: new, empty or a suite
     study folder (``suite.json``); never a sweep folder or a folder inside one."""
-    text = os.fspath(out)
-    if not str(text).strip():
-        raise ValueError(f"--out must name a folder, got {text!r}")
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {text!r} exists and is not a folder")
+    text, out = _out_folder(out)
     if (out / "sweep.json").exists():
         raise ValueError(f"--out {text!r} is a sweep folder, not a suite study folder")
     owner = sweep_owner(out)

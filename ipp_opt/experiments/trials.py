@@ -277,18 +277,24 @@ def version_changes(recorded: dict, installed: dict) -> list[tuple[str, str, str
     ]
 
 
-def read_settings_json(out) -> dict:
-    """``out/sweep.json`` as a dict (schema checked)."""
-    path = Path(out) / "sweep.json"
+def read_schema_json(out, name: str, schema: str, what: str) -> dict:
+    """``out/name`` as a dict whose ``schema`` is ``schema``; ``what`` names the folder in
+    the message when the file is missing (e.g. ``"sweep folder"``)."""
+    path = Path(out) / name
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
-        raise ValueError(f"{Path(out)} is not a sweep folder (no sweep.json)") from None
+        raise ValueError(f"{Path(out)} is not a {what} (no {name})") from None
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path} cannot be read: {exc}") from None
-    if not isinstance(data, dict) or data.get("schema") != SWEEP_SCHEMA:
-        raise ValueError(f"{path} is not an {SWEEP_SCHEMA} file")
+    if not isinstance(data, dict) or data.get("schema") != schema:
+        raise ValueError(f"{path} is not an {schema} file")
     return data
+
+
+def read_settings_json(out) -> dict:
+    """``out/sweep.json`` as a dict (schema checked)."""
+    return read_schema_json(out, "sweep.json", SWEEP_SCHEMA, "sweep folder")
 
 
 def read_settings(out) -> SweepSpec:
