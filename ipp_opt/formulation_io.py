@@ -52,7 +52,7 @@ from ipp_opt.planning.acceptance import HoldOut, ReplanDraws, Rollout
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower
 from ipp_opt.planning.flyable import NLPTiming, Repairs
-from ipp_opt.planning.lattice import Lattice
+from ipp_opt.planning.lattice import FootprintLattice, Lattice
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying
 from ipp_opt.planning.planner import Formulation, ToppraCheck
 from ipp_opt.planning.refine import SurrogateRefinement
@@ -187,6 +187,7 @@ for _group, _kind, _cls, _factory in (
     ("generator", "minsnap", ClosedFormMinSnap, False),
     ("retimer", "toppra", ToppraCheck, False),
     ("lattice", "multiresolution", Lattice, False),
+    ("lattice", "footprint", FootprintLattice, False),
     ("repairs", "standard", Repairs, False),
 ):
     register_part(_group, _kind, _cls, factory=_factory)

@@ -90,6 +90,94 @@ class Lattice:
         return points[keep]
 
 
+@dataclass(frozen=True)
+class FootprintLattice:
+    """Levels of viewpoint grids spaced in camera footprints, so a larger field gets more.
+
+    Level ``i`` at ``altitudes[i]`` metres spreads ``kx × ky`` points evenly over the
+    field inset by half the footprint (as :class:`Lattice` does), with
+    ``k = 1 + round(L / (spacing · w))`` along each axis: ``w`` the footprint's width
+    there (m, :meth:`~ipp_opt.sensor.Camera.half_extent` × 2) and ``L`` the inset
+    extent (m; ``k = 1``, the middle, where the footprint is wider than the field).
+
+    With ``spacing = 1.35`` the seed paper's 50 × 50 m field gets exactly the paper's
+    lattice (4 × 4, 3 × 3, 2 × 2, 1 point: :class:`Lattice`'s defaults, and the same
+    points); on a larger field the points keep the paper's density in footprints
+    instead of spreading 16 points ever further apart, which leaves most of a 1 ha
+    field unreachable to greedy selection.  The window of ``spacing`` that gives the
+    paper's counts on its field is (1.333, 1.394].
+
+    ``max_points`` bounds the lattice (the planner's cost grows with it): a field that
+    would need more gets its spacing widened evenly until it fits.  Polygon fields
+    drop points as :class:`Lattice` does.
+    """
+
+    altitudes: tuple[float, ...] = (8.0, 14.0, 20.0, 26.0)
+    spacing: float = 1.35
+    max_points: int = 1500
+
+    def __post_init__(self):
+        Lattice(self.altitudes, (1,) * max(len(tuple(self.altitudes)), 1))  # same checks
+        object.__setattr__(self, "altitudes", tuple(float(a) for a in self.altitudes))
+        s = self.spacing
+        if isinstance(s, bool) or not isinstance(s, int | float) or not math.isfinite(s) or s <= 0:
+            raise ValueError(f"lattice.spacing must be a positive number, got {s!r}")
+        n = self.max_points
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < len(self.altitudes):
+            raise ValueError(
+                f"lattice.max_points must be an integer >= the number of levels "
+                f"({len(self.altitudes)}), got {n!r}"
+            )
+        object.__setattr__(self, "spacing", float(s))
+        object.__setattr__(self, "max_points", int(n))
+
+    def counts(self, field: FieldSpec, camera: Camera) -> list[tuple[int, int]]:
+        """``(kx, ky)`` per level on ``field`` (after any widening for ``max_points``)."""
+        if field.boundary is None:
+            ex, ey = float(field.size_x), float(field.size_y)
+        else:
+            x0, y0, x1, y1 = (float(v) for v in field.region.bounds)
+            ex, ey = x1 - x0, y1 - y0
+        spacing = self.spacing
+        while True:
+            out = []
+            for h in self.altitudes:
+                wx, wy = (2.0 * float(v) for v in camera.half_extent(h))
+                out.append((_count(ex - wx, spacing * wx), _count(ey - wy, spacing * wy)))
+            if sum(kx * ky for kx, ky in out) <= self.max_points:
+                return out
+            spacing *= 1.05
+
+    def points(self, field: FieldSpec, camera: Camera) -> np.ndarray:
+        """(M, 3) array of viewpoints, metres (x, y, altitude), level by level."""
+        if field.boundary is None:
+            x0, y0, x1, y1 = 0.0, 0.0, float(field.size_x), float(field.size_y)
+        else:
+            x0, y0, x1, y1 = (float(v) for v in field.region.bounds)
+        out = []
+        for h, (kx, ky) in zip(self.altitudes, self.counts(field, camera), strict=True):
+            hx, hy = (float(v) for v in camera.half_extent(h))
+            gx, gy = np.meshgrid(_spread(kx, x0 + hx, x1 - hx), _spread(ky, y0 + hy, y1 - hy))
+            out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(kx * ky, h)]))
+        points = np.concatenate(out)
+        if field.is_rectangle:
+            return points
+        keep = clear(field, points[:, :2], CLEARANCE_M)
+        if not keep.any():
+            raise ValueError(
+                f"no lattice viewpoint lies {CLEARANCE_M} m inside field.boundary and outside "
+                f"field.no_fly (altitudes {self.altitudes}, spacing {self.spacing})"
+            )
+        return points[keep]
+
+
+def _count(extent: float, spacing: float) -> int:
+    """Points along an inset extent (m) at about ``spacing`` (m) apart: at least 1."""
+    if extent <= 0.0:
+        return 1
+    return 1 + int(math.floor(extent / spacing + 0.5))
+
+
 @dataclass(frozen=True, eq=False)
 class LatticeDecoder:
     """Maps a plan's viewpoints onto the lattice, the kind of path greedy flies.

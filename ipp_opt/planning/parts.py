@@ -28,6 +28,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "AcceptanceRule",
+    "CandidateLattice",
     "Objective",
     "Optimiser",
     "Refinement",
@@ -157,6 +158,20 @@ class TerminalValue(Protocol):
     def value(self, ev, logodds: np.ndarray, end: np.ndarray) -> tuple[float, float]:
         """``(gain, seconds)`` of the next step from ``end`` ((3,) m) on the belief
         ``logodds`` ((ny, nx)), valued by the evaluator ``ev``'s cell value."""
+        ...
+
+
+@runtime_checkable
+class CandidateLattice(Protocol):
+    """A :attr:`Formulation.lattice`: the candidate viewpoints greedy selection picks
+    from (:class:`~ipp_opt.planning.lattice.Lattice`,
+    :class:`~ipp_opt.planning.lattice.FootprintLattice`)."""
+
+    def points(self, field, camera) -> np.ndarray:
+        """(M, 3) viewpoints (m: x, y, altitude) over ``field`` (a
+        :class:`~ipp_opt.field.FieldSpec`) for ``camera``
+        (:class:`~ipp_opt.sensor.Camera`), level by level, clear of its boundary and
+        no-fly zones."""
         ...
 
 

@@ -39,6 +39,7 @@ from ipp_opt.planning.lattice import Lattice, LatticeDecoder
 from ipp_opt.planning.objectives import TimeVarying
 from ipp_opt.planning.parts import (
     AcceptanceRule,
+    CandidateLattice,
     Objective,
     Optimiser,
     Refinement,
@@ -168,7 +169,7 @@ class Formulation:
     optimiser: Optimiser | None = field(default_factory=CMAES)
     generator: TrajectoryGenerator = field(default_factory=ClosedFormMinSnap)
     retimer: Retimer | None = field(default_factory=lambda: ToppraCheck())
-    lattice: Lattice = field(default_factory=Lattice)
+    lattice: CandidateLattice = field(default_factory=Lattice)
     horizon: int = 7
     n_intermediate: int = 1
     gain: str = "sampled"

@@ -1,0 +1,112 @@
+"""The footprint lattice: the seed paper's lattice on the paper's field, the paper's density
+in footprints on any other (a property over random fields and cameras), bounded in size,
+its settings checked, and readable from a formulation file."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import formulations
+from ipp_opt import formulation_io, suite
+from ipp_opt.field import FieldSpec
+from ipp_opt.planning.lattice import FootprintLattice, Lattice
+from ipp_opt.planning.parts import CandidateLattice
+from ipp_opt.scenario import Scenario
+from ipp_opt.sensor import Camera
+
+
+def test_on_the_seed_field_it_is_the_papers_lattice_point_for_point():
+    s = Scenario()
+    assert np.array_equal(
+        FootprintLattice().points(s.field, s.camera), Lattice().points(s.field, s.camera)
+    )
+    # and so on every suite scenario flown on the seed field with the seed camera
+    for name in suite.names():
+        sc = suite.load(name)
+        if (sc.field.size_x, sc.field.size_y, sc.camera) == (50.0, 50.0, s.camera):
+            pts = FootprintLattice().points(sc.field, sc.camera)
+            assert np.array_equal(pts, Lattice().points(sc.field, sc.camera)), name
+
+
+def test_it_is_a_candidate_lattice_and_both_kinds_read_from_a_file(tmp_path):
+    assert isinstance(FootprintLattice(), CandidateLattice)
+    assert isinstance(Lattice(), CandidateLattice)
+    f = tmp_path / "f.toml"
+    f.write_text(
+        '[formulation]\nname = "fp"\nbase = "information-none-nlp"\n'
+        '[formulation.lattice]\nkind = "footprint"\nspacing = 1.2\n'
+    )
+    form = formulations.from_file(f)
+    assert form.lattice == FootprintLattice(spacing=1.2)
+    again = tmp_path / "again.toml"
+    again.write_text(formulation_io.dumps(form))
+    assert formulation_io.same(formulations.from_file(again), form)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    sx=st.integers(10, 400).map(float),
+    sy=st.integers(10, 400).map(float),
+    fov_x=st.floats(20.0, 100.0),
+    fov_y=st.floats(20.0, 100.0),
+    spacing=st.floats(0.5, 3.0),
+)
+def test_points_keep_the_stated_spacing_in_footprints(sx, sy, fov_x, fov_y, spacing):
+    field = FieldSpec(size_x=sx, size_y=sy, cell_size=1.0)
+    camera = Camera(fov_x_deg=fov_x, fov_y_deg=fov_y)
+    lat = FootprintLattice(spacing=spacing, max_points=10**6)
+    pts = lat.points(field, camera)
+    counts = lat.counts(field, camera)
+    assert len(pts) == sum(kx * ky for kx, ky in counts)
+    assert np.all(pts[:, 0] >= -1e-9) and np.all(pts[:, 0] <= sx + 1e-9)
+    assert np.all(pts[:, 1] >= -1e-9) and np.all(pts[:, 1] <= sy + 1e-9)
+    for h, (kx, ky) in zip(lat.altitudes, counts, strict=True):
+        level = pts[pts[:, 2] == h]
+        for axis, k, size in ((0, kx, sx), (1, ky, sy)):
+            w = 2.0 * float(camera.half_extent(h)[axis])
+            inset = size - w
+            values = np.unique(np.round(level[:, axis], 9))
+            assert len(values) == k
+            if k == 1:  # one point: the inset is under half a spacing (or negative)
+                assert inset < 0.5 * spacing * w + 1e-9
+                assert math.isclose(values[0], size / 2, abs_tol=1e-9)
+            else:  # rounding keeps every gap within [1/2, 3/2) of the stated spacing
+                gaps = np.diff(values)
+                assert np.allclose(gaps, gaps[0], atol=1e-9)
+                assert 0.5 * spacing * w - 1e-9 <= gaps[0] < 1.5 * spacing * w + 1e-9
+                assert math.isclose(values[0], w / 2, abs_tol=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(small=st.integers(10, 200), grow=st.integers(1, 3), n=st.integers(4, 400))
+def test_a_larger_field_never_gets_fewer_points_and_the_cap_holds(small, grow, n):
+    camera = Camera()
+    lat = FootprintLattice(max_points=10**6)
+    a = FieldSpec(size_x=float(small), size_y=float(small), cell_size=1.0)
+    b = FieldSpec(size_x=float(small * grow), size_y=float(small * grow), cell_size=1.0)
+    assert len(lat.points(b, camera)) >= len(lat.points(a, camera))
+    capped = FootprintLattice(max_points=n).points(b, camera)
+    assert len(lat.altitudes) <= len(capped) <= n
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"spacing": 0.0}, "lattice.spacing must be a positive number, got 0.0"),
+        ({"spacing": -1.0}, "lattice.spacing must be a positive number, got -1.0"),
+        ({"spacing": float("nan")}, "lattice.spacing must be a positive number, got nan"),
+        ({"spacing": True}, "lattice.spacing must be a positive number, got True"),
+        ({"max_points": 2}, "lattice.max_points must be an integer >= the number of levels"),
+        ({"max_points": 10.5}, "lattice.max_points must be an integer"),
+        ({"altitudes": (8.0, 4.0)}, "lattice.altitudes must increase"),
+        ({"altitudes": ()}, "lattice.altitudes and lattice.counts must be non-empty"),
+    ],
+)
+def test_bad_settings_name_the_key(kwargs, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        FootprintLattice(**kwargs)
