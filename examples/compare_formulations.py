@@ -4,6 +4,11 @@ A small-scale look at the seed paper's Figs. 3-4 (the paper averages 260 fields)
 Each seed fixes the field and the noise, so every formulation flies the same fields.
 
     .venv/bin/python examples/compare_formulations.py --seeds 5 --out out/compare
+    .venv/bin/python examples/compare_formulations.py --docs   # docs/figures/compare_5_seeds.*
+
+``--docs`` (5 seeds, the default formulations, about 2 minutes) redraws
+``docs/figures/compare_5_seeds.png`` and writes the table it is drawn from to
+``compare_5_seeds.json`` (checked by ``tests/test_docs_figures.py``).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from _docs import DOCS, write_numbers
 
 import formulations
 from ipp_opt import Scenario
@@ -34,7 +40,10 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--formulations", nargs="*", default=list(DEFAULT))
     ap.add_argument("--out", default="out/compare")
+    ap.add_argument("--docs", action="store_true", help="redraw docs/figures/compare_5_seeds.png")
     args = ap.parse_args()
+    if args.docs:
+        args.seeds, args.formulations = 5, list(DEFAULT)
     scen = Scenario()
     grid_t = np.linspace(0, scen.budget_s, 61)
     rows, curves = {}, {}
@@ -82,6 +91,12 @@ def main() -> None:
     b.legend(fontsize=8)
     fig.savefig(out / "compare.png", dpi=110)
     print(f"wrote {out}/compare.json and compare.png")
+    if args.docs:
+        png = DOCS / "compare_5_seeds.png"
+        fig.savefig(png, dpi=110)
+        numbers = {"seeds": args.seeds, "final": rows}
+        side = write_numbers(png, "examples/compare_formulations.py --docs", numbers)
+        print(f"wrote {png}, {side}")
 
 
 if __name__ == "__main__":

@@ -12,6 +12,9 @@ and entropy against time.
     .venv/bin/python examples/polygon_field.py --fast     # 30 s budget (the test suite)
     .venv/bin/python examples/polygon_field.py --docs     # regenerate docs/figures/
 
+``--docs`` also writes the numbers in the titles to ``docs/figures/polygon_field.json``
+(checked by ``tests/test_docs_figures.py``).
+
 The same field as a scenario file (``ipp-opt mission --scenario FILE``)::
 
     [field]
@@ -33,11 +36,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from _docs import write_numbers
 
 import formulations
 from ipp_opt._files import atomic_target
 from ipp_opt.constraints import check, for_scenario
-from ipp_opt.experiments.figures import paths_figure
+from ipp_opt.experiments.figures import paths_figure, paths_numbers
 from ipp_opt.field import FieldSpec
 from ipp_opt.planning.mission import run_mission
 from ipp_opt.scenario import Scenario, StartState
@@ -106,6 +110,10 @@ def main(argv=None) -> int:
     with atomic_target(out) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
     print(f"wrote {out}")
+    if args.docs:  # the numbers in the titles, checked by tests/test_docs_figures.py
+        numbers = {"budget_s": sc.budget_s, "constraints_ok": all_ok}
+        numbers.update(paths_numbers(results, f1=True))
+        print(f"wrote {write_numbers(out, 'examples/polygon_field.py --docs', numbers)}")
     return 0 if all_ok else 1
 
 

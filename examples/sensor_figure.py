@@ -11,7 +11,8 @@ Four panels against altitude, for the default scenario (or any ``Scenario``):
    for the maximum-likelihood image the planner simulates.
 
 Run: ``python examples/sensor_figure.py [--out PATH]`` (default
-``out/sensor_model.png``; ``--docs`` regenerates ``docs/figures/sensor_model.png``);
+``out/sensor_model.png``; ``--docs`` regenerates ``docs/figures/sensor_model.png`` and
+the peaks it prints, ``sensor_model.json``);
 prints the peaks.
 """
 
@@ -21,6 +22,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from _docs import write_numbers
 
 from ipp_opt import Scenario
 
@@ -247,6 +249,8 @@ def main(argv=None) -> None:
     args = parse(argv)
     peaks = sensor_figure(args.out)
     print(f"wrote {args.out}")
+    if args.docs:  # the peaks it prints, checked by tests/test_docs_figures.py
+        print(f"wrote {write_numbers(args.out, 'examples/sensor_figure.py --docs', peaks)}")
     print(
         f"noisy image: peak {peaks['expected_peak_bits']:.1f} bits at "
         f"{peaks['expected_peak_m']:.2f} m (8.66 m: {peaks['lawnmower_bits']:.1f} bits)"

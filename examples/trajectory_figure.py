@@ -6,7 +6,8 @@ the limits, the OSQP QP with the limits as constraints (velocity-ramp times), an
 closed-form path retimed time-optimally by TOPP-RA.
 
 Run: ``.venv/bin/python examples/trajectory_figure.py [--out PATH]`` (default
-``out/trajectory_limits.png``; ``--docs`` regenerates ``docs/figures/trajectory_limits.png``)
+``out/trajectory_limits.png``; ``--docs`` regenerates ``docs/figures/trajectory_limits.png``
+and the durations it prints, ``trajectory_limits.json``)
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import logging
 from pathlib import Path
 
 import numpy as np
+from _docs import write_numbers
 
 from ipp_opt.trajectory import (
     ClosedFormMinSnap,
@@ -52,7 +54,13 @@ def trajectories():
     return out
 
 
-def plot(path: Path) -> None:
+def numbers(trajs) -> dict:
+    """The numbers the figure prints: each trajectory's duration (s, the legend, rounded
+    to 1 s there) by its label."""
+    return {"duration_s": {label: float(traj.duration) for label, traj in trajs}}
+
+
+def plot(path: Path) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -62,7 +70,8 @@ def plot(path: Path) -> None:
     grid = fig.add_gridspec(2, 2, width_ratios=[2.2, 1])
     ax_v, ax_a = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0])
     ax_p = fig.add_subplot(grid[:, 1], projection="3d")
-    for (label, traj), color in zip(trajectories(), ("C0", "C1", "C2"), strict=True):
+    trajs = trajectories()
+    for (label, traj), color in zip(trajs, ("C0", "C1", "C2"), strict=True):
         t, pos, vel, acc = traj.sample(20.0)
         ax_v.plot(
             t, np.linalg.norm(vel, axis=1), color=color, label=f"{label}, {traj.duration:.0f} s"
@@ -88,6 +97,7 @@ def plot(path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return numbers(trajs)
 
 
 OUT = Path("out") / "trajectory_limits.png"
@@ -110,8 +120,10 @@ def parse(argv=None) -> argparse.Namespace:
 def main(argv=None) -> int:
     args = parse(argv)
     logging.disable(logging.WARNING)
-    plot(args.out)
+    drawn = plot(args.out)
     print(f"wrote {args.out}")
+    if args.docs:  # checked by tests/test_docs_figures.py
+        print(f"wrote {write_numbers(args.out, 'examples/trajectory_figure.py --docs', drawn)}")
     return 0
 
 

@@ -167,3 +167,127 @@ def test_examples_run_in_fast_mode(tmp_path, script, stems):
     )
     for stem in stems:
         _check_pair(tmp_path / stem)
+
+
+# ---- the mission figure and Fig. 1 on a short mission: colour by altitude, footprints,
+# steps, legends outside the data
+SHORT_S = 20.0  # s: four images, a replan or two
+
+
+@pytest.fixture(scope="module")
+def short_missions():
+    import formulations
+    from ipp_opt.planning.mission import run_mission
+
+    scenario = dataclasses.replace(Scenario(), budget_s=SHORT_S)
+    result = run_mission(scenario, formulations.get("information-none"), seed=1)
+    reference = run_mission(scenario, formulations.get("lawnmower"), seed=1)
+    return scenario, result, reference
+
+
+def _renderer(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def _legend_covers_no_axes(fig) -> None:
+    r = _renderer(fig)
+    (legend,) = fig.legends
+    box = legend.get_window_extent(r)
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent(r)), ax.get_label() or ax.get_title()
+    assert not any(ax.get_legend() for ax in fig.axes)  # no legend inside any panel
+
+
+def _altitude_mappables(fig):
+    """The scatters and line collections coloured through a norm (not the map image)."""
+    from matplotlib.collections import LineCollection, PathCollection
+
+    return [
+        c
+        for ax in fig.axes
+        for c in ax.collections
+        if isinstance(c, PathCollection | LineCollection) and c.get_array() is not None
+    ]
+
+
+def test_footprints_are_the_cameras_rectangles_clipped_to_the_field():
+    from ipp_opt.experiments.plots import footprints
+
+    sc = Scenario()
+    h = 5.0 / np.tan(np.radians(30.0))  # a 10 m square at the default 60-degree FoV
+    images = np.array([[0.0, 25.0, 25.0, h], [5.0, 2.0, 48.0, h], [10.0, 25.0, 25.0, 2 * h]])
+    rects = footprints(sc.camera, sc.field, images)
+    np.testing.assert_allclose(
+        rects, [[20, 30, 20, 30], [0, 7, 43, 50], [15, 35, 15, 35]], atol=1e-12
+    )
+    # a second formulation: the camera's cell windows cover the same ground to a cell
+    cell = sc.field.cell_size
+    for (x0, x1, y0, y1), (iy0, iy1, ix0, ix1) in zip(
+        rects, sc.camera.windows(sc.field, images[:, 1:]), strict=True
+    ):
+        assert abs(ix0 * cell - x0) <= cell and abs(ix1 * cell - x1) <= cell
+        assert abs(iy0 * cell - y0) <= cell and abs(iy1 * cell - y1) <= cell
+
+
+def test_mission_figure_colours_images_by_altitude_with_one_colour_bar(short_missions):
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    from ipp_opt.experiments.plots import mission_figure
+
+    scenario, result, reference = short_missions
+    fig = mission_figure(result, scenario, reference=reference)
+    _renderer(fig)  # a 3-D collection holds its (projected) segments once drawn
+    bars = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    assert len(fig.axes) == 6 and len(bars) == 2  # 3-D, map, entropy, F1 + two colour bars
+    assert sorted(b.get_ylabel() for b in bars) == ["P(weed)", "image altitude [m]"]
+    coloured = _altitude_mappables(fig)
+    # the images in 3-D and from above, and the footprints: one norm, 0 .. max altitude
+    assert len(coloured) == 3
+    assert {(c.norm.vmin, c.norm.vmax) for c in coloured} == {(0.0, 45.0)}
+    assert {c.get_cmap().name for c in coloured} == {"plasma"}
+    (lines,) = [c for c in fig.axes[0].collections if isinstance(c, Line3DCollection)]
+    assert len(lines.get_segments()) == len(result.images)  # one footprint per image
+    np.testing.assert_allclose(lines.get_array(), result.images[:, 3])
+    altitudes = [c.get_array() for c in coloured if c is not lines]
+    for a in altitudes:
+        np.testing.assert_allclose(a, result.images[:, 3])
+    assert len({len(a) for a in altitudes}) == 1 and len(altitudes[0]) >= 2
+    # the reference's path in 3-D, dashed
+    dashed = [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "--"]
+    assert len(dashed) == 1
+
+
+def test_mission_figure_draws_metrics_as_steps_and_its_legend_outside(short_missions):
+    from ipp_opt.experiments.plots import mission_figure
+
+    scenario, result, reference = short_missions
+    fig = mission_figure(result, scenario, reference=reference)
+    panels = [ax for ax in fig.axes if ax.get_ylabel().startswith(("map entropy", "F1"))]
+    curves = [ln for ax in panels for ln in ax.get_lines()]  # entropy, F1: mission, reference
+    assert len(curves) == 4
+    assert {ln.get_drawstyle() for ln in curves} == {"steps-post"}
+    _legend_covers_no_axes(fig)
+
+
+def test_paths_figure_shares_the_altitude_scale_and_titles_its_numbers(short_missions):
+    from ipp_opt.experiments.figures import panel_title, paths_figure, paths_numbers
+
+    scenario, result, reference = short_missions
+    results = [reference, result]
+    fig = paths_figure(results, scenario, f1=True)
+    coloured = _altitude_mappables(fig)
+    assert len(coloured) == 4  # per panel: the path and the images
+    assert {(c.norm.vmin, c.norm.vmax) for c in coloured} == {(0.0, 45.0)}
+    assert [ax.get_label() for ax in fig.axes].count("<colorbar>") == 1
+    assert [ax.get_title() for ax in fig.axes[:2]] == [
+        panel_title(m) for m in paths_numbers(results, f1=True)["missions"]
+    ]
+    assert panel_title({"formulation": "x", "entropy_bits": 698.6, "f1": 0.6949}) == (
+        "x: 699 bits, F1 0.69"
+    )
+    assert {ln.get_drawstyle() for ln in fig.axes[2].get_lines()} == {"steps-post"}
+    _legend_covers_no_axes(fig)

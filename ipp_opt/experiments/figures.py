@@ -198,7 +198,7 @@ def entropy_cdf_figure(cdf_csv, stem) -> list[Path]:
 
 
 def fig1_paths(results, scenario, stem) -> list[Path]:
-    """Seed Fig. 1: each mission's path (colour: altitude) and images over its final
+    """Seed Fig. 1: each mission's path and images (colour: altitude) over its final
     P(weed) map, side by side, and entropy against time.
 
     ``results``: :class:`~ipp_opt.planning.mission.MissionResult` s on the same seed
@@ -207,75 +207,92 @@ def fig1_paths(results, scenario, stem) -> list[Path]:
     return save(paths_figure(results, scenario), stem)
 
 
-def paths_figure(results, scenario, f1: bool = False):
-    """The figure of :func:`fig1_paths`, returned (not saved): one panel per mission
-    (path coloured by altitude, images, final P(weed); on a polygon field the cells
-    outside the boundary grey, the boundary outlined and the no-fly zones hatched red)
-    and entropy against time.  ``f1``: put the final F1 in each panel's title too.
-    """
+def paths_numbers(results, f1: bool = False) -> dict:
+    """The numbers :func:`paths_figure` prints, as plain JSON-ready values: the seed and,
+    per mission (in order), its formulation, final map entropy (bits) and, with ``f1``,
+    final F1.  The figure's titles are formatted from this (:func:`panel_title`), so a
+    test can recompute the numbers of a drawn figure with the code."""
+    missions = []
+    for r in results:
+        m = {"formulation": r.formulation, "entropy_bits": float(r.final.entropy_bits)}
+        if f1:
+            m["f1"] = float(r.final.f1)
+        missions.append(m)
+    return {"seed": int(results[0].seed), "missions": missions}
+
+
+def panel_title(mission: dict) -> str:
+    """A path panel's title from one entry of :func:`paths_numbers`' ``missions``."""
+    title = f"{mission['formulation']}: {mission['entropy_bits']:.0f} bits"
+    if "f1" in mission:
+        title += f", F1 {mission['f1']:.2f}"
+    return title
+
+
+def _path_panel(ax, r, scenario, norm, title: str):
+    """One mission over its final map: P(weed), the true weed cells, the path and the
+    images coloured by altitude (``norm``); returns the path's LineCollection."""
     from matplotlib.collections import LineCollection
 
-    from ipp_opt.experiments.plots import draw_field, map_cmap, masked_map, probability
+    from ipp_opt.experiments.plots import (
+        ALTITUDE_CMAP,
+        draw_field,
+        map_cmap,
+        masked_map,
+        probability,
+    )
 
     f = scenario.field
-    extent = (0, f.size_x, 0, f.size_y)
     xs, ys = f.cell_centres()
+    prob = masked_map(probability(r.logodds), f)
+    ax.imshow(prob, origin="lower", extent=(0, f.size_x, 0, f.size_y), cmap=map_cmap("Greens"),
+              vmin=0, vmax=1)  # fmt: skip
+    draw_field(ax, f)
+    wy, wx = np.nonzero(r.truth)
+    ax.scatter(xs[wx], ys[wy], s=6, marker="s", facecolors="none", edgecolors="k",
+               linewidths=0.4, label="true weed cells")  # fmt: skip
+    _, p, _, _ = r.trajectory.sample(5.0)
+    seg = np.stack([p[:-1, :2], p[1:, :2]], axis=1)
+    line = LineCollection(seg, cmap=ALTITUDE_CMAP, norm=norm, linewidths=1.6, zorder=4)
+    line.set_array(0.5 * (p[:-1, 2] + p[1:, 2]))
+    ax.add_collection(line)
+    im = r.images
+    ax.scatter(im[:, 1], im[:, 2], c=im[:, 3], cmap=ALTITUDE_CMAP, norm=norm, s=16, edgecolors="k",
+               linewidths=0.5, label="images (colour: altitude)", zorder=5)  # fmt: skip
+    ax.set(xlim=(0, f.size_x), ylim=(0, f.size_y), xlabel="x [m]", ylabel="y [m]", title=title,
+           aspect="equal")  # fmt: skip
+    return line
+
+
+def paths_figure(results, scenario, f1: bool = False):
+    """The figure of :func:`fig1_paths`, returned (not saved): one panel per mission
+    (path and images coloured by altitude on one scale with one colour bar, final
+    P(weed); on a polygon field the cells outside the boundary grey, the boundary
+    outlined and the no-fly zones hatched red) and entropy against time as steps (it
+    changes only at images).  The legend sits below the panels.  ``f1``: put the final F1
+    in each panel's title too.  The titles' numbers are :func:`paths_numbers`'.
+    """
+    from ipp_opt.experiments.plots import STEP, altitude_norm
+
     k = len(results)
-    fig = _figure(figsize=(4.3 * k + 4.6, 4.2))
+    fig = _figure(figsize=(4.3 * k + 4.6, 4.6))
     axes = fig.subplots(1, k + 1, gridspec_kw={"width_ratios": [1.0] * k + [1.15]})
-    zmax = scenario.limits.max_altitude
+    norm = altitude_norm(scenario)
+    numbers = paths_numbers(results, f1=f1)["missions"]
     line = None
-    for ax, r in zip(axes[:k], results, strict=True):
-        prob = masked_map(probability(r.logodds), f)
-        ax.imshow(prob, origin="lower", extent=extent, cmap=map_cmap("Greens"), vmin=0, vmax=1)
-        draw_field(ax, f)
-        wy, wx = np.nonzero(r.truth)
-        ax.scatter(
-            xs[wx],
-            ys[wy],
-            s=6,
-            marker="s",
-            facecolors="none",
-            edgecolors="k",
-            linewidths=0.4,
-            label="true weed cells",
-        )
-        _, p, _, _ = r.trajectory.sample(5.0)
-        seg = np.stack([p[:-1, :2], p[1:, :2]], axis=1)
-        line = LineCollection(seg, cmap="plasma", linewidths=1.6, zorder=4)
-        line.set_array(0.5 * (p[:-1, 2] + p[1:, 2]))
-        line.set_clim(0, zmax)
-        ax.add_collection(line)
-        ax.scatter(
-            r.images[:, 1], r.images[:, 2], s=10, c="k", marker="x", lw=0.8, label="images",
-            zorder=5,
-        )  # fmt: skip
-        title = f"{r.formulation}: {r.final.entropy_bits:.0f} bits"
-        if f1:
-            title += f", F1 {r.final.f1:.2f}"
-        ax.set(
-            xlim=(0, f.size_x),
-            ylim=(0, f.size_y),
-            xlabel="x [m]",
-            ylabel="y [m]",
-            title=title,
-            aspect="equal",
-        )
-        ax.legend(loc="upper right", fontsize=6, framealpha=0.8)
-    fig.colorbar(line, ax=list(axes[:k]), shrink=0.8, label="altitude [m]")
+    for ax, r, m in zip(axes[:k], results, numbers, strict=True):
+        line = _path_panel(ax, r, scenario, norm, panel_title(m))
+    fig.colorbar(line, ax=list(axes[:k]), shrink=0.8, label="altitude [m] (path and images)")
     ax = axes[k]
     for i, r in enumerate(results):
         s = r.series()
         style = "--" if r.formulation == REFERENCE else "-"
-        ax.step(
-            s["t"],
-            s["entropy_bits"],
-            style,
-            where="post",
-            color=_colour(r.formulation, i),
-            label=r.formulation,
-        )
+        ax.plot(s["t"], s["entropy_bits"], style, color=_colour(r.formulation, i),
+                label=r.formulation, **STEP)  # fmt: skip
     ax.set(xlabel="time [s]", ylabel="map entropy [bits]", title=f"seed {results[0].seed}")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
+    curves, names = ax.get_legend_handles_labels()
+    fig.legend(handles + curves, labels + names, loc="outside lower center",
+               ncol=len(labels) + len(names), fontsize=8, frameon=False)  # fmt: skip
     return fig

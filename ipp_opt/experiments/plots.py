@@ -19,7 +19,7 @@ import numpy as np
 
 from ipp_opt._files import atomic_target
 
-DPI = 100  # 1650 x 520 pixels at the figure's size
+DPI = 100  # 1650 x 560 pixels at the figure's size
 OUTSIDE_COLOUR = (0.86, 0.86, 0.86, 1.0)  # cells outside the boundary: light grey
 BOUNDARY_STYLE = {"edgecolor": "black", "linewidth": 1.4}
 ZONE_STYLE = {"facecolor": (0.84, 0.15, 0.16, 0.18), "edgecolor": "tab:red", "hatch": "///",
@@ -113,37 +113,71 @@ def draw_field_3d(ax, field, z: float = 0.0) -> None:
         )
 
 
-def mission_figure(result, scenario, path=None, reference=None):
-    """One mission at a glance, as a :class:`matplotlib.figure.Figure` (returned).
+ALTITUDE_CMAP = "plasma"  # image and path altitude, in every mission figure
+MISSION_COLOUR = "tab:red"  # the mission's path and curves
+REFERENCE_COLOUR = "0.35"  # the reference's (the lawnmower's), dashed
+MAP_CMAP = "Greens"  # P(weed): light where clear, so paths, images and footprints show
+STEP = {"drawstyle": "steps-post"}  # the metrics change only at images: hold until the next
 
-    If ``path`` is given the figure is also written there as PNG, atomically (a temporary
-    sibling renamed into place, so an existing file is always a complete figure).
 
-    Left: the flown 3-D path and its images over the final weed-probability map.
-    Middle: the same map from above, with the true weeds circled and the path.
-    Right: entropy and F1 against time, with ``reference`` (e.g. the lawnmower on
-    the same seed) dashed.
-    """
-    from matplotlib.figure import Figure
+def altitude_norm(scenario):
+    """The one altitude colour scale of a figure, ``0 .. limits.max_altitude`` (m): every
+    panel that colours by altitude shares it, so one colour bar reads them all."""
+    from matplotlib.colors import Normalize
 
+    return Normalize(vmin=0.0, vmax=float(scenario.limits.max_altitude))
+
+
+def footprints(camera, field, images) -> np.ndarray:
+    """The ground rectangle each image sees, clipped to the field's box.
+
+    ``images``: (K, 4) ``[t, x, y, z]`` (s, m); returns (K, 4) ``[x0, x1, y0, y1]`` (m):
+    the camera's footprint ``x ± hx, y ± hy`` with ``(hx, hy) = camera.half_extent(z)``
+    (:class:`ipp_opt.sensor.Camera`), cut to ``[0, size_x] × [0, size_y]``."""
+    im = np.asarray(images, dtype=float).reshape(-1, 4)
+    hx, hy = camera.half_extent(im[:, 3])
+    x, y = im[:, 1], im[:, 2]
+    return np.column_stack(
+        [
+            np.clip(x - hx, 0.0, field.size_x),
+            np.clip(x + hx, 0.0, field.size_x),
+            np.clip(y - hy, 0.0, field.size_y),
+            np.clip(y + hy, 0.0, field.size_y),
+        ]
+    )
+
+
+def draw_footprints_3d(ax, rects, altitudes, norm, z: float = 0.05):
+    """``rects`` ((K, 4) ``[x0, x1, y0, y1]``, m) as outlines on the plane ``z`` of the
+    3-D axes ``ax``, each edged in its image's altitude colour (``norm``); returns the
+    collection."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    x0, x1, y0, y1 = (rects[:, i] for i in range(4))
+    corners = np.stack(
+        [np.column_stack(c) for c in ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))], axis=1
+    )  # (K, 5, 2)
+    verts = np.concatenate([corners, np.full(corners.shape[:2] + (1,), z)], axis=2)
+    lines = Line3DCollection(
+        list(verts), cmap=ALTITUDE_CMAP, norm=norm, linewidths=0.6, alpha=0.7, zorder=4
+    )
+    lines.set_array(np.asarray(altitudes, dtype=float))
+    ax.add_collection3d(lines)
+    return lines
+
+
+def _map_3d(fig, cell, result, scenario, reference, norm):
+    """The 3-D panel: the final map on the ground, the image footprints, the flown path
+    and its images (colour: altitude) and the reference's path (dashed)."""
     f = scenario.field
-    prob = probability(result.logodds)
     xs, ys = f.cell_centres()
-    _, p, _, _ = result.trajectory.sample(5.0)
-    im = result.images
-    wy, wx = np.nonzero(result.truth)
-    extent = (0, f.size_x, 0, f.size_y)
-
-    fig = Figure(figsize=(16.5, 5.2), layout="constrained")
-    fig.get_layout_engine().set(wspace=0.06)  # the 3-D axes' labels are not laid out
-    gs = fig.add_gridspec(2, 3, width_ratios=(1.15, 1.0, 1.0))
-    ax3 = fig.add_subplot(gs[:, 0], projection="3d")
     X, Y = np.meshgrid(xs, ys)
-    ax3.plot_surface(
+    ax = fig.add_subplot(cell, projection="3d", computed_zorder=False)
+    ax.plot_surface(
         X,
         Y,
         np.zeros_like(X),
-        facecolors=map_cmap("viridis")(masked_map(prob, f)),
+        facecolors=map_cmap(MAP_CMAP)(masked_map(probability(result.logodds), f)),
         rstride=2,
         cstride=2,
         shade=False,
@@ -151,64 +185,124 @@ def mission_figure(result, scenario, path=None, reference=None):
         antialiased=False,
         zorder=0,
     )
-    draw_field_3d(ax3, f)
-    ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:red", lw=1.6, label="flown path", zorder=5)
-    ax3.scatter(im[:, 1], im[:, 2], im[:, 3], color="k", s=8, label="images", zorder=6)
-    ax3.set(
+    draw_field_3d(ax, f)
+    im = result.images
+    draw_footprints_3d(ax, footprints(scenario.camera, f, im), im[:, 3], norm)
+    if reference is not None:
+        _, q, _, _ = reference.trajectory.sample(5.0)
+        ax.plot(*q.T, "--", color=REFERENCE_COLOUR, lw=1.0, zorder=5)
+    _, p, _, _ = result.trajectory.sample(5.0)
+    ax.plot(*p.T, color=MISSION_COLOUR, lw=1.6, zorder=6)
+    ax.scatter(*im[:, 1:].T, c=im[:, 3], cmap=ALTITUDE_CMAP, norm=norm, s=14, edgecolors="k",
+               linewidths=0.3, depthshade=False, zorder=7)  # fmt: skip
+    ax.set(
         xlabel="x [m]",
         ylabel="y [m]",
         zlabel="altitude [m]",
         xlim=(0, f.size_x),
         ylim=(0, f.size_y),
         zlim=(0, scenario.limits.max_altitude),
-        title=f"{result.formulation}, seed {result.seed}",
+        title=f"{result.formulation}, seed {result.seed}: path, images and footprints",
     )
-    ax3.legend(loc="upper left", fontsize=8)
+    return ax
 
-    top = fig.add_subplot(gs[:, 1])
-    mesh = top.imshow(
-        masked_map(prob, f), origin="lower", extent=extent, cmap=map_cmap("viridis"), vmin=0,
-        vmax=1,
-    )  # fmt: skip
-    draw_field(top, f)
-    top.scatter(
-        xs[wx],
-        ys[wy],
-        s=28,
-        facecolors="none",
-        edgecolors="white",
-        linewidths=0.7,
-        label="true weed cells",
-    )
-    top.plot(p[:, 0], p[:, 1], color="tab:red", lw=1.0, alpha=0.9, label="path (from above)")
-    top.scatter(
-        im[:, 1],
-        im[:, 2],
-        c=im[:, 3],
-        cmap="autumn",
-        s=14,
+
+def _map_top(fig, cell, result, scenario, norm):
+    """The map from above: final P(weed) (its colour bar), the true weed cells, the
+    path and its images (colour: altitude)."""
+    f = scenario.field
+    xs, ys = f.cell_centres()
+    ax = fig.add_subplot(cell)
+    mesh = ax.imshow(
+        masked_map(probability(result.logodds), f),
+        origin="lower",
+        extent=(0, f.size_x, 0, f.size_y),
+        cmap=map_cmap(MAP_CMAP),
         vmin=0,
-        vmax=scenario.limits.max_altitude,
-        edgecolors="k",
-        linewidths=0.3,
-        label="images (colour: altitude)",
+        vmax=1,
     )
-    top.set(xlabel="x [m]", ylabel="y [m]", title="final P(weed) and true weeds")
-    top.legend(loc="upper right", fontsize=7, framealpha=0.8)
-    fig.colorbar(mesh, ax=top, shrink=0.8, label="P(weed)")
+    draw_field(ax, f)
+    wy, wx = np.nonzero(result.truth)
+    ax.scatter(xs[wx], ys[wy], s=10, marker="s", facecolors="none", edgecolors="k",
+               linewidths=0.5)  # fmt: skip
+    _, p, _, _ = result.trajectory.sample(5.0)
+    ax.plot(p[:, 0], p[:, 1], color=MISSION_COLOUR, lw=1.0, alpha=0.9)
+    im = result.images
+    ax.scatter(im[:, 1], im[:, 2], c=im[:, 3], cmap=ALTITUDE_CMAP, norm=norm, s=16,
+               edgecolors="k", linewidths=0.4, zorder=4)  # fmt: skip
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="final P(weed), true weeds, images")
+    fig.colorbar(mesh, ax=ax, shrink=0.8, label="P(weed)")
+    return ax
 
-    series = [(result, "-")] + ([(reference, "--")] if reference is not None else [])
-    axe = fig.add_subplot(gs[0, 2])
-    axf = fig.add_subplot(gs[1, 2], sharex=axe)
-    for r, style in series:
+
+def _metrics(fig, cells, series):
+    """Entropy and F1 against time as steps (constant between images) for each
+    ``(result, colour, linestyle)`` of ``series``."""
+    axe = fig.add_subplot(cells[0])
+    axf = fig.add_subplot(cells[1], sharex=axe)
+    for r, colour, ls in series:
         s = r.series()
-        axe.plot(s["t"], s["entropy_bits"], style, label=r.formulation)
-        axf.plot(s["t"], s["f1"], style, label=r.formulation)
+        axe.plot(s["t"], s["entropy_bits"], ls, color=colour, **STEP)
+        axf.plot(s["t"], s["f1"], ls, color=colour, **STEP)
     axe.set(ylabel="map entropy [bits]", title="entropy and F1 against time")
     axf.set(xlabel="time [s]", ylabel="F1 (weed cells)", ylim=(0, 1))
     for a in (axe, axf):
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+    return axe, axf
+
+
+def _mission_legend(fig, result, reference):
+    """One legend for the whole figure, below every panel (it covers no data)."""
+    from matplotlib.lines import Line2D
+
+    def marker(**kw):
+        return Line2D([], [], ls="none", **kw)
+
+    handles = [Line2D([], [], color=MISSION_COLOUR, lw=1.6, label=f"{result.formulation}: "
+                      "path and curves")]  # fmt: skip
+    if reference is not None:
+        label = f"{reference.formulation} (reference): path and curves"
+        handles.append(Line2D([], [], ls="--", color=REFERENCE_COLOUR, lw=1.2, label=label))
+    handles += [
+        marker(marker="o", mfc="tab:purple", mec="k", mew=0.4, label="images (colour: altitude)"),
+        Line2D([], [], color="tab:purple", lw=0.7, label="image footprints (colour: altitude)"),
+        marker(marker="s", mfc="none", mec="k", mew=0.5, ms=4, label="true weed cells"),
+    ]
+    return fig.legend(handles=handles, loc="outside lower center", ncol=len(handles),
+                      fontsize=8, frameon=False)  # fmt: skip
+
+
+def mission_figure(result, scenario, path=None, reference=None):
+    """One mission at a glance, as a :class:`matplotlib.figure.Figure` (returned).
+
+    If ``path`` is given the figure is also written there as PNG, atomically (a temporary
+    sibling renamed into place, so an existing file is always a complete figure).
+
+    Left: the flown 3-D path, its images and their footprints on the ground (the
+    camera's rectangle at each image's altitude, :func:`footprints`) over the final
+    weed-probability map, with ``reference``'s path (e.g. the lawnmower on the same seed)
+    dashed.  Middle: the same map from above, with the true weeds circled, the path and
+    the images.  Images and footprints are coloured by altitude on one scale
+    (:func:`altitude_norm`, its colour bar left of the 3-D panel).  Right: entropy and F1
+    against time as steps (they change only at images), ``reference`` dashed.  One
+    legend, below the panels.
+    """
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(16.5, 5.6), layout="constrained")
+    fig.get_layout_engine().set(wspace=0.06)  # the 3-D axes' labels are not laid out
+    gs = fig.add_gridspec(2, 3, width_ratios=(1.15, 1.0, 1.0))
+    norm = altitude_norm(scenario)
+    ax3 = _map_3d(fig, gs[:, 0], result, scenario, reference, norm)
+    fig.colorbar(ScalarMappable(norm=norm, cmap=ALTITUDE_CMAP), ax=ax3, location="left",
+                 shrink=0.7, pad=0.0, label="image altitude [m]")  # fmt: skip
+    _map_top(fig, gs[:, 1], result, scenario, norm)
+    series = [(result, MISSION_COLOUR, "-")]
+    if reference is not None:
+        series.append((reference, REFERENCE_COLOUR, "--"))
+    _metrics(fig, (gs[0, 2], gs[1, 2]), series)
+    _mission_legend(fig, result, reference)
     if path is not None:
         with atomic_target(Path(path)) as tmp:
             fig.savefig(tmp, dpi=DPI, format="png")

@@ -1,0 +1,141 @@
+"""The shipped docs figures' numbers, recomputed with the code.
+
+Each figure ``make figures`` draws writes its printed numbers beside it
+(``docs/figures/<name>.json``, examples/_docs.py).  These tests recompute them:
+
+- the lawnmower and the information objective with the velocity-ramp timing are smooth
+  (tests/goldens.py): their entropies and F1 must match within ``SMOOTH_RTOL``;
+- a chaotic formulation (the time-varying objective has a classification term) can fly
+  another, equally good mission on another CPU or BLAS: it is compared within the
+  goldens' coarse tolerances (``goldens.COARSE``), and exactly on this machine's numbers
+  is not promised;
+- the sensor peaks and the trajectory durations are deterministic arithmetic: within
+  ``ARITH_RTOL``.
+
+Fast: the lawnmower, the sensor and the trajectory figures (about 3 s).  Slow: the
+adaptive missions (fig1's time-varying-global, the polygon field's three).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+import formulations
+from ipp_opt.planning.mission import run_mission
+from ipp_opt.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs" / "figures"
+SMOOTH_RTOL = 1e-6  # goldens.METRIC_RTOL: reordered sums move 1e-16 .. 1e-11
+ARITH_RTOL = 1e-9
+SMOOTH = ("lawnmower", "information-none", "information-global")
+# every figure `make figures` draws, and the sidecar that holds its numbers
+SIDECARS = ("study100/fig1_paths", "polygon_field", "sensor_model", "trajectory_limits",
+            "compare_5_seeds")  # fmt: skip
+
+
+def _numbers(name: str) -> dict:
+    return json.loads((DOCS / f"{name}.json").read_text())
+
+
+def _example(name: str):
+    sys.path.insert(0, str(ROOT / "examples"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(ROOT / "examples"))
+
+
+def _check_mission(recorded: dict, result) -> None:
+    from goldens import COARSE
+
+    assert result.formulation == recorded["formulation"]
+    name = recorded["formulation"]
+    for key in ("entropy_bits", "f1"):
+        if key not in recorded:
+            continue
+        got, want = float(getattr(result.final, key)), recorded[key]
+        if name in SMOOTH:
+            assert got == pytest.approx(want, rel=SMOOTH_RTOL), (name, key)
+        else:
+            rel, ab = COARSE[key]
+            assert got == pytest.approx(want, rel=rel, abs=ab), (name, key)
+
+
+@pytest.mark.parametrize("name", SIDECARS)
+def test_every_docs_figure_has_its_numbers_beside_it(name):
+    data = _numbers(name)
+    png = DOCS / f"{name}.png"
+    assert png.exists() and data["figure"] == png.name
+    assert data["generator"].startswith("examples/") and data["generator"].endswith("--docs")
+
+
+def test_fig1_lawnmower_numbers_match_the_code():
+    data = _numbers("study100/fig1_paths")
+    scenario = dataclasses.replace(Scenario(), budget_s=data["budget_s"])
+    recorded = data["missions"][0]
+    assert recorded["formulation"] == "lawnmower"
+    _check_mission(recorded, run_mission(scenario, formulations.get("lawnmower"), data["seed"]))
+
+
+@pytest.mark.slow
+def test_fig1_adaptive_numbers_match_the_code():
+    from ipp_opt.experiments.figures import panel_title, paths_figure, paths_numbers
+
+    data = _numbers("study100/fig1_paths")
+    scenario = dataclasses.replace(Scenario(), budget_s=data["budget_s"])
+    results = _example("fig1_paths").missions(scenario, data["missions"][1]["formulation"],
+                                               data["seed"])  # fmt: skip
+    for recorded, r in zip(data["missions"], results, strict=True):
+        _check_mission(recorded, r)
+    # the titles drawn are the numbers recomputed
+    fig = paths_figure(results, scenario)
+    titles = [ax.get_title() for ax in fig.axes[: len(results)]]
+    assert titles == [panel_title(m) for m in paths_numbers(results)["missions"]]
+
+
+@pytest.mark.slow
+def test_polygon_field_numbers_match_the_code():
+    data = _numbers("polygon_field")
+    ex = _example("polygon_field")
+    scenario = ex.scenario(data["budget_s"])
+    assert data["constraints_ok"] is True
+    for recorded in data["missions"]:
+        r = run_mission(scenario, formulations.get(recorded["formulation"]), seed=data["seed"])
+        _check_mission(recorded, r)
+
+
+def test_sensor_peaks_match_the_code(tmp_path):
+    data = _numbers("sensor_model")
+    peaks = _example("sensor_figure").sensor_figure(tmp_path / "s.png")
+    assert set(peaks) <= set(data)
+    for key, value in peaks.items():
+        assert value == pytest.approx(data[key], rel=ARITH_RTOL), key
+
+
+def test_trajectory_durations_match_the_code():
+    data = _numbers("trajectory_limits")
+    ex = _example("trajectory_figure")
+    got = ex.numbers(ex.trajectories())["duration_s"]
+    assert set(got) == set(data["duration_s"])  # the labels, with TOPP-RA's gap
+    for label, duration in got.items():
+        assert duration == pytest.approx(data["duration_s"][label], rel=ARITH_RTOL), label
+
+
+@pytest.mark.slow
+def test_compare_numbers_match_the_code_for_the_smooth_formulations():
+    import numpy as np
+
+    data = _numbers("compare_5_seeds")
+    for name in ("lawnmower", "information-none"):
+        finals = [run_mission(Scenario(), formulations.get(name), seed=s).final
+                  for s in range(data["seeds"])]  # fmt: skip
+        for key in ("entropy_bits", "f1"):
+            got = float(np.mean([getattr(m, key) for m in finals]))
+            assert got == pytest.approx(data["final"][name][key], rel=SMOOTH_RTOL), (name, key)
