@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test test-slow lint bench clean
+.PHONY: demo test test-slow lint bench figures clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,17 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
+
+# Every docs figure the code draws in minutes (about 6 on 2 cores), each with its printed
+# numbers beside it (docs/figures/*.json, checked by tests/test_docs_figures.py); not run
+# in CI.  The study figures (docs/figures/study100/ but fig1) come from the sweeps of
+# docs/reproduction.md and docs/planning.md.
+figures: $(STAMP)
+	$(BIN)/python examples/sensor_figure.py --docs
+	$(BIN)/python examples/trajectory_figure.py --docs
+	$(BIN)/python examples/fig1_paths.py --docs
+	$(BIN)/python examples/polygon_field.py --docs
+	$(BIN)/python examples/compare_formulations.py --docs --out out/compare
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .hypothesis

@@ -36,7 +36,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from _docs import write_numbers
 
 import formulations
 from ipp_opt._files import atomic_target
@@ -111,6 +110,8 @@ def main(argv=None) -> int:
         fig.savefig(tmp, format="png", dpi=DPI)
     print(f"wrote {out}")
     if args.docs:  # the numbers in the titles, checked by tests/test_docs_figures.py
+        from _docs import write_numbers  # beside this script: run as one
+
         numbers = {"budget_s": sc.budget_s, "constraints_ok": all_ok}
         numbers.update(paths_numbers(results, f1=True))
         print(f"wrote {write_numbers(out, 'examples/polygon_field.py --docs', numbers)}")

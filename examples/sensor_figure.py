@@ -22,7 +22,6 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from _docs import write_numbers
 
 from ipp_opt import Scenario
 
@@ -250,6 +249,8 @@ def main(argv=None) -> None:
     peaks = sensor_figure(args.out)
     print(f"wrote {args.out}")
     if args.docs:  # the peaks it prints, checked by tests/test_docs_figures.py
+        from _docs import write_numbers  # beside this script: run as one
+
         print(f"wrote {write_numbers(args.out, 'examples/sensor_figure.py --docs', peaks)}")
     print(
         f"noisy image: peak {peaks['expected_peak_bits']:.1f} bits at "

@@ -17,7 +17,6 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from _docs import write_numbers
 
 from ipp_opt.trajectory import (
     ClosedFormMinSnap,
@@ -123,6 +122,8 @@ def main(argv=None) -> int:
     drawn = plot(args.out)
     print(f"wrote {args.out}")
     if args.docs:  # checked by tests/test_docs_figures.py
+        from _docs import write_numbers  # beside this script: run as one
+
         print(f"wrote {write_numbers(args.out, 'examples/trajectory_figure.py --docs', drawn)}")
     return 0
 
