@@ -13,6 +13,8 @@ import numpy as np
 from ipp_opt._validate import finite, positive, probability, vector3
 from ipp_opt.belief import OccupancyGrid
 from ipp_opt.field import FieldSpec, PoissonWeeds
+from ipp_opt.geodesy import FieldFrame
+from ipp_opt.raster import RasterPrior
 from ipp_opt.sensor import MAX_IMAGES, Camera, Classifier, Sensor
 
 
@@ -139,7 +141,10 @@ class Scenario:
     ``start=None`` means the seed's start: the field centre at the maximum
     altitude, at rest (on a polygon field whose centre is off the map or in a no-fly
     zone, the map point nearest the centre, 1 m clear).  ``weeds`` is a ground-truth
-    generator (``sample(field, rng)``).
+    generator (``sample(field, rng)``).  ``prior`` is P(weed) of every cell, or a
+    :class:`~ipp_opt.raster.RasterPrior` of the field grid's shape (one per cell).
+    ``geo`` is where the field frame lies on the Earth (a ``[geo]`` origin; None: not
+    known, exports need ``--origin``).
     """
 
     field: FieldSpec = _field(default_factory=FieldSpec)
@@ -149,12 +154,18 @@ class Scenario:
     classifier: Classifier = _field(default_factory=Classifier)
     thresholds: Thresholds = _field(default_factory=Thresholds)
     budget_s: float = 300.0
-    prior: float = 0.5
+    prior: float | RasterPrior = 0.5
     start: StartState | None = None
+    geo: FieldFrame | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "budget_s", positive("budget_s", self.budget_s))
-        object.__setattr__(self, "prior", probability("prior", self.prior))
+        if isinstance(self.prior, RasterPrior):
+            self.prior.check_field(self.field)
+        else:
+            object.__setattr__(self, "prior", probability("prior", self.prior))
+        if self.geo is not None and not isinstance(self.geo, FieldFrame):
+            raise ValueError(f"geo must be a FieldFrame or None, got {self.geo!r}")
         for name, kind in (
             ("field", FieldSpec),
             ("limits", UAVLimits),
@@ -263,6 +274,10 @@ class Scenario:
         return truth
 
     def belief(self) -> OccupancyGrid:
-        """The mission's initial belief: every map cell at ``prior``, the cells
-        outside a polygon field's boundary fixed (``field.inside``)."""
-        return OccupancyGrid(self.field.shape, prior=self.prior, inside=self.field.inside)
+        """The mission's initial belief: every map cell at ``prior`` (each at its own
+        with a :class:`~ipp_opt.raster.RasterPrior`), the cells outside a polygon field's
+        boundary fixed (``field.inside``)."""
+        inside = self.field.inside
+        if isinstance(self.prior, RasterPrior):
+            return OccupancyGrid(self.field.shape, logodds=self.prior.logodds, inside=inside)
+        return OccupancyGrid(self.field.shape, prior=self.prior, inside=inside)

@@ -48,6 +48,8 @@ import numpy as np
 import tomli_w
 
 from ipp_opt.field import FieldSpec, MaskField, PoissonWeeds, ThomasClusters
+from ipp_opt.geodesy import FieldFrame
+from ipp_opt.raster import RasterPrior, RasterWeeds
 from ipp_opt.scenario import Scenario, StartState, Thresholds, UAVLimits
 from ipp_opt.sensor import Camera, Classifier, QuadraticCurve, TableCurve
 
@@ -63,8 +65,10 @@ _WEED_KINDS = {"poisson": PoissonWeeds, "thomas": ThomasClusters}
 _CURVE_KINDS = {"quadratic": QuadraticCurve, "table": TableCurve}
 _START_KEYS = ("position", "velocity", "acceleration")
 _FIELD_KEYS = ("size_x", "size_y", "cell_size", "boundary", "no_fly")
-_TOP_KEYS = ("budget_s", "prior", "field", "weeds", "limits", "camera", "classifier",
+_TOP_KEYS = ("budget_s", "prior", "field", "geo", "weeds", "limits", "camera", "classifier",
              "thresholds", "start")  # fmt: skip
+_GEO_KEYS = ("origin", "heading_deg")
+_RASTER_KEYS = ("path", "resolution_m", "origin_m", "band")  # [weeds] kind = "raster", [prior]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -216,9 +220,76 @@ def _field(table: dict) -> FieldSpec:
     return FieldSpec(**kwargs)
 
 
-def _weeds(table: dict, base_dir: Path):
+def _geo(table: dict) -> FieldFrame:
+    _check_keys(table, _GEO_KEYS, "geo")
+    if "origin" not in table:
+        raise ValueError("geo.origin = [lat, lon, alt] is required when [geo] is given")
+    origin = _numbers("geo.origin", table["origin"])
+    if len(origin) not in (2, 3):
+        raise ValueError(
+            f"geo.origin must be [lat, lon] or [lat, lon, alt] (degrees, degrees, metres "
+            f"AMSL), got {len(origin)} numbers"
+        )
+    heading = _number("geo.heading_deg", table.get("heading_deg", 0.0))
+    try:
+        return FieldFrame(*origin, heading_deg=heading)
+    except ValueError as exc:
+        raise ValueError(f"geo.{exc}") from None
+
+
+def _raster_args(table: dict, where: str, base_dir: Path) -> dict:
+    """The keyword arguments of ``RasterWeeds.read`` / ``RasterPrior.read`` but the field."""
+    key = "path" if where == "weeds" else "raster"
+    if key not in table:
+        raise ValueError(f"{where}.{key} (the raster file) is required")
+    p = Path(_string(f"{where}.{key}", table[key]))
+    kwargs = {"path": p if p.is_absolute() else base_dir / p}
+    if "resolution_m" in table:
+        kwargs["resolution_m"] = _number(f"{where}.resolution_m", table["resolution_m"])
+    if "origin_m" in table:
+        kwargs["origin_m"] = _numbers(f"{where}.origin_m", table["origin_m"], 2)
+    if "band" in table:
+        kwargs["band"] = _integer(f"{where}.band", table["band"])
+    return kwargs
+
+
+def _read_raster(cls, where: str, kwargs: dict, field: FieldSpec, geo):
+    key = "path" if where == "weeds" else "raster"
+    try:
+        return cls.read(field=field, frame=geo, **kwargs)
+    except FileNotFoundError as exc:
+        raise ValueError(f"{where}.{key}: {exc.args[0]}") from None
+    except ValueError as exc:
+        raise ValueError(f"{where}.{key}: {exc}") from None
+
+
+def _prior(value, base_dir: Path, field: FieldSpec, geo):
+    """``prior = 0.3``, or a ``[prior]`` table: ``raster`` (a file) or ``cells`` (inline
+    rows of probabilities, row 0 = south, as records write them)."""
+    if not isinstance(value, dict):
+        return _number("prior", value)
+    if "cells" in value:
+        _check_keys(value, ("cells",), "prior")
+        cells = _nested("prior.cells", value["cells"])
+        try:
+            prior = RasterPrior(np.array(cells, dtype=float))
+            prior.check_field(field)
+        except ValueError as exc:
+            raise ValueError(f"prior.cells: {exc}") from None
+        return prior
+    _check_keys(value, ("raster", *_RASTER_KEYS[1:]), "prior")
+    return _read_raster(RasterPrior, "prior", _raster_args(value, "prior", base_dir), field, geo)
+
+
+def _weeds(table: dict, base_dir: Path, field: FieldSpec, geo=None):
     kind = _string("weeds.kind", table.get("kind", "poisson"))
     rest = {k: v for k, v in table.items() if k != "kind"}
+    if kind == "raster":
+        _check_keys(rest, ("kind", *_RASTER_KEYS, "threshold"), "weeds")
+        kwargs = _raster_args(rest, "weeds", base_dir)
+        if "threshold" in rest:
+            kwargs["threshold"] = _number("weeds.threshold", rest["threshold"])
+        return _read_raster(RasterWeeds, "weeds", kwargs, field, geo)
     if kind in _WEED_KINDS:
         cls = _WEED_KINDS[kind]
         fields = {f.name: f for f in dataclasses.fields(cls)}
@@ -248,7 +319,8 @@ def _weeds(table: dict, base_dir: Path):
                 )
         return MaskField(np.array([[c == "1" for c in r] for r in rows], dtype=bool))
     raise ValueError(
-        f"weeds.kind must be one of: {', '.join([*_WEED_KINDS, 'mask'])}, got {kind!r}"
+        f"weeds.kind must be one of: {', '.join([*_WEED_KINDS, 'mask', 'raster'])}, "
+        f"got {kind!r}"
     )
 
 
@@ -286,16 +358,20 @@ def _start(table: dict) -> StartState:
 def _scenario(data: dict, base_dir: Path) -> Scenario:
     _check_keys(data, _TOP_KEYS, "")
     kwargs = {}
-    for key in ("budget_s", "prior"):
-        if key in data:
-            kwargs[key] = _number(key, data[key])
-    if "field" in data:
-        kwargs["field"] = _field(_table(data, "field"))
+    if "budget_s" in data:
+        kwargs["budget_s"] = _number("budget_s", data["budget_s"])
+    field = _field(_table(data, "field")) if "field" in data else FieldSpec()
+    kwargs["field"] = field
+    geo = _geo(_table(data, "geo")) if "geo" in data else None
+    if geo is not None:
+        kwargs["geo"] = geo
+    if "prior" in data:
+        kwargs["prior"] = _prior(data["prior"], base_dir, field, geo)
     for key, cls in _PARTS.items():
         if key in data:
             kwargs[key] = _flat(cls, _table(data, key), key)
     if "weeds" in data:
-        kwargs["weeds"] = _weeds(_table(data, "weeds"), base_dir)
+        kwargs["weeds"] = _weeds(_table(data, "weeds"), base_dir, field, geo)
     if "classifier" in data:
         kwargs["classifier"] = _classifier(_table(data, "classifier"))
     if "start" in data:
@@ -336,19 +412,36 @@ def _lines(table: dict) -> list[str]:
     return [f"{k} = {_value(v)}" for k, v in table.items() if v is not None]
 
 
+def _relative(path: str, relative_to) -> str:
+    p = Path(path)
+    if relative_to is not None:
+        try:
+            p = p.relative_to(Path(relative_to).resolve())
+        except ValueError:
+            pass
+    return str(p)
+
+
+def _raster_table(part, key: str, relative_to) -> dict:
+    """A raster's source: ``key`` (its path), and its placement when it is a plain image."""
+    table = {key: _relative(part.path, relative_to), "resolution_m": part.resolution_m}
+    if part.origin_m is not None:
+        table["origin_m"] = list(part.origin_m)
+    if part.band != 1:
+        table["band"] = part.band
+    return table
+
+
 def _weeds_table(weeds, inline_mask: bool, relative_to: Path | None) -> dict:
     for kind, cls in _WEED_KINDS.items():
         if type(weeds) is cls:
             return {"kind": kind, **dataclasses.asdict(weeds)}
+    if isinstance(weeds, RasterWeeds) and weeds.path and not inline_mask:
+        table = {"kind": "raster", **_raster_table(weeds, "path", relative_to)}
+        return {**table, "threshold": weeds.threshold}
     if isinstance(weeds, MaskField):
         if isinstance(weeds, MaskFile) and weeds.path and not inline_mask:
-            p = Path(weeds.path)
-            if relative_to is not None:
-                try:
-                    p = p.relative_to(Path(relative_to).resolve())
-                except ValueError:
-                    pass
-            return {"kind": "mask", "path": str(p)}
+            return {"kind": "mask", "path": _relative(weeds.path, relative_to)}
         rows = ["".join("1" if c else "0" for c in row) for row in weeds.mask]
         return {"kind": "mask", "rows": rows}
     raise ValueError(
@@ -377,11 +470,21 @@ def dumps(scenario: Scenario, inline_mask: bool = False, relative_to=None) -> st
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {scenario!r}")
     out = ["# ipp-opt scenario (keys: the Scenario dataclass fields; see docs/experiments.md)"]
-    out += _lines({"budget_s": scenario.budget_s, "prior": scenario.prior})
+    prior = scenario.prior
+    raster_prior = isinstance(prior, RasterPrior)
+    out += _lines({"budget_s": scenario.budget_s, "prior": None if raster_prior else prior})
     f = scenario.field
     out += ["", "[field]", *_lines({k: getattr(f, k) for k in _FIELD_KEYS[:4]})]
     for zone in f.no_fly:
         out += ["", "[[field.no_fly]]", *_lines({"polygon": zone})]
+    if scenario.geo is not None:
+        g = scenario.geo
+        geo = {"origin": [g.latitude, g.longitude, g.altitude_amsl]}
+        out += ["", "[geo]", *_lines({**geo, "heading_deg": g.heading_deg or None})]
+    if raster_prior and prior.path and not inline_mask:
+        out += ["", "[prior]", *_lines(_raster_table(prior, "raster", relative_to))]
+    elif raster_prior:
+        out += ["", "[prior]  # per cell, row 0 = south", *_lines({"cells": prior.probabilities})]
     for key in ("weeds", "limits", "camera"):
         part = getattr(scenario, key)
         table = (
@@ -410,6 +513,13 @@ def same(a: Scenario, b: Scenario) -> bool:
         x, y = getattr(a, f.name), getattr(b, f.name)
         if f.name == "start":
             if any(not np.array_equal(getattr(x, k), getattr(y, k)) for k in _START_KEYS):
+                return False
+        elif f.name == "prior" and (isinstance(x, RasterPrior) or isinstance(y, RasterPrior)):
+            if not (
+                isinstance(x, RasterPrior)
+                and isinstance(y, RasterPrior)
+                and np.array_equal(x.probabilities, y.probabilities)
+            ):
                 return False
         elif isinstance(x, MaskField) or isinstance(y, MaskField):
             if not (
