@@ -62,6 +62,45 @@ def check_out(out_text: str, mission_dir: Path) -> Path:
     return out
 
 
+ORIGIN_MATCH_M = 0.01
+"""``--origin`` agrees with a scenario's ``[geo]`` origin when the two lie within this
+distance (m, horizontally and in altitude) and their headings agree to 1e-6 degrees."""
+
+
+def resolve_origin(given, heading: float | None, recorded):
+    """The export's :class:`FieldFrame`: the scenario's ``[geo]`` origin (``recorded``),
+    or ``--origin`` (``given``) when the scenario has none; both, and they differ:
+    ``ValueError`` (a plan placed where the mission was not planned is refused)."""
+    if recorded is None:
+        if given is None:
+            raise ValueError(
+                "--origin is required: the mission's scenario has no [geo] origin (give "
+                "--origin LAT,LON[,ALT_AMSL], or plan on a scenario made with "
+                "`ipp-opt scenario --field`)"
+            )
+        return given
+    if heading is not None and abs(heading - recorded.heading_deg) > 1e-6:
+        raise ValueError(
+            f"--heading {heading:g} differs from the heading_deg {recorded.heading_deg:g} of "
+            "the mission scenario's [geo] origin; leave --heading out"
+        )
+    if given is not None:
+        import pymap3d
+
+        e, n, u = pymap3d.geodetic2enu(
+            given.latitude, given.longitude, given.altitude_amsl,
+            recorded.latitude, recorded.longitude, recorded.altitude_amsl,
+        )  # fmt: skip
+        if math.hypot(e, n) > ORIGIN_MATCH_M or abs(u) > ORIGIN_MATCH_M:
+            shown = [recorded.latitude, recorded.longitude, recorded.altitude_amsl]
+            raise ValueError(
+                f"--origin {given.latitude:g},{given.longitude:g},{given.altitude_amsl:g} "
+                f"differs from the [geo] origin {shown} of the mission's scenario (by "
+                f"{math.hypot(e, n):.3g} m); leave --origin out to use the scenario's"
+            )
+    return recorded
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "export",
@@ -77,13 +116,20 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--origin",
-        required=True,
+        default=None,
         metavar="LAT,LON[,ALT_AMSL]",
         help="WGS 84 latitude and longitude (degrees) of the field origin (its south-west "
         "corner) and its ground altitude above mean sea level (m, default 0); the origin "
-        "is the plan's home, altitudes are relative to it (e.g. --origin -33.87,151.21,40)",
+        "is the plan's home, altitudes are relative to it (e.g. --origin -33.87,151.21,40). "
+        "Default: the [geo] origin of the mission's scenario; required without one, and "
+        "refused when it differs from it",
     )
-    p.add_argument("--heading", default="0", metavar="DEG", help=HEADING_HELP)
+    p.add_argument(
+        "--heading",
+        default=None,
+        metavar="DEG",
+        help=HEADING_HELP + "; default: the scenario's [geo] heading_deg, else 0",
+    )
     p.add_argument(
         "--tolerance",
         default="1",
@@ -155,7 +201,9 @@ def run(args) -> int:
             f"--firmware must be one of {', '.join(FIRMWARE_TYPES)}, got {args.firmware!r}"
         )
     heading = _number("--heading", args.heading)
-    frame = FieldFrame.parse(args.origin, heading_deg=heading)
+    given = None
+    if args.origin is not None:
+        given = FieldFrame.parse(args.origin, heading_deg=heading or 0.0)
     tolerance = _number("--tolerance", args.tolerance, positive=True)
     rate = _number("--rate", args.rate, positive=True)
     yaw = _number("--yaw", args.yaw)
@@ -173,6 +221,7 @@ def run(args) -> int:
         scenario = scenario_io.load(suite.resolve(args.scenario))
 
     mission = read_mission(folder, camera_period_s=period, scenario=scenario)
+    frame = resolve_origin(given, heading, mission.geo)
     traj, images = mission.trajectory, mission.images
     if args.format == "csv":  # the same row cap as `ipp-opt mission --rate`
         check_rows(traj.duration, rate, "the mission's duration")

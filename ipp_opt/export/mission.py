@@ -76,6 +76,8 @@ class MissionPath:
     is_rectangle : bool
         True for the plain rectangle (no boundary polygon, no zones): its plan has no
         geofence, as before polygon fields existed.
+    geo : FieldFrame or None
+        Where the scenario's ``[geo]`` origin puts the field frame (None: not recorded).
     """
 
     trajectory: Trajectory
@@ -85,6 +87,7 @@ class MissionPath:
     sources: tuple
     zones: tuple = ()
     is_rectangle: bool = True
+    geo: object = None
 
     @property
     def fence(self) -> np.ndarray | None:
@@ -322,4 +325,5 @@ def read_mission(folder, camera_period_s: float | None = None, scenario=None) ->
         tuple(sources),
         zones=field_zones(field),
         is_rectangle=bool(field.is_rectangle),
+        geo=scenario.geo,
     )
