@@ -6,7 +6,9 @@ What is read (docs/field_input.md):
 
 * **Polygons only.** Each Polygon (a GeoJSON Feature's geometry, a bare Polygon, a
   MultiPolygon of exactly one polygon; a KML Placemark's Polygon) is the field or a
-  no-fly zone. Points (markers) are ignored; any other geometry is refused.
+  no-fly zone. Points and lines (markers, paths: e.g. the path and images of an
+  ``ipp-opt export --format geojson``) are ignored; a MultiPolygon of several polygons,
+  a GeometryCollection or a KML Placemark with several Polygons is refused.
 * **Roles.** A polygon is a no-fly zone when marked so, the field when marked so or
   when it is the only polygon not marked. Marks (case, spaces, ``-`` and ``_`` do not
   matter): a property (GeoJSON) or ExtendedData ``Data`` / ``SimpleData`` (KML) named
@@ -187,11 +189,11 @@ def _check_crs(doc: dict, source: str) -> None:
 
 
 def _geojson_polygon(geom, where: str) -> list | None:
-    """The rings of a Polygon (or one-polygon MultiPolygon); None for a Point."""
+    """The rings of a Polygon (or one-polygon MultiPolygon); None for points and lines."""
     if not isinstance(geom, dict) or "type" not in geom:
         raise ValueError(f"{where} must be a GeoJSON geometry object, got {geom!r:.60}")
     kind, coords = geom["type"], geom.get("coordinates")
-    if kind in ("Point", "MultiPoint"):
+    if kind in ("Point", "MultiPoint", "LineString", "MultiLineString"):
         return None
     if kind == "MultiPolygon":
         if not isinstance(coords, list) or len(coords) != 1:
@@ -204,7 +206,7 @@ def _geojson_polygon(geom, where: str) -> list | None:
     else:
         where = f"{where}.coordinates"
     if kind != "Polygon":
-        raise ValueError(f"{where}: a {kind}; only Polygon features are read (and Points ignored)")
+        raise ValueError(f"{where}: a {kind}; only Polygons are read (points and lines ignored)")
     if not isinstance(coords, list) or not coords:
         raise ValueError(f"{where} must be an array of rings")
     return [_ring(r, f"{where}[{i}]") for i, r in enumerate(coords)]
@@ -294,15 +296,8 @@ def _kml(text: str, source: str) -> GeoField:
         props = _kml_props(placemark)
         where = f"Placemark[{i}]" + (f" {props['name']!r}" if props.get("name") else "")
         shapes = _descendants(placemark, "Polygon")
-        others = [
-            _local(e.tag)
-            for e in placemark.iter()
-            if _local(e.tag) in ("LineString", "Model", "Track")
-        ]
-        if others:
-            raise ValueError(f"{source}: {where} holds a {others[0]}; only Polygons are read")
         if not shapes:
-            continue  # a Point (marker)
+            continue  # a Point (marker) or a path
         if len(shapes) > 1:
             raise ValueError(
                 f"{source}: {where} holds {len(shapes)} Polygons; give one Placemark per "
@@ -336,7 +331,12 @@ def read_field(path) -> GeoField:
         raise ValueError(f"field file {source!r} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"field file {source!r} cannot be read: {exc}") from None
-    return _kml(text, source) if suffix == ".kml" else _geojson(text, source)
+    try:
+        return _kml(text, source) if suffix == ".kml" else _geojson(text, source)
+    except ValueError as exc:
+        if str(exc).startswith(source):
+            raise
+        raise ValueError(f"{source}: {exc}") from None
 
 
 # ----------------------------------------------------------------------------- local metres
@@ -400,9 +400,6 @@ def local_field(geo: GeoField, origin: FieldFrame | None = None, cell_size: floa
             "south-west corner: give an origin south-west of the field, or none"
         )
     rings = [np.maximum(np.round(r, _SNAP_DIGITS), 0.0) for r in rings]
-    for i, r in enumerate(rings):
-        what = f"{geo.source}: " + ("the field" if i == 0 else f"no-fly zone {i - 1}")
-        frame.check_lonlat_lines(r, what, closed=True)
     hi = np.vstack(rings).max(axis=0)
     c = float(cell_size)
     sizes = [max(1, math.ceil(h / c - 1e-9)) * c for h in hi]
@@ -410,4 +407,7 @@ def local_field(geo: GeoField, origin: FieldFrame | None = None, cell_size: floa
         field = FieldSpec(sizes[0], sizes[1], c, boundary=rings[0], no_fly=tuple(rings[1:]))
     except ValueError as exc:
         raise ValueError(f"{geo.source}: {exc}") from None
+    for i, r in enumerate(rings):  # the file's edges are straight in lon/lat, ours in metres
+        what = f"{geo.source}: " + ("the field" if i == 0 else f"no-fly zone {i - 1}")
+        frame.check_lonlat_lines(r, what, closed=True)
     return field, frame
