@@ -3,7 +3,9 @@
 The keys are the dataclass field names; every part is covered::
 
     budget_s = 300.0                # s
-    prior = 0.5                     # P(weed) of every cell before the first image
+    prior = 0.5                     # P(weed) of every cell before the first image, or a
+                                    # [prior] table: raster = FILE (resolution_m, origin_m,
+                                    # band as for weeds), or cells (inline rows, records)
 
     [field]                         # FieldSpec, metres
     size_x = 50.0
@@ -15,11 +17,17 @@ The keys are the dataclass field names; every part is covered::
     [[field.no_fly]]                # optional, any number: a no-fly zone
     polygon = [[30.0, 5.0], [40.0, 5.0], [40.0, 12.0], [30.0, 12.0]]
 
+    [geo]                           # optional: where the field frame lies (FieldFrame)
+    origin = [47.3977, 8.5456, 488.0]   # lat, lon (degrees, WGS 84), ground alt AMSL (m)
+                                    # heading_deg = 0 (optional)
     [weeds]                         # the ground-truth generator
     kind = "poisson"                # "poisson": count
     count = 120                     # "thomas": count, n_clusters, spread (m)
                                     # "mask": path (.npy or image, relative to this file)
                                     #         or rows (strings of 0/1, row 0 = south)
+                                    # "raster": path (GeoTIFF, or an image with
+                                    #   resolution_m and origin_m), threshold, band;
+                                    #   resampled by area (ipp_opt.raster)
     [limits]                        # UAVLimits: m/s, m/s^2, m
     [camera]                        # Camera: fov_x_deg, fov_y_deg, frequency_hz
     [classifier.true_positive]      # kind = "quadratic" | "table", heights (m), values
