@@ -145,7 +145,7 @@ def geotiff(path: Path, crs: str, res, weed_rect, nodata_rect=None) -> Path:
     centre lies in ``weed_rect`` (field metres), placed by pymap3d's geodetic2enu of
     rasterio's inverse transform (not the code under test)."""
     import rasterio
-    from rasterio.transform import from_origin
+    from rasterio.transform import Affine
     from rasterio.warp import transform
 
     lat, lon, _ = pymap3d.enu2geodetic(np.array([-3.0, 33.0]), np.array([-3.0, 23.0]),
@@ -167,7 +167,7 @@ def geotiff(path: Path, crs: str, res, weed_rect, nodata_rect=None) -> Path:
     if nodata_rect is not None:
         data[inside(nodata_rect)] = 255
     with rasterio.open(path, "w", driver="GTiff", width=w, height=h, count=1, dtype="uint8",
-                       crs=crs, transform=from_origin(west, north, res, res),
+                       crs=crs, transform=Affine(res, 0, west, 0, -res, north),
                        nodata=255) as ds:  # fmt: skip
         ds.write(data, 1)
     return path
@@ -254,7 +254,7 @@ def files(tmp_path):
 
     with rasterio.open(tmp_path / "big.tif", "w", driver="GTiff", width=2, height=2, count=1,
                        dtype="float32", crs="EPSG:32632",
-                       transform=rasterio.transform.from_origin(5e5, 5e6, 1, 1)) as ds:  # fmt: skip
+                       transform=rasterio.Affine(1, 0, 5e5, 0, -1, 5e6)) as ds:  # fmt: skip
         ds.write(np.full((1, 2, 2), 3.0, dtype=np.float32))
     return tmp_path
 
