@@ -295,6 +295,11 @@ class Sensor:
     camera: Camera
     classifier: Classifier
 
+    def window(self, pose) -> tuple[tuple[int, int, int, int], float]:
+        """``(window, altitude)`` of an image from ``pose`` ((3,), m): the cells it sees
+        ``[iy0, iy1, ix0, ix1]`` and its altitude (m); ``ValueError`` for a bad pose."""
+        return self._window(pose)
+
     def _window(self, pose) -> tuple[tuple[int, ...], float]:
         pose = np.asarray(pose, dtype=float)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
@@ -330,3 +335,37 @@ class Sensor:
         hit, miss = self.classifier.increments(h)
         z = self._grid("logodds", logodds)[cells] > self.classifier.ml_threshold(h)
         return Measurement(window, np.where(z, hit, miss), h)
+
+    def from_labels(self, pose, labels) -> Measurement:
+        """The measurement of a real classified image from ``pose`` ((3,), m):
+        ``labels`` (footprint-shaped, bool or 0/1, True = weed) gain the classifier's
+        log-odds at that altitude, exactly as :meth:`observe`'s simulated labels do."""
+        window, h = self._window(pose)
+        z = np.asarray(labels)
+        shape = (window[1] - window[0], window[3] - window[2])
+        if z.shape != shape:
+            raise ValueError(f"labels must have the footprint's shape {shape}, got {z.shape}")
+        if z.dtype != bool:
+            if z.dtype.kind not in "iuf" or not np.all((z == 0) | (z == 1)):
+                raise ValueError("labels must be bool or 0/1 (1 = weed)")
+            z = z == 1
+        hit, miss = self.classifier.increments(h)
+        return Measurement(window, np.where(z, hit, miss), h)
+
+    def from_probabilities(self, pose, probabilities, clamp: float = 20.0) -> Measurement:
+        """The measurement of a classifier's per-cell weed probabilities (footprint-shaped,
+        in [0, 1], calibrated on a uniform prior) from ``pose``: each cell gains
+        ``logit(p)``, capped at ``±clamp``."""
+        window, h = self._window(pose)
+        p = np.asarray(probabilities)
+        shape = (window[1] - window[0], window[3] - window[2])
+        if p.shape != shape:
+            raise ValueError(
+                f"probabilities must have the footprint's shape {shape}, got {p.shape}"
+            )
+        if p.dtype.kind not in "iuf" or not np.all((p >= 0) & (p <= 1)):
+            raise ValueError("probabilities must be numbers in [0, 1] (NaN is not one)")
+        p = p.astype(float)
+        with np.errstate(divide="ignore"):
+            inc = np.log(p) - np.log1p(-p)
+        return Measurement(window, np.clip(inc, -clamp, clamp), h)

@@ -1,14 +1,19 @@
 """Missions: alternate replanning and execution until the budget is spent.
 
+A mission is an :class:`~ipp_opt.planning.online.OnlinePlanner` fed by a simulated camera:
+:func:`run_mission` draws a ground truth, flies each step the planner returns, and hands
+it the noisy images the camera takes on the way.  Stepping the planner by hand with the
+same camera gives the same mission, bit for bit (docs/online.md).
+
 One seed fixes everything: ``SeedSequence(seed)`` is split into independent
 generators for the ground truth, the sensor noise, the planner and the objective's
-draws, so every formulation run with the same seed maps the *same* field, with noise
-from the same generator — comparisons between formulations are paired by field (which
-cell gets which noise draw depends on the path flown).  The objective's draws (the
-time-varying objective's choice, seed Alg. 1 line 3) are common random numbers too:
-replan ``k`` gets the ``k``-th child of the objective stream, whatever the optimiser
-consumed before, so two formulations at replan ``k`` at the same time face the same
-objective.
+draws (:func:`~ipp_opt.planning.online.mission_streams`), so every formulation run with
+the same seed maps the *same* field, with noise from the same generator — comparisons
+between formulations are paired by field (which cell gets which noise draw depends on
+the path flown).  The objective's draws (the time-varying objective's choice, seed
+Alg. 1 line 3) are common random numbers too: replan ``k`` gets the ``k``-th child of
+the objective stream, whatever the optimiser consumed before, so two formulations at
+replan ``k`` at the same time face the same objective.
 
 Execution: the camera fires every ``1 / frequency`` seconds of mission time
 (from t = 0); each image updates the belief with a noisy measurement drawn from
@@ -35,8 +40,6 @@ the planner's linear algebra is on small matrices, where more threads only cost 
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -44,43 +47,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.constraints import Constraint, check
 from ipp_opt.metrics import MapMetrics, map_metrics
-from ipp_opt.planning.flyable import PlanningError
+from ipp_opt.planning.online import (
+    BLAS_THREADS,
+    TIME_EPS,
+    OnlinePlanner,
+    ReplanRecord,
+    ReplanTrace,
+    check_seed,
+    mission_streams,
+    trace,
+)
 from ipp_opt.trajectory import BoundaryState, Trajectory
 
-TIME_EPS = 1e-9  # seconds: two times closer than this are the same instant
-BLAS_THREADS = 1  # the planner's matrices are small: more threads only add overhead
+__all__ = ["TIME_EPS", "MissionResult", "ReplanRecord", "SimulatedCamera", "run_mission"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True, eq=False)
-class ReplanRecord:
-    """What one replan did: mission time ``t`` (s), ``wall_s``, ``evaluations``,
-    ``objective``, ``objective_before``/``objective_after`` (utility of the greedy
-    and of the flown path), ``executed_s`` (seconds flown of it), ``status``."""
-
-    t: float
-    wall_s: float
-    evaluations: int
-    objective: str
-    objective_before: float
-    objective_after: float
-    executed_s: float
-    status: dict
-
-    def as_dict(self) -> dict:
-        return {
-            "t": self.t,
-            "wall_s": self.wall_s,
-            "evaluations": self.evaluations,
-            "objective": self.objective,
-            "objective_before": _json_float(self.objective_before),
-            "objective_after": _json_float(self.objective_after),
-            "executed_s": self.executed_s,
-            "status": {k: _json_value(v) for k, v in self.status.items()},
-        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,7 +74,9 @@ class MissionResult:
     at the end of the flight if no image fell there; ``distance_m``: (len(metrics),) distance
     flown at each row's time; ``images``: (K, 4) ``[t, x, y, z]`` of every
     image; ``replans``: one record per replan; ``truth``: (ny, nx) bool;
-    ``logodds``: (ny, nx) final belief; ``wall_s``: total wall time.
+    ``logodds``: (ny, nx) final belief; ``wall_s``: total wall time; ``replay``: one
+    :class:`~ipp_opt.planning.online.ReplanTrace` per replan with ``replay=True``, else
+    None.
     """
 
     formulation: str
@@ -106,6 +90,7 @@ class MissionResult:
     truth: np.ndarray
     logodds: np.ndarray
     wall_s: float
+    replay: tuple[ReplanTrace, ...] | None = None
 
     @property
     def final(self) -> MapMetrics:
@@ -129,6 +114,7 @@ def run_mission(
     truth: np.ndarray | None = None,
     progress: Callable[[float], None] | None = None,
     constraints: Sequence = (),
+    replay: bool = False,
 ) -> MissionResult:
     """Fly one mission of ``formulation`` on ``scenario``.
 
@@ -144,64 +130,28 @@ def run_mission(
         zones).  The list is built once, here, and handed to every replan; every flown
         piece is checked against all of it.  A constraint the formulation cannot
         enforce is refused before the mission starts (``ValueError`` naming it).
+    replay : keep a :class:`~ipp_opt.planning.online.ReplanTrace` per replan (the map
+        before it as float32, the lattice, the greedy and optimised waypoints, the piece
+        flown) in :attr:`MissionResult.replay`.
     """
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    mission_constraints = _mission_constraints(scenario, formulation, constraints)
+    seed = check_seed(seed)
+    planner = OnlinePlanner(scenario, formulation, seed, constraints)
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=BLAS_THREADS):
-        return _fly(scenario, formulation, int(seed), truth, progress, mission_constraints)
+        return _fly(scenario, planner, truth, progress, replay)
 
 
-def _mission_constraints(scenario, formulation, extra) -> tuple:
-    """The mission's constraint list: the scenario's own, then ``extra``; refuses (with a
-    ``ValueError`` naming them) constraints the formulation does not enforce."""
-    extra = tuple(extra)
-    for c in extra:
-        if not isinstance(c, Constraint):
-            raise ValueError(
-                f"constraints must be constraint objects (ipp_opt.constraints: name, kind, "
-                f"excess, penalty), got {c!r}"
-            )
-    out = tuple(scenario.constraints) + extra
-    name = getattr(formulation, "name", type(formulation).__name__)
-    start = np.asarray(scenario.start.position, float)[None, :]
-    for c in extra:
-        if c.kind == "geometric" and hasattr(c, "admits") and not c.admits(start).all():
-            raise ValueError(
-                f"the mission starts at {start[0].tolist()}, which {c.name} does not admit"
-            )
-    judge = getattr(formulation, "unenforceable", None)
-    if judge is not None:
-        refused = judge(scenario, out)
-    elif extra:  # a formulation that cannot say what it enforces gets the scenario's only
-        refused = tuple(f"{c.name}: the formulation cannot say it enforces it" for c in extra)
-    else:
-        refused = ()
-    if extra and not refused and not _takes_constraints(formulation.plan):
-        refused = tuple(f"{c.name}: {name}.plan() takes no constraints" for c in extra)
-    if refused:
-        raise ValueError(f"{name} cannot enforce these constraints: " + "; ".join(refused))
-    return out
+class SimulatedCamera:
+    """The simulated camera of a mission: noisy images of a ground truth, fed to a
+    planner's :meth:`~ipp_opt.planning.online.OnlinePlanner.observe`; one metrics row,
+    flown distance and pose per image (the camera fires at t = 0, 1/f, 2/f, ...).
 
+    ``planner``: the :class:`~ipp_opt.planning.online.OnlinePlanner` whose map it feeds;
+    ``truth``: (ny, nx) bool; ``noise_rng``: the sensor's generator."""
 
-def _takes_constraints(plan) -> bool:
-    """Whether ``plan`` accepts a ``constraints`` keyword (older formulations do not:
-    they plan with the scenario's own)."""
-    try:
-        params = inspect.signature(plan).parameters.values()
-    except (TypeError, ValueError):
-        return False
-    return any(p.name == "constraints" or p.kind is p.VAR_KEYWORD for p in params)
-
-
-class _Camera:
-    """The mission's camera and map: the belief, and one metrics row, flown distance and
-    pose per image (the camera fires at t = 0, 1/f, 2/f, ...)."""
-
-    def __init__(self, scenario, truth: np.ndarray, noise_rng: np.random.Generator) -> None:
-        self.grid = scenario.belief()
+    def __init__(self, scenario, planner, truth: np.ndarray, noise_rng: np.random.Generator):
+        self.planner = planner
         self.truth, self.sensor, self.rng = truth, scenario.sensor, noise_rng
         self.thresholds = scenario.thresholds
         self.period, self.budget = scenario.camera.period_s, scenario.budget_s
@@ -217,11 +167,11 @@ class _Camera:
 
     def row(self, t: float) -> MapMetrics:
         th = self.thresholds
-        return map_metrics(self.grid, self.truth, t, th.non_weed, th.weed)
+        return map_metrics(self.planner.belief, self.truth, t, th.non_weed, th.weed)
 
     def shoot(self, t: float, pose, dist: float) -> None:
         """One image at mission time ``t`` from ``pose`` ((3,), m)."""
-        self.grid.apply(self.sensor.observe(self.truth, pose, self.rng))
+        self.planner.observe(self.sensor.observe(self.truth, pose, self.rng))
         self.images.append((t, *pose))
         self.metrics.append(self.row(t))
         self.distance.append(dist)
@@ -248,49 +198,39 @@ class _Camera:
             self.distance.append(self.dist)
 
 
-def _fly(scenario, formulation, seed: int, truth, progress, constraints) -> MissionResult:
+def _fly(scenario, planner: OnlinePlanner, truth, progress, replay: bool) -> MissionResult:
     """The body of :func:`run_mission` (arguments checked, threads limited)."""
     wall0 = time.perf_counter()
-    # the first three children are the streams of before the objective had its own
-    truth_seq, noise_seq, plan_seq, objective_seq = np.random.SeedSequence(int(seed)).spawn(4)
-    truth_rng, noise_rng, plan_rng = (
-        np.random.default_rng(s) for s in (truth_seq, noise_seq, plan_seq)
-    )
-    truth = _truth(scenario, truth, truth_rng)
-    camera = _Camera(scenario, truth, noise_rng)
-    budget = scenario.budget_s
+    streams = mission_streams(planner.seed)
+    truth = _truth(scenario, truth, np.random.default_rng(streams["truth"]))
+    camera = SimulatedCamera(scenario, planner, truth, np.random.default_rng(streams["noise"]))
     start = scenario.start
     state = BoundaryState(start.position, start.velocity, start.acceleration)
-    replan = _Replanner(scenario, formulation, constraints, plan_rng, objective_seq)
     log.debug(
         "%s seed %d: mission of %g s starts at %s",
-        formulation.name,
-        seed,
-        budget,
+        planner.formulation.name,
+        planner.seed,
+        scenario.budget_s,
         np.round(state.position, 2).tolist(),
     )
     camera.shoot(0.0, state.position, 0.0)
-    t, flown, records = 0.0, [], []
-    while budget - t > TIME_EPS:
-        plan, piece = replan(camera.grid, state, t, camera.next_image - t)
-        report = check(piece, constraints)
-        if not report.ok:  # cannot happen: every plan was checked; say so loudly if it does
-            raise RuntimeError(
-                f"{formulation.name}: plan at t = {t:.2f} s breaks its constraints: "
-                f"{report.failures()}"
-            )
-        camera.fly(piece, t)
-        flown.append(piece)
-        records.append(_record(plan, t, piece))
-        _log_replan(formulation.name, len(records), records[-1])
-        t += piece.duration
-        state = BoundaryState.from_trajectory(piece, piece.duration)  # jerk included
+    t, flown, records, traces = 0.0, [], [], []
+    while True:
+        before = planner.belief.logodds.astype(np.float32) if replay else None
+        step = planner.plan(state, t, camera.next_image - t)
+        camera.fly(step.trajectory, t)
+        flown.append(step.trajectory)
+        records.append(step.record)
+        if replay:
+            traces.append(trace(step, before))
+        t += step.execute_s
+        state = step.end_state()  # jerk included
         if progress is not None:
             progress(t)
-        if plan.final:
+        if step.final:
             break
     camera.finish(t)
-    return _result(formulation, seed, scenario, camera, flown, records, t, wall0)
+    return _result(planner, scenario, camera, flown, records, traces if replay else None, t, wall0)
 
 
 def _truth(scenario, truth, rng: np.random.Generator) -> np.ndarray:
@@ -305,79 +245,15 @@ def _truth(scenario, truth, rng: np.random.Generator) -> np.ndarray:
     return truth
 
 
-class _Replanner:
-    """The mission's replans: each call plans from the state reached (or, when that
-    raises :class:`PlanningError`, keeps flying the rest of the previous plan) and
-    returns ``(plan, piece)``: the plan and the piece of it to fly now (to its
-    ``execute_s`` or the budget)."""
-
-    def __init__(self, scenario, formulation, constraints, plan_rng, objective_seq) -> None:
-        self.scenario, self.formulation = scenario, formulation
-        self.plan_rng, self.objective_seq = plan_rng, objective_seq
-        self.kwargs = {"constraints": constraints} if _takes_constraints(formulation.plan) else {}
-        self.previous, self.remainder = None, None  # the last plan and what is left of it
-
-    def __call__(self, grid, state, t: float, first_image_s: float):
-        wall = time.perf_counter()
-        try:
-            # replan k draws its objective from child k: common across formulations
-            objective_rng = np.random.default_rng(self.objective_seq.spawn(1)[0])
-            plan = self.formulation.plan(
-                self.scenario,
-                grid,
-                state,
-                t,
-                first_image_s,
-                self.plan_rng,
-                objective_rng=objective_rng,
-                **self.kwargs,
-            )
-            rest = plan.trajectory
-        except PlanningError as exc:
-            # keep flying the last plan, already checked; replan at its end
-            if self.remainder is None:
-                raise
-            plan = dataclasses.replace(
-                self.previous,
-                wall_s=time.perf_counter() - wall,
-                evaluations=0,
-                execute_s=self.remainder.duration,
-                status={"fallback": f"continued the previous plan: {exc}", "dynamics": "ok"},
-            )
-            rest = self.remainder
-        run_s = min(plan.execute_s, self.scenario.budget_s - t)
-        piece = rest.truncate(run_s) if run_s < rest.duration - TIME_EPS else rest
-        self.remainder = (
-            rest.between(piece.duration, rest.duration)
-            if (rest.duration - piece.duration > TIME_EPS)
-            else None
-        )
-        self.previous = plan
-        return plan, piece
-
-
-def _record(plan, t: float, piece: Trajectory) -> ReplanRecord:
-    """The replan record of ``plan``, made at mission time ``t``, of which ``piece`` flew."""
-    return ReplanRecord(
-        t=t,
-        wall_s=plan.wall_s,
-        evaluations=plan.evaluations,
-        objective=plan.objective,
-        objective_before=plan.objective_before,
-        objective_after=plan.objective_after,
-        executed_s=piece.duration,
-        status=dict(plan.status),
-    )
-
-
-def _result(formulation, seed, scenario, camera: _Camera, flown, records, t, wall0):
+def _result(planner, scenario, camera: SimulatedCamera, flown, records, traces, t, wall0):
     """The finished mission (and its DEBUG record)."""
     wall_s = time.perf_counter() - wall0
+    name = planner.formulation.name
     log.debug(
         "%s seed %d: mission done, %d replans, %.1f s flown, %d images, entropy %.1f bits, "
         "wall %.2f s",
-        formulation.name,
-        seed,
+        name,
+        planner.seed,
         len(records),
         t,
         len(camera.images),
@@ -385,8 +261,8 @@ def _result(formulation, seed, scenario, camera: _Camera, flown, records, t, wal
         wall_s,
     )
     return MissionResult(
-        formulation=formulation.name,
-        seed=int(seed),
+        formulation=name,
+        seed=planner.seed,
         budget_s=scenario.budget_s,
         trajectory=Trajectory.concatenate(flown),
         metrics=tuple(camera.metrics),
@@ -394,45 +270,7 @@ def _result(formulation, seed, scenario, camera: _Camera, flown, records, t, wal
         images=np.array(camera.images, dtype=float).reshape(-1, 4),
         replans=tuple(records),
         truth=camera.truth,
-        logodds=camera.grid.logodds.copy(),
+        logodds=planner.belief.logodds.copy(),
         wall_s=wall_s,
+        replay=None if traces is None else tuple(traces),
     )
-
-
-def _log_replan(name: str, index: int, record: ReplanRecord) -> None:
-    """One log record for one replan (INFO; WARNING when the previous plan was kept)."""
-    status = record.status
-    fallback = status.get("fallback")
-    log.log(
-        logging.WARNING if fallback else logging.INFO,
-        "%s replan %d at t = %.1f s: wall %.2f s, %d evaluations, path %s, timing %s, "
-        "repair %s, objective %.4g -> %.4g, flies %.1f s%s",
-        name,
-        index,
-        record.t,
-        record.wall_s,
-        record.evaluations,
-        status.get("path", "-"),
-        status.get("timing", "-"),
-        status.get("repair", "-"),
-        record.objective_before,
-        record.objective_after,
-        record.executed_s,
-        f" ({fallback})" if fallback else "",
-        extra={"replan": record},
-    )
-
-
-def _json_float(x):
-    x = float(x)
-    return x if np.isfinite(x) else None
-
-
-def _json_value(v):
-    if isinstance(v, bool | str) or v is None:
-        return v
-    if isinstance(v, int | np.integer):
-        return int(v)
-    if isinstance(v, float | np.floating):
-        return _json_float(v)
-    return str(v)

@@ -103,6 +103,11 @@ class PlanResult:
         ``rollout_<path>``) and, with a refinement, ``refine``, ``refine_iterations``,
         ``refine_ms``, ``refine_before``, ``refine_after``, ``refine_accepted``.
     final : True when the planner has nothing more to plan (lawnmower's end).
+    greedy_waypoints : (H, 3) m, the greedy viewpoints (seed Alg. 1 lines 2-9), or None
+        (a planner without them, e.g. the lawnmower).
+    optimised_waypoints : (H, 3) m, the optimiser's (and refinement's) viewpoints when
+        they differ from the greedy ones, else None.
+    lattice : (M, 3) m, the candidate viewpoints the greedy step chose from, or None.
     """
 
     trajectory: Trajectory
@@ -116,6 +121,9 @@ class PlanResult:
     wall_s: float
     status: dict
     final: bool = False
+    greedy_waypoints: np.ndarray | None = None
+    optimised_waypoints: np.ndarray | None = None
+    lattice: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -277,6 +285,9 @@ class Formulation:
             evaluations=ev.evaluations,
             wall_s=time.perf_counter() - wall0,
             status=status,
+            greedy_waypoints=greedy.waypoints,
+            optimised_waypoints=None if best is greedy else best.waypoints,
+            lattice=lattice,
         )
 
     def unenforceable(self, scenario, constraints) -> tuple[str, ...]:
