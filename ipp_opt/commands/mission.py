@@ -46,7 +46,14 @@ from ipp_opt._files import (
     temporary_sibling,
 )
 
-RESULT_FILES = ("trajectory.csv", "trajectory.npz", "metrics.csv", "summary.json", "mission.png")
+RESULT_FILES = (
+    "trajectory.csv",
+    "trajectory.npz",
+    "metrics.csv",
+    "summary.json",
+    "mission.png",
+    "replay.npz",  # every replan's map, lattice, plans and flown piece (ipp-opt replay)
+)
 RATE_RANGE = (1e-3, 1e3)  # Hz: trajectory.csv sampling; the row cap bounds rate x budget
 BAR_FORMAT = "{l_bar}{bar}| {n:.0f}/{total:.0f} s mission time [{elapsed}<{remaining}]"
 MAX_SEED = 2**63 - 1  # seeds are SeedSequence entropy; a 64-bit bound keeps them portable
@@ -63,7 +70,8 @@ def register(subparsers):
         help="run one mission of the default scenario",
         description="Run one mission of the default scenario (seed paper: 50 x 50 m field, "
         "120 weeds, start at the centre at 45 m, 300 s budget) and write trajectory.csv, "
-        "metrics.csv, summary.json and mission.png under --out, all or nothing (see "
+        "trajectory.npz, metrics.csv, summary.json, mission.png and replay.npz (every "
+        "replan's map and plans, for `ipp-opt replay`) under --out, all or nothing (see "
         "docs/cli.md).",
     )
     which = p.add_mutually_exclusive_group()
@@ -447,6 +455,7 @@ def run(args) -> int:
     out = check_out(args.out, args.force)
 
     from ipp_opt.experiments.plots import mission_figure
+    from ipp_opt.experiments.replay import write_replay
     from ipp_opt.experiments.results import (
         summary,
         write_metrics_csv,
@@ -464,15 +473,15 @@ def run(args) -> int:
         if received is not None:
             received.check()  # a signal whose exception a library swallowed ends it here
 
-    def mission(f, label):
+    def mission(f, label, replay=False):
         try:
-            return fly(f, label)
+            return fly(f, label, replay)
         except PlanningError as exc:  # no feasible first plan: the scenario's start is at fault
             raise ValueError(f"{label}: {exc} (check the scenario's [start])") from None
 
-    def fly(f, label):
+    def fly(f, label, replay):
         if not show_bar:
-            return run_mission(scenario, f, seed=args.seed, progress=checkpoint)
+            return run_mission(scenario, f, seed=args.seed, progress=checkpoint, replay=replay)
         from tqdm import tqdm
         from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -491,14 +500,14 @@ def run(args) -> int:
                 checkpoint(t)
                 bar.update(round(t, 1) - bar.n)
 
-            return run_mission(scenario, f, seed=args.seed, progress=progress)
+            return run_mission(scenario, f, seed=args.seed, progress=progress, replay=replay)
 
     shown = Path(args.out)  # name files as the user did, not by the followed path
     with locked(out, args.out):
         clean_stale(out)
         check_out(args.out, args.force)  # again, now that no other run can change it
         with staging(out, args.out) as tmp:
-            result = mission(formulation, formulation.name)
+            result = mission(formulation, formulation.name, replay=True)
             reference = None
             if not args.no_reference and formulation.name != "lawnmower":
                 reference = mission(formulations.get("lawnmower"), "lawnmower (reference)")
@@ -508,6 +517,7 @@ def run(args) -> int:
                 lambda p: write_metrics_csv(p, result),
                 lambda p: write_summary_json(p, result, reference, scenario),
                 lambda p: mission_figure(result, scenario, p, reference),
+                lambda p: write_replay(p, result, scenario.field.cell_size),
                 lambda p: atomic_write_text(p, marker_text()),  # last: the folder is complete
             )
             for name, write in zip((*RESULT_FILES, MARKER), writers, strict=True):

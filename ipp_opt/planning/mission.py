@@ -76,7 +76,8 @@ class MissionResult:
     image; ``replans``: one record per replan; ``truth``: (ny, nx) bool;
     ``logodds``: (ny, nx) final belief; ``wall_s``: total wall time; ``replay``: one
     :class:`~ipp_opt.planning.online.ReplanTrace` per replan with ``replay=True``, else
-    None.
+    None; ``measurements``: with ``replay=True`` the
+    :class:`~ipp_opt.sensor.Measurement` of every image (as ``images``), else None.
     """
 
     formulation: str
@@ -91,6 +92,7 @@ class MissionResult:
     logodds: np.ndarray
     wall_s: float
     replay: tuple[ReplanTrace, ...] | None = None
+    measurements: tuple | None = None
 
     @property
     def final(self) -> MapMetrics:
@@ -148,10 +150,12 @@ class SimulatedCamera:
     flown distance and pose per image (the camera fires at t = 0, 1/f, 2/f, ...).
 
     ``planner``: the :class:`~ipp_opt.planning.online.OnlinePlanner` whose map it feeds;
-    ``truth``: (ny, nx) bool; ``noise_rng``: the sensor's generator."""
+    ``truth``: (ny, nx) bool; ``noise_rng``: the sensor's generator; ``keep``: keep
+    every image's measurement in :attr:`measurements` (for a replay)."""
 
-    def __init__(self, scenario, planner, truth: np.ndarray, noise_rng: np.random.Generator):
+    def __init__(self, scenario, planner, truth, noise_rng: np.random.Generator, keep=False):
         self.planner = planner
+        self.measurements: list | None = [] if keep else None
         self.truth, self.sensor, self.rng = truth, scenario.sensor, noise_rng
         self.thresholds = scenario.thresholds
         self.period, self.budget = scenario.camera.period_s, scenario.budget_s
@@ -171,7 +175,9 @@ class SimulatedCamera:
 
     def shoot(self, t: float, pose, dist: float) -> None:
         """One image at mission time ``t`` from ``pose`` ((3,), m)."""
-        self.planner.observe(self.sensor.observe(self.truth, pose, self.rng))
+        m = self.planner.observe(self.sensor.observe(self.truth, pose, self.rng))
+        if self.measurements is not None:
+            self.measurements.append(m)
         self.images.append((t, *pose))
         self.metrics.append(self.row(t))
         self.distance.append(dist)
@@ -203,7 +209,8 @@ def _fly(scenario, planner: OnlinePlanner, truth, progress, replay: bool) -> Mis
     wall0 = time.perf_counter()
     streams = mission_streams(planner.seed)
     truth = _truth(scenario, truth, np.random.default_rng(streams["truth"]))
-    camera = SimulatedCamera(scenario, planner, truth, np.random.default_rng(streams["noise"]))
+    noise = np.random.default_rng(streams["noise"])
+    camera = SimulatedCamera(scenario, planner, truth, noise, keep=replay)
     start = scenario.start
     state = BoundaryState(start.position, start.velocity, start.acceleration)
     log.debug(
@@ -273,4 +280,5 @@ def _result(planner, scenario, camera: SimulatedCamera, flown, records, traces, 
         logodds=planner.belief.logodds.copy(),
         wall_s=wall_s,
         replay=None if traces is None else tuple(traces),
+        measurements=None if traces is None else tuple(camera.measurements),
     )
