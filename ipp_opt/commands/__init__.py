@@ -11,6 +11,7 @@ from ipp_opt.commands import (
     formulations,
     leaderboard,
     mission,
+    replay,
     scenario,
     sweep,
     trajectory,
@@ -25,5 +26,6 @@ SUBCOMMANDS = (
     compare,
     leaderboard,
     figures,
+    replay,
     export,
 )

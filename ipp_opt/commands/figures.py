@@ -8,15 +8,20 @@ from pathlib import Path
 def register(subparsers):
     p = subparsers.add_parser(
         "figures",
-        help="draw the seed paper's figures from a sweep folder",
+        help="draw the seed paper's figures from a sweep folder (Fig. 2 from a mission folder)",
         description="Draw, as PNG and PDF under --out (default DIR/figures): Fig. 3 "
         "(objectives with local CMA-ES), Fig. 4 (none/local/global CMA-ES, time-varying), "
         "all formulations, the entropy CDF over time, and Fig. 1 (lawnmower and adaptive "
         "paths and maps; re-flies the two missions of one seed with the sweep's scenario). "
         "Every option is checked before a file is written; figures whose formulations are "
-        "not in the sweep are skipped, and the printed summary says which and why.",
+        "not in the sweep are skipped, and the printed summary says which and why. With a "
+        "mission folder as DIR: Fig. 2 (lattice, greedy plan and the plan after CMA-ES at "
+        "one replan, --fig2-replan) from its replay.npz, under --out (default "
+        "NAME-figures beside it).",
     )
-    p.add_argument("dir", metavar="DIR", help="a sweep folder (see `ipp-opt sweep`)")
+    p.add_argument(
+        "dir", metavar="DIR", help="a sweep folder (see `ipp-opt sweep`) or a mission folder"
+    )
     p.add_argument("--out", metavar="FIGDIR", help="figure folder (default DIR/figures)")
     p.add_argument("--fig1-seed", type=int, help="seed of Fig. 1 (default: the sweep's first)")
     p.add_argument(
@@ -25,10 +30,23 @@ def register(subparsers):
         "else the first non-lawnmower one)",
     )
     p.add_argument("--no-fig1", action="store_true", help="skip Fig. 1 (it flies two missions)")
+    p.add_argument(
+        "--fig2-replan",
+        type=int,
+        metavar="K",
+        help="DIR a mission folder: Fig. 2 (lattice, greedy plan, plan after CMA-ES) of "
+        "replan K, from 0 (default: the first where CMA-ES changed the plan)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from ipp_opt.commands.replay import is_mission_folder, mission_figures
+
+    if is_mission_folder(args.dir):  # a mission folder: Fig. 2 from its replay.npz
+        return mission_figures(args)
+    if args.fig2_replan is not None:
+        raise ValueError("--fig2-replan needs a mission folder as DIR (one with replay.npz)")
     from ipp_opt._files import check_output_path, exclusive_lock
     from ipp_opt.experiments import figures as F
     from ipp_opt.experiments.stats import read_summary_csv, summarise
