@@ -138,7 +138,7 @@ def mission_figures(args) -> int:
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} exists and is not a folder")
     replay, scenario = read_mission(args.dir)
-    k = pick_replan(replay, getattr(args, "fig2_replan", None))
+    k = pick_replan(replay, getattr(args, "fig2_replan", None), "--fig2-replan")
     for fmt in FORMATS:
         check_output_path(out / f"fig2_replan.{fmt}", "--out")
     written = fig2_replan(replay, scenario, out / "fig2_replan", k)

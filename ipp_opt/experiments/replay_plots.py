@@ -33,7 +33,7 @@ ANIMATION_FORMATS = (".gif", ".mp4")
 FIG2_DPI = 150
 
 
-def pick_replan(replay, replan: int | None) -> int:
+def pick_replan(replay, replan: int | None, option: str = "replan") -> int:
     """The replan Fig. 2 draws: ``replan`` (0-based, checked), or by default the first
     where CMA-ES changed the plan (the first replan if none did)."""
     k = replay.n_replans
@@ -41,7 +41,7 @@ def pick_replan(replay, replan: int | None) -> int:
         first = replay.first_changed()
         return 0 if first is None else first
     if isinstance(replan, bool) or int(replan) != replan or not 0 <= replan < k:
-        raise ValueError(f"--replan must be a replan index from 0 to {k - 1}, got {replan!r}")
+        raise ValueError(f"{option} must be a replan index from 0 to {k - 1}, got {replan!r}")
     return int(replan)
 
 
