@@ -202,3 +202,47 @@ def test_seeds_and_constraints_are_checked_as_run_mission_checks_them():
         OnlinePlanner(SHORT, stepping(), -1)
     with pytest.raises(ValueError, match="constraints must be constraint objects"):
         OnlinePlanner(SHORT, stepping(), 0, constraints=["fast"])
+
+
+# ------------------------------------------------------------------ the setpoint example
+
+
+def _example():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "online_setpoints.py"
+    spec = importlib.util.spec_from_file_location("online_setpoints", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_setpoint_example_streams_limited_setpoints_in_ned(tmp_path):
+    import json
+
+    example = _example()
+    rate, budget = 20.0, 12.0
+    rows = {}
+    for form in ("enu", "mavlink"):
+        out = tmp_path / f"{form}.jsonl"
+        argv = ["--budget", str(budget), "--rate", str(rate), "--format", form, "--out", str(out)]
+        assert example.main(argv) == 0
+        rows[form] = [json.loads(line) for line in out.read_text().splitlines()]
+    enu, mav = rows["enu"], rows["mavlink"]
+    assert len(enu) == len(mav) == int(budget * rate) + 1  # 0, 1/20, ..., 12 s
+    t = np.array([r["t"] for r in enu])
+    np.testing.assert_allclose(np.diff(t), 1 / rate, atol=1e-9)
+    assert [r["time_boot_ms"] for r in mav] == [round(1000 * x) for x in t]
+    p = np.array([r["position"] for r in enu])
+    v = np.array([r["velocity"] for r in enu])
+    a = np.array([r["acceleration"] for r in enu])
+    ned = np.array([[r["x"], r["y"], r["z"]] for r in mav])
+    assert np.array_equal(ned, np.column_stack([p[:, 1], p[:, 0], -p[:, 2]]))  # ENU -> NED
+    assert {r["type_mask"] for r in mav} == {3072} and {r["coordinate_frame"] for r in mav} == {1}
+    lim = SHORT.limits
+    assert np.linalg.norm(v, axis=1).max() <= lim.max_speed * (1 + 1e-6)
+    assert np.linalg.norm(a, axis=1).max() <= lim.max_accel * (1 + 1e-6)
+    assert np.allclose(p[0], SHORT.start.position)
+    # the setpoints are a smooth stream: velocity integrates to the positions
+    np.testing.assert_allclose(np.diff(p, axis=0), (v[1:] + v[:-1]) / 2 / rate, atol=2e-3)
