@@ -28,8 +28,9 @@ replan has none):
                       ``trajectory.npz``'s path, bit for bit
 ====================  =======================================================================
 
-Size: a 50 m × 50 m field (100 × 100 cells), 300 s: about 0.1-0.3 MB; the 200 m × 200 m
-suite field of 1,200 s (``ha4-fast-long``, 40,000 cells): a few MB (docs/online.md).
+Size (measured): the default mission (100 × 100 cells, 300 s, 6 replans, 61 images)
+0.16 MB; ``ha4-fast-long`` (200 × 200 cells, 1,200 s, 14 replans of ``time-varying-none``,
+241 images) 0.37 MB.  The maps dominate: 4 bytes per cell per replan before compression.
 """
 
 from __future__ import annotations
