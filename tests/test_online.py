@@ -246,3 +246,17 @@ def test_the_setpoint_example_streams_limited_setpoints_in_ned(tmp_path):
     assert np.allclose(p[0], SHORT.start.position)
     # the setpoints are a smooth stream: velocity integrates to the positions
     np.testing.assert_allclose(np.diff(p, axis=0), (v[1:] + v[:-1]) / 2 / rate, atol=2e-3)
+
+
+def test_the_flight_loop_of_docs_online_runs():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "online.md").read_text()
+    (block,) = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    env = {"BUDGET_S": 12.0}
+    exec(compile(block, "docs/online.md", "exec"), env)
+    planner, t = env["planner"], env["t"]
+    assert t == pytest.approx(12.0, abs=1e-9) and planner.replans >= 1
+    assert planner.images == 3  # t = 0, 5, 10 s
+    assert planner.belief.entropy() < planner.belief.n_map_cells  # the images counted
