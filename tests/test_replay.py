@@ -163,3 +163,18 @@ def test_figures_of_a_mission_folder_draw_fig2(mission_dir, tmp_path, capsys):
     assert "--fig2-replan must be a replan index" in capsys.readouterr().err
     assert main(["figures", str(mission_dir), "--fig1-seed", "3"]) == 2
     assert "mission folder" in capsys.readouterr().err
+
+
+def test_a_mission_whose_replay_would_pass_the_memory_limit_is_refused(tmp_path, capsys):
+    from ipp_opt.commands.mission import REPLAY_BYTES_PER_CELL_PER_IMAGE, check_replay_memory
+    from ipp_opt.field import FieldSpec
+    from ipp_opt.scenario import MAX_MISSION_BYTES, mission_bytes
+
+    big = Scenario(field=FieldSpec(size_x=650.0, size_y=650.0, cell_size=0.5))
+    cells, images = big.field.n_cells, big.budget_s * big.camera.frequency_hz + 1
+    assert mission_bytes(cells, images) <= MAX_MISSION_BYTES  # the mission alone fits
+    assert mission_bytes(cells, images) + 8 * cells * images > MAX_MISSION_BYTES
+    assert REPLAY_BYTES_PER_CELL_PER_IMAGE == 8
+    with pytest.raises(ValueError, match="with the mission's replay"):
+        check_replay_memory(big)
+    check_replay_memory(Scenario())  # the default is far from it

@@ -56,6 +56,7 @@ RESULT_FILES = (
 )
 RATE_RANGE = (1e-3, 1e3)  # Hz: trajectory.csv sampling; the row cap bounds rate x budget
 BAR_FORMAT = "{l_bar}{bar}| {n:.0f}/{total:.0f} s mission time [{elapsed}<{remaining}]"
+REPLAY_BYTES_PER_CELL_PER_IMAGE = 8  # the replay's maps and images, float32, at most
 MAX_SEED = 2**63 - 1  # seeds are SeedSequence entropy; a 64-bit bound keeps them portable
 MARKER = ".ipp-opt-mission"  # in every result folder: JSON listing the files written
 MARKER_WRITER = "ipp-opt mission"  # its "written_by"
@@ -179,7 +180,26 @@ def build_scenario(args):
         except ValueError as exc:
             raise ValueError(f"--budget {args.budget:g}: {exc}") from None
     check_rows(scenario.budget_s, args.rate, "--budget" if args.budget else "budget_s")
+    check_replay_memory(scenario)
     return scenario
+
+
+def check_replay_memory(scenario) -> None:
+    """Refuse a mission whose replay (kept in memory until replay.npz is written: 4 bytes
+    per map cell per replan and per seen cell per image, at most
+    :data:`REPLAY_BYTES_PER_CELL_PER_IMAGE`) would take it past ``MAX_MISSION_BYTES``."""
+    from ipp_opt.scenario import MAX_MISSION_BYTES, mission_bytes
+
+    cells = scenario.field.n_cells
+    images = scenario.budget_s * scenario.camera.frequency_hz + 1
+    need = mission_bytes(cells, images) + REPLAY_BYTES_PER_CELL_PER_IMAGE * cells * images
+    if need > MAX_MISSION_BYTES:
+        raise ValueError(
+            f"a field of {cells:,} cells with {images:.0f} images needs about {need / 1e9:.1f} "
+            f"GB with the mission's replay ({REPLAY_BYTES_PER_CELL_PER_IMAGE} bytes per cell "
+            f"per image more), more than the limit {MAX_MISSION_BYTES / 1e9:g} GB; use larger "
+            "cells (field.cell_size), a smaller field or a shorter budget"
+        )
 
 
 def read_scenario(path):

@@ -40,6 +40,7 @@ the planner's linear algebra is on small matrices, where more threads only cost 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -176,8 +177,8 @@ class SimulatedCamera:
     def shoot(self, t: float, pose, dist: float) -> None:
         """One image at mission time ``t`` from ``pose`` ((3,), m)."""
         m = self.planner.observe(self.sensor.observe(self.truth, pose, self.rng))
-        if self.measurements is not None:
-            self.measurements.append(m)
+        if self.measurements is not None:  # float32, as the replay file keeps them
+            self.measurements.append(dataclasses.replace(m, logodds=m.logodds.astype(np.float32)))
         self.images.append((t, *pose))
         self.metrics.append(self.row(t))
         self.distance.append(dist)
