@@ -254,11 +254,15 @@ class OnlinePlanner:
         ``(position, velocity, acceleration[, jerk])`` of (3,) arrays (m, m/s, m/s²,
         m/s³; field frame).  ``t``: not before the last replan, before the budget.
         ``first_image_s``: seconds until the camera's next image; default: the camera
-        fires at 0, 1/f, 2/f, ... and every image was observed (``images / f - t``).
+        fires at 0, 1/f, 2/f, ... and every image was observed (``images / f - t``; if
+        fewer were observed, the next instant of that schedule).
         """
         state, t = self._check_plan_args(state, t)
-        if first_image_s is None:
-            first_image_s = self.images * self.scenario.camera.period_s - t
+        if first_image_s is None:  # the camera's schedule 0, 1/f, 2/f, ...
+            period = self.scenario.camera.period_s
+            first_image_s = self.images * period - t
+            if first_image_s < -TIME_EPS:  # fewer images observed than fired: the next one
+                first_image_s = (-t) % period
         first_image_s = float(first_image_s)
         if not math.isfinite(first_image_s) or first_image_s < -TIME_EPS:
             raise ValueError(f"first_image_s must be a finite number >= 0, got {first_image_s!r}")
