@@ -260,3 +260,40 @@ def test_the_flight_loop_of_docs_online_runs():
     assert t == pytest.approx(12.0, abs=1e-9) and planner.replans >= 1
     assert planner.images == 3  # t = 0, 5, 10 s
     assert planner.belief.entropy() < planner.belief.n_map_cells  # the images counted
+
+
+class _FailsOnSecondReplan:
+    """Wraps a formulation; its second replan finds no flyable plan."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.calls = inner, inner.name, 0
+
+    def plan(self, *args, **kwargs):
+        from ipp_opt.planning.flyable import PlanningError
+
+        self.calls += 1
+        if self.calls == 2:
+            raise PlanningError("no feasible plan (test)")
+        return self.inner.plan(*args, **kwargs)
+
+
+def test_a_failed_replan_steps_on_with_the_previous_plans_rest():
+    f = _FailsOnSecondReplan(stepping())
+    p = OnlinePlanner(SHORT, f, 3)
+    start = SHORT.start
+    first = p.plan(BoundaryState(start.position), 0.0, SHORT.camera.period_s)
+    second = p.plan(first.end_state(), first.execute_s, 1.0)
+    assert second.fallback and not first.fallback
+    assert "fallback" in second.record.status and second.record.evaluations == 0
+    # the rest of the first plan, from where its first piece ended, to its end at rest
+    rest = first.plan.trajectory.between(first.execute_s, first.plan.trajectory.duration)
+    budget_left = SHORT.budget_s - second.t
+    assert second.execute_s == pytest.approx(min(rest.duration, budget_left), abs=1e-9)
+    ts = np.linspace(0.0, second.execute_s, 200)
+    np.testing.assert_allclose(second.trajectory(ts), rest(ts), atol=1e-9)
+    assert second.final == (rest.duration > budget_left)
+    result = run_mission(SHORT, _FailsOnSecondReplan(stepping()), 3, replay=True)
+    trace = result.replay[1]
+    assert trace.path == "fallback" and trace.greedy is None and trace.lattice is None
+    joined = Trajectory.concatenate([tr.piece for tr in result.replay])
+    assert np.array_equal(joined.coeffs, result.trajectory.coeffs)
