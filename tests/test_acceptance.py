@@ -482,3 +482,38 @@ def test_the_every_image_shortcut_changes_no_decision():
         for k in tried:  # a skipped candidate's recorded margin bounds its full one
             assert fast.status[k] >= full.status[k] - 1e-9
     assert skipped > 0  # the shortcut was taken at least once
+
+
+def test_a_lookahead_judges_only_to_its_horizon_and_a_long_one_is_the_whole_budget():
+    """With ``lookahead`` the rollouts stop at (1 + lookahead) × greedy's duration: the
+    totals are those of a rule whose budget ends there; a lookahead past the budget
+    decides as no lookahead, with the same totals."""
+    grid = fresh_grid(3)
+    quick = (np.array([[30.0, 25.0, 15.0]]), np.array([4.0]))
+    far = (np.array([[12.0, 40.0, 10.0]]), np.array([12.0]))
+    for rule in (
+        Rollout(continuation="plans"),
+        Rollout(continuation="plans", dominance=True, checks="every-image"),
+    ):
+        ctx, ev, start = context(grid, 120.0)
+        ctx = dataclasses.replace(ctx, generator=GEN)
+        cands = candidates(ev, start, {"greedy": quick, "optimised": far})
+        greedy_s = cands["greedy"].trajectory.duration
+        short = dataclasses.replace(rule, lookahead=1.5)
+        cut = dataclasses.replace(
+            context(grid, (1 + 1.5) * greedy_s)[0], generator=GEN
+        )  # the same context with the budget ending at the horizon
+        assert short.choose(ctx, cands) == rule.choose(cut, cands)
+        long = dataclasses.replace(rule, lookahead=1e6)
+        fresh = [dataclasses.replace(context(grid, 120.0)[0], generator=GEN) for _ in range(2)]
+        assert long.choose(fresh[0], cands) == rule.choose(fresh[1], cands)
+        # and the horizon matters: judged to the whole budget, the totals are larger
+        assert rule.choose(fresh[1], cands)[1]["rollout_greedy"] > short.choose(
+            dataclasses.replace(context(grid, 120.0)[0], generator=GEN), cands
+        )[1]["rollout_greedy"]
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), True, "2"])
+def test_the_lookahead_is_validated(bad):
+    with pytest.raises(ValueError, match="acceptance.lookahead must be None or a positive"):
+        Rollout(lookahead=bad)

@@ -182,9 +182,17 @@ class Rollout:
     value: object | None = None
     shrink: tuple[float, ...] = ()
     checks: str = "plan-ends"
+    lookahead: float | None = None
 
     def __post_init__(self):
         _check_draws(self.draws)
+        la = self.lookahead
+        number = isinstance(la, int | float) and not isinstance(la, bool)
+        if la is not None and not (number and np.isfinite(la) and la > 0):
+            raise ValueError(
+                "acceptance.lookahead must be None or a positive number of greedy plans, "
+                f"got {la!r}"
+            )
         object.__setattr__(self, "checks", OLD_CHECKS.get(self.checks, self.checks))
         if self.checks not in CHECKS:
             raise ValueError(f"acceptance.checks must be one of {CHECKS}, got {self.checks!r}")
@@ -228,6 +236,9 @@ class Rollout:
             context = dataclasses.replace(
                 context, cell_value=self.value.cell_value(context.scenario)
             )
+        if self.lookahead is not None and "greedy" in candidates:
+            until = (1.0 + self.lookahead) * candidates["greedy"].trajectory.duration
+            context = dataclasses.replace(context, remaining_s=min(context.remaining_s, until))
         sims = _fresh_sims(context, self.draws)
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
