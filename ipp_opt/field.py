@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ipp_opt._validate import count, positive
+from ipp_opt._validate import count, finite, positive
 
 _GRID_TOL = 1e-9  # relative tolerance for "the cell size divides the extent"
 
@@ -56,6 +56,13 @@ class FieldSpec:
     no_fly : tuple of polygons, optional
         No-fly zones, each a tuple of (x, y) points in the rectangle.  The UAV never
         enters them, but the camera may see into them: their cells stay in the map.
+    clearance_m : float, metres, >= 0
+        Least horizontal distance every flown path keeps from the boundary (the
+        rectangle's edges when ``boundary`` is None) and from every no-fly zone
+        (default 1 m); :meth:`zone_clearance` gives a zone's own.
+    no_fly_clearance_m : tuple of (float or None), metres, optional
+        Per zone (empty, or one entry per zone): that zone's clearance, ``None`` for
+        ``clearance_m``.
 
     Lists and arrays given for ``boundary`` and ``no_fly`` are stored as tuples of
     ``(float, float)`` tuples, so a ``FieldSpec`` stays hashable and comparable.
@@ -66,6 +73,8 @@ class FieldSpec:
     cell_size: float = 0.5
     boundary: tuple | None = None
     no_fly: tuple = ()
+    clearance_m: float = 1.0
+    no_fly_clearance_m: tuple = ()
 
     def __post_init__(self):
         for name in ("size_x", "size_y", "cell_size"):
@@ -102,9 +111,29 @@ class FieldSpec:
             "no_fly",
             tuple(self._points(f"field.no_fly[{i}]", z) for i, z in enumerate(zones)),
         )
+        self._check_clearances()
         if not self.is_rectangle:  # build the polygons now: their errors name the key
             self.region  # noqa: B018
             self.zones  # noqa: B018
+
+    def _check_clearances(self) -> None:
+        object.__setattr__(self, "clearance_m", _clearance("field.clearance_m", self.clearance_m))
+        per = self.no_fly_clearance_m
+        if not isinstance(per, list | tuple) or len(per) not in (0, len(self.no_fly)):
+            raise ValueError(
+                f"field.no_fly_clearance_m must be empty or hold one entry per zone "
+                f"({len(self.no_fly)}), got {per!r}"
+            )
+        per = tuple(
+            None if m is None else _clearance(f"field.no_fly[{i}].clearance_m", m)
+            for i, m in enumerate(per)
+        )
+        object.__setattr__(self, "no_fly_clearance_m", per)
+
+    def zone_clearance(self, i: int) -> float:
+        """Zone ``i``'s clearance (m): its own, else :attr:`clearance_m`."""
+        own = self.no_fly_clearance_m[i] if self.no_fly_clearance_m else None
+        return self.clearance_m if own is None else own
 
     def _points(self, name: str, value) -> tuple:
         """``value`` as a tuple of ``(x, y)`` float tuples inside the rectangle."""
@@ -126,8 +155,9 @@ class FieldSpec:
         return tuple((float(x), float(y)) for x, y in arr)
 
     def __getstate__(self):  # the cached polygons and mask are rebuilt, not pickled
-        return {f: self.__dict__[f] for f in ("size_x", "size_y", "cell_size",
-                                              "boundary", "no_fly")}  # fmt: skip
+        return {f: self.__dict__[f] for f in ("size_x", "size_y", "cell_size", "boundary",
+                                              "no_fly", "clearance_m",
+                                              "no_fly_clearance_m")}  # fmt: skip
 
     def __setstate__(self, state):
         self.__dict__.update(state)
@@ -229,6 +259,14 @@ class FieldSpec:
         ix = np.minimum((xy[:, 0] / self.cell_size).astype(int), nx - 1)
         iy = np.minimum((xy[:, 1] / self.cell_size).astype(int), ny - 1)
         return iy, ix
+
+
+def _clearance(name: str, value) -> float:
+    """A clearance (m): a finite number >= 0."""
+    m = finite(name, value)
+    if m < 0:
+        raise ValueError(f"{name} must be >= 0 m, got {value!r}")
+    return m
 
 
 def _mask_from_points(field: FieldSpec, xy: np.ndarray) -> np.ndarray:

@@ -100,22 +100,24 @@ def mission_bytes(n_cells: int, images: float) -> float:
     return float(n_cells) * (MISSION_BYTES_PER_CELL + MISSION_BYTES_PER_CELL_PER_IMAGE * images)
 
 
-START_CLEARANCE_M = 1.0  # a default start keeps this far inside the boundary and off zones
+def _start_clear(field, xy) -> np.ndarray:
+    """(N,) bool: points ``xy`` ((N, 2), m) that keep the field's clearances."""
+    ok = field.region.signed_distance(xy) <= -field.clearance_m
+    for i, zone in enumerate(field.zones):
+        ok &= zone.signed_distance(xy) >= field.zone_clearance(i)
+    return ok
 
 
 def _default_start_xy(field) -> tuple[float, float]:
-    """The field's centre, or on a polygon field where the centre is off the map or in
-    a zone, the map cell centre nearest to it that is at least
-    :data:`START_CLEARANCE_M` inside the boundary and away from every zone."""
+    """The field's centre, or where the centre is off the map or within the clearance of
+    a zone or the boundary, the map cell centre nearest to it that keeps the clearances
+    (``field.clearance_m``, a zone's own)."""
     cx, cy = (float(v) for v in field.centre)
     if field.boundary is None and not field.no_fly:
         return cx, cy
 
     def clear(xy):
-        ok = field.region.signed_distance(xy) <= -START_CLEARANCE_M
-        for zone in field.zones:
-            ok &= zone.signed_distance(xy) >= START_CLEARANCE_M
-        return ok
+        return _start_clear(field, xy)
 
     if clear(np.array([[cx, cy]]))[0]:
         return cx, cy
@@ -125,8 +127,8 @@ def _default_start_xy(field) -> tuple[float, float]:
     xy = xy[clear(xy)]
     if len(xy) == 0:
         raise ValueError(
-            "start: no point of the field lies 1 m inside field.boundary and clear of "
-            "field.no_fly; give [start] position"
+            f"start: no point of the field keeps field.clearance_m={field.clearance_m:g} m "
+            "from field.boundary and field.no_fly; give [start] position"
         )
     best = xy[np.argmin(np.hypot(xy[:, 0] - cx, xy[:, 1] - cy))]
     return float(best[0]), float(best[1])
@@ -206,12 +208,30 @@ class Scenario:
                     f"start.position must lie outside every no-fly zone, got "
                     f"{self.start.position.tolist()}, inside field.no_fly[{i}]"
                 )
+        self._check_start_clearance()
         lo, hi = self.limits.min_altitude, self.limits.max_altitude
         if not lo <= z <= hi:
             raise ValueError(
                 f"start.position altitude must lie in [{lo}, {hi}] m, got {finite('z', z)!r}"
             )
         self._check_start_dynamics()
+
+    def _check_start_clearance(self) -> None:
+        """The start keeps the clearance (every flown path does, from its start on)."""
+        f, xy = self.field, np.asarray(self.start.position[:2], float)[None]
+        polys = [("field.boundary" if f.boundary is not None else "the field's edge",
+                  f.region, f.clearance_m, "field.clearance_m")]  # fmt: skip
+        for i, zone in enumerate(f.zones):
+            own = f.no_fly_clearance_m and f.no_fly_clearance_m[i] is not None
+            key = f"field.no_fly[{i}].clearance_m" if own else "field.clearance_m"
+            polys.append((f"field.no_fly[{i}]", zone, f.zone_clearance(i), key))
+        for k, (name, poly, margin, key) in enumerate(polys):
+            d = float(poly.signed_distance(xy)[0]) * (-1.0 if k == 0 else 1.0)
+            if d < margin - 1e-9:
+                raise ValueError(
+                    f"start.position {self.start.position.tolist()} is {max(d, 0.0):.3g} m "
+                    f"from {name}, inside its clearance {key}={margin:g} m"
+                )
 
     def _check_start_dynamics(self) -> None:
         """A start faster than ``limits.max_speed`` (or accelerating harder than

@@ -12,8 +12,11 @@ The keys are the dataclass field names; every part is covered::
     boundary = [[0.0, 0.0], [50.0, 0.0], [50.0, 20.0], [20.0, 50.0], [0.0, 50.0]]
                                     # optional: the field's outline, [x, y] vertices in
                                     # [0, size_x] x [0, size_y] (omitted: the rectangle)
+    clearance_m = 1.0               # least distance of every flown path from the
+                                    # boundary and the zones (default 1 m)
     [[field.no_fly]]                # optional, any number: a no-fly zone
     polygon = [[30.0, 5.0], [40.0, 5.0], [40.0, 12.0], [30.0, 12.0]]
+    clearance_m = 3.0               # optional: this zone's own clearance
 
     [weeds]                         # the ground-truth generator
     kind = "poisson"                # "poisson": count
@@ -62,7 +65,7 @@ _PARTS = {  # [field] has its own reader and writer (polygons)
 _WEED_KINDS = {"poisson": PoissonWeeds, "thomas": ThomasClusters}
 _CURVE_KINDS = {"quadratic": QuadraticCurve, "table": TableCurve}
 _START_KEYS = ("position", "velocity", "acceleration")
-_FIELD_KEYS = ("size_x", "size_y", "cell_size", "boundary", "no_fly")
+_FIELD_KEYS = ("size_x", "size_y", "cell_size", "boundary", "no_fly", "clearance_m")
 _TOP_KEYS = ("budget_s", "prior", "field", "weeds", "limits", "camera", "classifier",
              "thresholds", "start")  # fmt: skip
 
@@ -197,6 +200,8 @@ def _polygon(name: str, value) -> tuple:
 def _field(table: dict) -> FieldSpec:
     _check_keys(table, _FIELD_KEYS, "field")
     kwargs = {k: _number(f"field.{k}", table[k]) for k in _FIELD_KEYS[:3] if k in table}
+    if "clearance_m" in table:
+        kwargs["clearance_m"] = _number("field.clearance_m", table["clearance_m"])
     if "boundary" in table:
         kwargs["boundary"] = _polygon("field.boundary", table["boundary"])
     if "no_fly" in table:
@@ -206,13 +211,17 @@ def _field(table: dict) -> FieldSpec:
                 "field.no_fly must be an array of tables ([[field.no_fly]] with "
                 f"polygon = [[x, y], ...]), got {_show(zones)}"
             )
-        polygons = []
+        polygons, margins = [], []
         for i, zone in enumerate(zones):
-            _check_keys(zone, ("polygon",), f"field.no_fly[{i}]")
+            _check_keys(zone, ("polygon", "clearance_m"), f"field.no_fly[{i}]")
             if "polygon" not in zone:
                 raise ValueError(f"field.no_fly[{i}].polygon is required")
             polygons.append(_polygon(f"field.no_fly[{i}].polygon", zone["polygon"]))
+            m = zone.get("clearance_m")
+            margins.append(None if m is None else _number(f"field.no_fly[{i}].clearance_m", m))
         kwargs["no_fly"] = tuple(polygons)
+        if any(m is not None for m in margins):
+            kwargs["no_fly_clearance_m"] = tuple(margins)
     return FieldSpec(**kwargs)
 
 
@@ -380,8 +389,10 @@ def dumps(scenario: Scenario, inline_mask: bool = False, relative_to=None) -> st
     out += _lines({"budget_s": scenario.budget_s, "prior": scenario.prior})
     f = scenario.field
     out += ["", "[field]", *_lines({k: getattr(f, k) for k in _FIELD_KEYS[:4]})]
-    for zone in f.no_fly:
-        out += ["", "[[field.no_fly]]", *_lines({"polygon": zone})]
+    out += _lines({"clearance_m": f.clearance_m})
+    for i, zone in enumerate(f.no_fly):
+        own = f.no_fly_clearance_m[i] if f.no_fly_clearance_m else None
+        out += ["", "[[field.no_fly]]", *_lines({"polygon": zone, "clearance_m": own})]
     for key in ("weeds", "limits", "camera"):
         part = getattr(scenario, key)
         table = (

@@ -42,6 +42,9 @@ from ipp_opt.trajectory import (
 # cross-machine tolerance of tests/goldens.py). The two time-varying missions were
 # re-recorded when the objective's draws got their own stream (common random numbers
 # across formulations, ipp_opt/planning/mission.py); the others did not change with it.
+# information-global/5/60 was re-recorded when the 1 m clearance (field.clearance_m) came:
+# its global CMA-ES may no longer place viewpoints within 1 m of the edges (the others, and
+# the lawnmower, fly as before).
 RECTANGLE = [k for k in goldens.CASES if k != "lawnmower/0/300"]
 
 
@@ -112,11 +115,13 @@ def test_box_region_is_the_old_box_check_and_the_polygon_region_agrees(seed):
 ZONE = Polygon(np.array([[20.0, 15.0], [30.0, 15.0], [30.0, 35.0], [20.0, 35.0]]), name="zone")
 
 
-def _zone_scenario(zones=(ZONE,)):
+def _zone_scenario(zones=(ZONE,), clearance_m=1.0):
     from ipp_opt.field import FieldSpec
     from ipp_opt.scenario import StartState
 
-    field = FieldSpec(no_fly=tuple(tuple(map(tuple, z.vertices)) for z in zones))
+    field = FieldSpec(
+        no_fly=tuple(tuple(map(tuple, z.vertices)) for z in zones), clearance_m=clearance_m
+    )
     return Scenario(field=field, start=StartState(np.array([5.0, 5.0, 45.0])))
 
 
@@ -133,7 +138,8 @@ def test_a_zone_constraint_catches_a_straight_crossing_and_routing_avoids_it():
     straight = ClosedFormMinSnap().solve(np.vstack([a, b]), np.array([15.0])).trajectory
     rep = check(straight, cons)
     assert not rep.ok and "no-fly zone 0" in rep.failures()
-    assert rep.items[3].excess == pytest.approx(5.0, abs=2e-3)  # 5 m deep at the centre line
+    # 5 m deep at the centre line, 6 m into the zone grown by its 1 m clearance
+    assert rep.items[3].excess == pytest.approx(6.0, abs=2e-3)
     knots, index = route_knots(np.vstack([a, b]), cons)
     assert index.tolist() == [0, len(knots) - 1] and len(knots) >= 3
     for p, q in zip(knots[:-1], knots[1:], strict=True):
@@ -161,15 +167,18 @@ def test_a_viewpoint_inside_a_zone_is_never_flown_to():
     assert got is None and "zone" in why
 
 
-def test_the_qp_keeps_a_corridor_around_a_zone_that_plain_minimum_snap_cuts():
-    # around two of the zone's corners, 0.3 m clear, with uneven segment times: the
-    # unconstrained minimum snap cuts into the zone (by 3.6 m)
-    sc = _zone_scenario()
+@pytest.mark.parametrize("m", [0.0, 1.0])
+def test_the_qp_keeps_a_corridor_around_a_zone_that_plain_minimum_snap_cuts(m):
+    # around two of the zone's corners, 0.3 m clear of the zone's clearance m, with
+    # uneven segment times: the unconstrained minimum snap cuts into the zone (by 3.6 m)
+    sc = _zone_scenario(clearance_m=m)
     cons = for_scenario(sc)
     geo = tuple(c for c in cons if c.kind == "geometric")
+    d = 0.3 + m
     knots = np.array(
-        [[10, 25, 10], [19.7, 35.3, 10], [30.3, 35.3, 10], [30.3, 14.7, 10], [40, 10, 10]], float
-    )
+        [[10, 25, 10], [20 - d, 35 + d, 10], [30 + d, 35 + d, 10], [30 + d, 15 - d, 10],
+         [40, 10, 10]], float,
+    )  # fmt: skip
     times = np.array([1.455, 0.905, 0.561, 0.525]) * velocity_ramp_times(knots, sc.limits)
     free = ClosedFormMinSnap().solve(knots, times).trajectory
     assert not check(free, geo).ok  # the case is real
@@ -177,7 +186,7 @@ def test_the_qp_keeps_a_corridor_around_a_zone_that_plain_minimum_snap_cuts():
     traj = stretch_until_feasible(qp, knots, times).trajectory  # as the planner's repair
     assert check(traj, cons).ok
     t = np.linspace(0, traj.duration, 100_001)  # dense oracle
-    assert ZONE.signed_distance(traj(t)[:, :2]).min() >= -1e-6
+    assert ZONE.signed_distance(traj(t)[:, :2]).min() >= m - 1e-6
     # without geometric constraints the QP is the old one: same path as before
     old = stretch_until_feasible(ClosedFormMinSnap().constrained(sc.limits), knots, times)
     old = old.trajectory

@@ -159,7 +159,8 @@ BUDGET_S = 30.0  # short missions: a few replans each
 def scenarios(draw, budget_s=BUDGET_S):
     cell = draw(st.sampled_from([0.5, 1.0]))
     nx, ny = draw(st.integers(30, 160)), draw(st.integers(30, 160))
-    field = FieldSpec(nx * cell, ny * cell, cell)
+    clearance = draw(st.sampled_from([1.0, 0.0, 2.5]))  # the default first
+    field = FieldSpec(nx * cell, ny * cell, cell, clearance_m=clearance)
     lo = draw(st.floats(1.0, 3.0))
     limits = UAVLimits(
         max_speed=draw(st.floats(1.0, 8.0)),
@@ -174,8 +175,8 @@ def scenarios(draw, budget_s=BUDGET_S):
     )
     pos = np.array(
         [
-            draw(st.floats(0.0, 1.0)) * field.size_x,
-            draw(st.floats(0.0, 1.0)) * field.size_y,
+            clearance + draw(st.floats(0.0, 1.0)) * (field.size_x - 2 * clearance),
+            clearance + draw(st.floats(0.0, 1.0)) * (field.size_y - 2 * clearance),
             draw(st.floats(limits.min_altitude, limits.max_altitude)),
         ]
     )
@@ -315,7 +316,7 @@ def test_a_plan_toppra_cannot_retime_is_still_flown_and_says_why():
     from ipp_opt.sensor import Camera
 
     sc = Scenario(
-        field=FieldSpec(26.5, 36.5, 0.5),
+        field=FieldSpec(26.5, 36.5, 0.5, clearance_m=0.0),  # found before clearances
         limits=UAVLimits(
             2.6864208310511977, 1.350791697064515, 2.0972158819557425, 13.47124019152386
         ),

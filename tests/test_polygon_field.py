@@ -132,7 +132,8 @@ def test_polygons_round_trip_through_toml():
 def test_the_default_file_has_no_polygon_keys():
     text = scenario_io.dumps(Scenario())
     assert "boundary" not in text and "no_fly" not in text
-    assert "[field]\nsize_x = 50.0\nsize_y = 50.0\ncell_size = 0.5\n\n[weeds]" in text
+    field = "[field]\nsize_x = 50.0\nsize_y = 50.0\ncell_size = 0.5\nclearance_m = 1.0\n\n[weeds]"
+    assert field in text
 
 
 @pytest.mark.parametrize(
@@ -293,9 +294,10 @@ def _assert_clear(traj, field):
 
 
 def test_lawnmower_covers_an_l_shaped_field_around_two_zones():
-    scen = Scenario(
+    scen = Scenario(  # 335 s with the 1 m clearance (300 s without: fewer cut lanes)
         field=FieldSpec(boundary=L_SHAPE, no_fly=ZONES),
         start=StartState(np.array([10.0, 10.0, 45.0])),
+        budget_s=360.0,
     )
     plan = _flown(scen)
     traj = plan.trajectory
@@ -312,11 +314,11 @@ def test_lawnmower_covers_an_l_shaped_field_around_two_zones():
     for z in ZONES:
         need &= ~_even_odd(z, centres)
     assert seen.ravel()[need].all(), f"{int((need & ~seen.ravel()).sum())} cells never seen"
-    # the lanes are cut at the square zone, 0.5 m clear (plus slack) on each side
+    # the lanes are cut at the square zone, its 1 m clearance + 0.5 m (+ slack) clear
     corners = formulations.get("lawnmower").corners(scen)
-    first_lane = corners[np.isclose(corners[:, 1], corners[0, 1])]
-    assert np.any(np.isclose(first_lane[:, 0], 29.49))
-    assert np.any(np.isclose(first_lane[:, 0], 38.51))
+    first_lane = corners[np.isclose(corners[:, 1], 5.0, atol=0.01)]  # the lane over it
+    assert np.any(np.isclose(first_lane[:, 0], 28.49))
+    assert np.any(np.isclose(first_lane[:, 0], 39.51))
 
 
 def test_lawnmower_from_a_moving_start_towards_a_zone_brakes_or_routes_clear():

@@ -255,8 +255,10 @@ def test_valid_edge_values_are_accepted():
     FieldSpec(0.5, 0.5, 0.5)  # a single cell
     FieldSpec(10.0, 0.3, 0.1)  # 0.3 / 0.1 is not exactly 3 in floating point
     Camera(fov_x_deg=179.9, fov_y_deg=0.1)
-    Scenario(start=StartState(np.array([0.0, 50.0, 1.0])))  # corner, lowest altitude
-    Scenario(start=StartState(np.array([50.0, 0.0, 45.0])))
+    edge = FieldSpec(clearance_m=0.0)  # without a clearance the edges are allowed
+    Scenario(field=edge, start=StartState(np.array([0.0, 50.0, 1.0])))  # corner, lowest
+    Scenario(field=edge, start=StartState(np.array([50.0, 0.0, 45.0])))
+    Scenario(start=StartState(np.array([1.0, 49.0, 1.0])))  # on the default 1 m clearance
     # tp == fp (uninformative) is allowed; tp < fp is not
     Scenario(classifier=Classifier(TableCurve((1.0,), (0.5,)), TableCurve((1.0,), (0.5,))))
 

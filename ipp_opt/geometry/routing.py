@@ -17,17 +17,25 @@ ROUTE_EPS = 1e-6
 pieces between nodes pass strictly clear of the vertices they turn around."""
 
 
-def _free_points(p: np.ndarray, region: Polygon | None, zones, margin: float) -> np.ndarray:
-    """(N,) bool: points inside ``region`` and outside every zone, each by >= ``margin``."""
+def _free_points(p: np.ndarray, region: Polygon | None, zones, margin) -> np.ndarray:
+    """(N,) bool: points inside ``region`` by >= ``margin[0]`` and outside zone ``i`` by
+    >= ``margin[1][i]``."""
     ok = np.ones(p.shape[0], dtype=bool)
     if region is not None:
-        ok &= region.signed_distance(p) <= -margin + BOUNDARY_TOL
-    for z in zones:
-        ok &= z.signed_distance(p) >= margin - BOUNDARY_TOL
+        ok &= region.signed_distance(p) <= -margin[0] + BOUNDARY_TOL
+    for z, m in zip(zones, margin[1], strict=True):
+        ok &= z.signed_distance(p) >= m - BOUNDARY_TOL
     return ok
 
 
-def route(a, b, region: Polygon | None, zones: Sequence[Polygon], margin: float = 0.0):
+def route(
+    a,
+    b,
+    region: Polygon | None,
+    zones: Sequence[Polygon],
+    margin: float = 0.0,
+    zone_margins: Sequence[float] | None = None,
+):
     """Shortest clear polyline from ``a`` to ``b`` through ``region`` around ``zones``.
 
     Parameters
@@ -40,13 +48,15 @@ def route(a, b, region: Polygon | None, zones: Sequence[Polygon], margin: float 
         Where it must not go (no-fly zones).
     margin : float, metres, >= 0
         Clearance from the region's boundary and from every zone.
+    zone_margins : sequence of float, metres, >= 0, optional
+        Per zone, its own clearance instead of ``margin``.
 
     Returns
     -------
     (K, 2) array or None
         ``K >= 2`` points, ``a`` first and ``b`` last, every straight piece passing
         :meth:`Polygon.segment_inside` (region) and :meth:`Polygon.segment_outside`
-        (zones) with ``margin`` (the same tests, batched). ``[a, b]`` when the straight
+        (zones) with their margins (the same tests, batched). ``[a, b]`` when the straight
         segment is clear; ``None`` when no route exists (``a`` or ``b`` not in the free
         space, or no connection).
 
@@ -65,7 +75,13 @@ def route(a, b, region: Polygon | None, zones: Sequence[Polygon], margin: float 
     for i, z in enumerate(zones):
         if not isinstance(z, Polygon):
             raise ValueError(f"zones[{i}] must be a Polygon, got {type(z).__name__}")
-    m = _margin(margin)
+    if zone_margins is None:
+        zone_margins = [margin] * len(zones)
+    if len(zone_margins) != len(zones):
+        raise ValueError(
+            f"zone_margins must hold one margin per zone ({len(zones)}), got {len(zone_margins)}"
+        )
+    m = (_margin(margin), [_margin(x) for x in zone_margins])
     ends = np.stack([pa, pb])
     if not np.all(_free_points(ends, region, zones, m)):
         return None
@@ -82,38 +98,39 @@ def route(a, b, region: Polygon | None, zones: Sequence[Polygon], margin: float 
     return out
 
 
-def _clear(p, q, region: Polygon | None, zones, m: float) -> np.ndarray:
+def _clear(p, q, region: Polygon | None, zones, m) -> np.ndarray:
     """(M,) bool: which segments ``p[i] -> q[i]`` stay in ``region`` and out of every
-    zone, ``m`` clear of them (the region first, each zone only on the rows still clear)."""
+    zone, clear of them by ``m = (region margin, [zone margins])`` (the region first,
+    each zone only on the rows still clear)."""
     ok = np.ones(p.shape[0], dtype=bool)
     if region is not None:
-        ok &= segments_clear(region, p, q, True, m)
-    for z in zones:
+        ok &= segments_clear(region, p, q, True, m[0])
+    for z, mz in zip(zones, m[1], strict=True):
         rows = np.nonzero(ok)[0]
         if rows.size == 0:
             break
-        ok[rows] = segments_clear(z, p[rows], q[rows], False, m)
+        ok[rows] = segments_clear(z, p[rows], q[rows], False, mz)
     return ok
 
 
-def _graph_nodes(ends: np.ndarray, region: Polygon | None, zones, m: float) -> np.ndarray:
+def _graph_nodes(ends: np.ndarray, region: Polygon | None, zones, m) -> np.ndarray:
     """(N, 2) nodes of the visibility graph: the two ``ends`` first, then the region's
     reflex vertices offset inward and the zones' convex vertices offset outward (by
-    ``1.01 * m +`` :data:`ROUTE_EPS`), those in the free space only."""
-    off = 1.01 * m + ROUTE_EPS
+    ``1.01 * margin +`` :data:`ROUTE_EPS`, each polygon its own margin), those in the
+    free space only."""
     nodes = [ends]
     if region is not None:
         reflex = region._turns < 0
-        nodes.append(region.offset_vertices(-off)[reflex])
-    for z in zones:
+        nodes.append(region.offset_vertices(-(1.01 * m[0] + ROUTE_EPS))[reflex])
+    for z, mz in zip(zones, m[1], strict=True):
         convex = z._turns > 0
-        nodes.append(z.offset_vertices(off)[convex])
+        nodes.append(z.offset_vertices(1.01 * mz + ROUTE_EPS)[convex])
     pts = np.concatenate(nodes)
     extra = _free_points(pts[2:], region, zones, m)
     return np.concatenate([ends, pts[2:][extra]])
 
 
-def _visibility_edges(pts: np.ndarray, region: Polygon | None, zones, m: float) -> list:
+def _visibility_edges(pts: np.ndarray, region: Polygon | None, zones, m) -> list:
     """Adjacency lists ``[(neighbour, length), ...]`` per node: every pair of nodes joined
     by a clear straight piece, except the two ends (already known not to be)."""
     n = pts.shape[0]

@@ -17,18 +17,21 @@ On a polygon field (``field.boundary``, ``field.no_fly``) the lanes keep the sam
 spacing over the boundary's bounding box and are clipped to the boundary
 (:func:`ipp_opt.geometry.horizontal_chords`); a lane end on the boundary is inset by
 up to half a footprint (less where the boundary slants outward within the lane's
-band, never closer than :data:`ZONE_MARGIN_M` to it), and a lane is cut where a
-no-fly zone crosses it, :data:`ZONE_MARGIN_M` clear of the zone (no inset there: the
+band, never closer than the field's clearance plus :data:`ZONE_MARGIN_M` to it), and a
+lane is cut where a no-fly zone crosses it, the zone's clearance (``field.clearance_m``
+or its own) plus :data:`ZONE_MARGIN_M` clear of the zone (no inset there: the
 camera sees into the zone).  The pieces are flown boustrophedon: on along the same
 lane past a zone, else the nearest end of a piece on the next lane, else the nearest
 piece left.  A connection whose straight line would leave the boundary or come
-within :data:`ZONE_MARGIN_M` of a zone is routed (:func:`ipp_opt.geometry.route`),
-each route point one more rest-to-rest leg.  Rest-to-rest legs are straight, so the
+within that of a zone is routed (:func:`ipp_opt.geometry.route`, with the clearances
+plus :data:`ZONE_MARGIN_M`, else the clearances alone), each route point one more
+rest-to-rest leg.  Rest-to-rest legs are straight, so the
 first leg, from the mission's start state, is the only curved one: it is checked
 exactly, and when it would leave the boundary or enter a zone the UAV first brakes
 to rest along its velocity.  The whole plan is then checked exactly
-(:func:`ipp_opt.geometry.path_excursion`).  The plain rectangle flies the plan it
-always did.
+(:func:`ipp_opt.geometry.path_excursion`, with the clearances).  The plain rectangle
+flies the plan it always did (its lanes sit half a footprint inside the edges, more than
+the default clearance; the first leg is checked against the rectangle shrunk by it).
 """
 
 from __future__ import annotations
@@ -54,9 +57,9 @@ from ipp_opt.trajectory import (
 MAX_PERIODS = 1_000  # per leg; a leg that needs more is a configuration error
 COVER_TOL_M = 1e-9  # slack when comparing image spacing with the footprint side
 ZONE_MARGIN_M = 0.5
-"""Least distance (m) of lanes and turns from no-fly zones, and of lane ends from a
-polygon field's boundary."""
-_CUT_SLACK_M = 0.01  # lane cuts sit this much beyond ZONE_MARGIN_M, so routes accept them
+"""Distance (m) beyond the clearances (``field.clearance_m``, a zone's own) that lanes
+and turns keep from no-fly zones, and lane ends from a polygon field's boundary."""
+_CUT_SLACK_M = 0.01  # lane cuts sit this much beyond their margin, so routes accept them
 _BAND_SAMPLES = 9  # rows sampled across a lane's band for the boundary's reach
 EXCURSION_TOL_M = 1e-6  # the exact check of the flown plan against boundary and zones
 
@@ -116,9 +119,9 @@ class Lawnmower:
         span = (by1 - by0) - f.cell_size - 2 * hy
         n_lanes = 1 + max(0, math.ceil(span / (2 * hy) - 1e-12))
         ys = [0.5 * (by0 + by1)] if n_lanes == 1 else np.linspace(by0 + hy, by1 - hy, n_lanes)
-        cut = ZONE_MARGIN_M + _CUT_SLACK_M
         blocked = []
-        for z in f.zones:
+        for i, z in enumerate(f.zones):
+            cut = f.zone_clearance(i) + ZONE_MARGIN_M + _CUT_SLACK_M
             try:
                 blocked.append(Polygon(np.asarray(z.offset_vertices(cut)), name="zone margin"))
             except ValueError:  # a non-convex zone whose offset folds: sample its chords
@@ -127,8 +130,8 @@ class Lawnmower:
         pieces += self._fill(f, pieces, hx, hy, blocked)
         if not pieces:
             raise ValueError(
-                f"no lawnmower lane at {h} m fits {ZONE_MARGIN_M} m inside field.boundary "
-                f"and outside field.no_fly"
+                f"no lawnmower lane at {h} m fits field.clearance_m={f.clearance_m:g} m + "
+                f"{ZONE_MARGIN_M} m inside field.boundary and away from field.no_fly"
             )
         lanes = {y: j for j, y in enumerate(sorted({y for y, _, _ in pieces}))}
         order = _boustrophedon([(lanes[y], y, lo, hi) for y, lo, hi in pieces])
@@ -141,21 +144,25 @@ class Lawnmower:
 
         region = f.region
         free = [[float(a), float(b), "edge", "edge"] for a, b in horizontal_chords(region, y)]
-        for z, bz in zip(f.zones, blocked, strict=True):
-            for za, zb in _zone_chords(z, bz, y, ZONE_MARGIN_M + _CUT_SLACK_M):
+        for i, (z, bz) in enumerate(zip(f.zones, blocked, strict=True)):
+            cut = f.zone_clearance(i) + ZONE_MARGIN_M + _CUT_SLACK_M
+            for za, zb in _zone_chords(z, bz, y, cut):
                 free = _subtract(free, za, zb)
+        edge = f.clearance_m + ZONE_MARGIN_M
         out = []
         for a, b, ka, kb in free:
             lo = self._inset(region, y, hy, hx, a, b, +1) if ka == "edge" else a
             hi = self._inset(region, y, hy, hx, a, b, -1) if kb == "edge" else b
             if lo > hi:
                 lo = hi = min(max(0.5 * (lo + hi), a), b)
-            lo, hi = _clear_end(region, y, lo, hi, +1), _clear_end(region, y, lo, hi, -1)
+            lo = _clear_end(region, y, lo, hi, +1, edge)
+            hi = _clear_end(region, y, lo, hi, -1, edge)
             if lo > hi:
                 continue
             a2, b2 = np.array([lo, y]), np.array([hi, y])
-            if region.segment_inside(a2, b2) and all(
-                z.segment_outside(a2, b2, ZONE_MARGIN_M) for z in f.zones
+            if region.segment_inside(a2, b2, f.clearance_m) and all(
+                z.segment_outside(a2, b2, f.zone_clearance(i) + ZONE_MARGIN_M)
+                for i, z in enumerate(f.zones)
             ):  # holds by construction; a piece that does not is dropped
                 out.append((y, lo, hi))
         return out
@@ -444,12 +451,17 @@ def _at_rest(state: BoundaryState) -> bool:
 
 
 def _excursion(traj: Trajectory, field) -> tuple[float, float]:
-    """Deepest exact excursion (m) of ``traj`` out of the boundary or into a zone."""
+    """Deepest exact excursion (m) of ``traj`` into the clearance of the boundary or of a
+    zone (``field.clearance_m``, a zone's own)."""
     from ipp_opt.geometry import path_excursion
 
-    worst = path_excursion(traj, field.region, keep="inside", tol_m=EXCURSION_TOL_M)
-    for zone in field.zones:
-        got = path_excursion(traj, zone, keep="outside", tol_m=EXCURSION_TOL_M)
+    worst = path_excursion(
+        traj, field.region, keep="inside", tol_m=EXCURSION_TOL_M, margin_m=field.clearance_m
+    )
+    for i, zone in enumerate(field.zones):
+        got = path_excursion(
+            traj, zone, keep="outside", tol_m=EXCURSION_TOL_M, margin_m=field.zone_clearance(i)
+        )
         if got[0] > worst[0]:
             worst = got
     return float(worst[0]), float(worst[1])
@@ -474,14 +486,14 @@ def _zone_chords(zone, blocked, y: float, margin: float) -> list[tuple[float, fl
     return out
 
 
-def _clear_end(region, y: float, lo: float, hi: float, side: int) -> float:
+def _clear_end(region, y: float, lo: float, hi: float, side: int, margin: float) -> float:
     """The west (``side=+1``) or east (``-1``) end of the piece ``[lo, hi]`` at ``y``,
-    stepped in until it is :data:`ZONE_MARGIN_M` inside the boundary (past the other
-    end when it cannot be: the piece is then dropped)."""
+    stepped in until it is ``margin`` (m) inside the boundary (past the other end when
+    it cannot be: the piece is then dropped)."""
     x = lo if side > 0 else hi
     step = max(0.05, 0.01 * (hi - lo))
     while lo <= x <= hi:
-        if float(region.signed_distance([[x, y]])[0]) <= -ZONE_MARGIN_M + 1e-9:
+        if float(region.signed_distance([[x, y]])[0]) <= -margin + 1e-9:
             return x
         x += side * step
     return hi + 1.0 if side > 0 else lo - 1.0
@@ -546,25 +558,32 @@ def _boustrophedon(pieces: list) -> list:
 
 def _connect(field, a, b) -> list:
     """Route points (x, y) between the rest points ``a`` and ``b`` ((3,), m): none when
-    the straight line stays inside the boundary and :data:`ZONE_MARGIN_M` clear of
-    the zones, else the inner points of :func:`ipp_opt.geometry.route`."""
+    the straight line keeps the clearances plus :data:`ZONE_MARGIN_M` from the zones and
+    the clearance from the boundary, else the inner points of
+    :func:`ipp_opt.geometry.route` (with the clearances plus :data:`ZONE_MARGIN_M`, else
+    the clearances alone)."""
     from ipp_opt.geometry import route
 
     a2, b2 = np.asarray(a, float)[:2], np.asarray(b, float)[:2]
     if np.allclose(a2, b2):
         return []
-    zones = field.zones
-    if field.region.segment_inside(a2, b2) and all(
-        z.segment_outside(a2, b2, ZONE_MARGIN_M) for z in zones
-    ):
+    zones, edge = field.zones, field.clearance_m
+    margins = [field.zone_clearance(i) for i in range(len(zones))]
+
+    def straight(extra: float) -> bool:
+        return field.region.segment_inside(a2, b2, edge) and all(
+            z.segment_outside(a2, b2, m + extra) for z, m in zip(zones, margins, strict=True)
+        )
+
+    if straight(ZONE_MARGIN_M):
         return []
-    for margin in (ZONE_MARGIN_M, 0.0):
-        path = route(a2, b2, field.region, zones, margin=margin)
+    for extra in (ZONE_MARGIN_M, 0.0):
+        path = route(a2, b2, field.region, zones, edge + extra, [m + extra for m in margins])
         if path is not None:
             path = np.asarray(path, float).reshape(-1, 2)
             inner = [p for p in path if not (np.allclose(p, a2) or np.allclose(p, b2))]
             return inner
-    if field.region.segment_inside(a2, b2) and all(z.segment_outside(a2, b2) for z in zones):
+    if straight(0.0):
         return []
     raise ValueError(
         f"lawnmower cannot connect {np.round(a2, 2).tolist()} to {np.round(b2, 2).tolist()} "

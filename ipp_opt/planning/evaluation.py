@@ -133,8 +133,9 @@ class PathEvaluator:
         self.time_shape = None if time_shape is None else np.asarray(time_shape, float)
         self.period_s = scenario.camera.period_s
         f, lim = scenario.field, scenario.limits
-        self.lower = np.array([0.0, 0.0, lim.min_altitude])
-        self.upper = np.array([f.size_x, f.size_y, lim.max_altitude])
+        m = float(getattr(f, "clearance_m", 0.0))  # the field's edge keeps the clearance
+        self.lower = np.array([m, m, lim.min_altitude])
+        self.upper = np.array([f.size_x - m, f.size_y - m, lim.max_altitude])
         self.constraints = scenario.constraints if constraints is None else tuple(constraints)
         self.limits = limits_of(self.constraints)
         self.geometric = geometric(self.constraints)

@@ -174,12 +174,13 @@ class PlanningError(RuntimeError):
 
 
 def flight_box(scenario) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower, upper)`` (3,) corners of where the UAV may fly: the field and the
-    altitude range, metres."""
+    """``(lower, upper)`` (3,) corners of where the UAV may fly: the field's rectangle
+    shrunk by ``field.clearance_m`` in x-y, and the altitude range, metres."""
     f, lim = scenario.field, scenario.limits
+    m = float(getattr(f, "clearance_m", 0.0))
     return (
-        np.array([0.0, 0.0, lim.min_altitude]),
-        np.array([f.size_x, f.size_y, lim.max_altitude]),
+        np.array([m, m, lim.min_altitude]),
+        np.array([f.size_x - m, f.size_y - m, lim.max_altitude]),
     )
 
 

@@ -7,12 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ipp_opt.constraints import ROUTE_SLACK_M
 from ipp_opt.field import FieldSpec
 from ipp_opt.planning.routing import points_between
 from ipp_opt.sensor import Camera
-
-CLEARANCE_M = 0.5
-"""Least distance (m) of a polygon field's viewpoints from its boundary and its zones."""
 
 
 @dataclass(frozen=True)
@@ -25,10 +23,13 @@ class Lattice:
     than the field).  Most points sit low, where images are sharp; one sits on
     top, where one image sees much of the field.
 
-    On a polygon field the levels spread over the boundary's bounding box, and
-    viewpoints whose (x, y) is not at least :data:`CLEARANCE_M` inside the boundary and
-    outside every no-fly zone are dropped (a level may lose every point; the lattice
-    may not).  The plain rectangle keeps every point.
+    On a polygon field the levels spread over the boundary's bounding box.  On every
+    field, viewpoints whose (x, y) does not keep the field's clearance
+    (``field.clearance_m``, a zone's own) plus
+    :data:`~ipp_opt.constraints.ROUTE_SLACK_M` from the boundary and every no-fly zone
+    are dropped (a level may lose every point; the lattice may not).  On the seed's
+    rectangle with the default 1 m clearance every point is kept (the lowest level sits
+    half a footprint, 4.6 m, inside the edges).
 
     The default altitudes bracket where one image brings most information on a
     fresh map (about 18-20 m with the default classifier, docs/sensor_model.md)
@@ -78,14 +79,13 @@ class Lattice:
             gx, gy = np.meshgrid(xs, ys)
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(n, h)]))
         points = np.concatenate(out)
-        if field.is_rectangle:
-            return points
-        keep = clear(field, points[:, :2], CLEARANCE_M)
+        keep = clear(field, points[:, :2], ROUTE_SLACK_M)
         if not keep.any():
             raise ValueError(
-                f"no lattice viewpoint lies {CLEARANCE_M} m inside field.boundary and outside "
-                f"field.no_fly (altitudes {self.altitudes}, counts {self.counts}): use more "
-                f"points per level"
+                f"no lattice viewpoint lies field.clearance_m={field.clearance_m:g} m + "
+                f"{ROUTE_SLACK_M:g} m inside the field's boundary and away from field.no_fly "
+                f"(altitudes {self.altitudes}, counts {self.counts}): use more points per "
+                f"level or a smaller clearance"
             )
         return points[keep]
 
@@ -127,13 +127,14 @@ class LatticeDecoder:
         return x
 
 
-def clear(field: FieldSpec, xy, margin: float = CLEARANCE_M) -> np.ndarray:
-    """(N,) bool: whether the points ``xy`` ((N, 2), m) lie at least ``margin`` metres
-    inside the field's boundary and outside every no-fly zone."""
+def clear(field: FieldSpec, xy, slack: float = 0.0) -> np.ndarray:
+    """(N,) bool: whether the points ``xy`` ((N, 2), m) keep the field's clearance
+    (``field.clearance_m`` from the boundary, :meth:`FieldSpec.zone_clearance` from each
+    zone) plus ``slack`` metres."""
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    keep = np.asarray(field.region.signed_distance(xy)) <= -margin
-    for zone in field.zones:
-        keep &= np.asarray(zone.signed_distance(xy)) >= margin
+    keep = np.asarray(field.region.signed_distance(xy)) <= -(field.clearance_m + slack)
+    for i, zone in enumerate(field.zones):
+        keep &= np.asarray(zone.signed_distance(xy)) >= field.zone_clearance(i) + slack
     return keep
 
 

@@ -4,8 +4,9 @@ The planner's path is the current position then the viewpoints, joined by
 polynomials that stay close to the straight lines between the knots (after
 densifying, very close).  Where a straight line between two knots leaves the
 boundary or crosses a zone, :func:`route_knots` inserts the corners of the shortest
-clear polyline (:func:`ipp_opt.geometry.route`, :data:`ROUTE_MARGIN_M` clear of the
-polygons), with the altitude interpolated along it.  On the plain rectangle without
+clear polyline (:func:`ipp_opt.geometry.route`, each polygon's clearance margin plus
+:data:`~ipp_opt.constraints.ROUTE_SLACK_M` clear of it, or only its margin where the
+slack leaves no route), with the altitude interpolated along it.  On the plain rectangle without
 zones nothing is inserted and nothing is computed.
 """
 
@@ -15,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ipp_opt.constraints import ROUTE_MARGIN_M, NoFlyZone, Region
+from ipp_opt.constraints import ROUTE_SLACK_M, NoFlyZone, Region
 
 
 def needs_routing(constraints: Sequence) -> bool:
@@ -62,11 +63,13 @@ def points_between(a, b, fractions, constraints: Sequence) -> np.ndarray:
 
 
 def route_knots(
-    knots, constraints: Sequence, margin: float = ROUTE_MARGIN_M
+    knots, constraints: Sequence, slack: float = ROUTE_SLACK_M
 ) -> tuple[np.ndarray, np.ndarray] | str:
     """``(routed (K, 3) knots, (N,) index of each input knot in them)``, or a reason
-    (str) why ``knots`` ((N, 3), m) cannot be routed: a knot over a zone or outside
-    the boundary, or no clear route between two knots."""
+    (str) why ``knots`` ((N, 3), m) cannot be routed: a knot within a zone's or the
+    boundary's margin, or no clear route between two knots.  Routes keep each
+    constraint's ``margin`` plus ``slack`` (m) from its polygon, or only the margin
+    where that leaves no route."""
     knots = np.asarray(knots, float)
     index = np.arange(len(knots))
     if not needs_routing(constraints):
@@ -76,16 +79,26 @@ def route_knots(
     bad = ~admissible(knots, constraints)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        return f"knot {i} at {np.round(knots[i], 2).tolist()} is outside the boundary or in a zone"
+        return (
+            f"knot {i} at {np.round(knots[i], 2).tolist()} is outside the boundary or in a "
+            f"zone (with their margins)"
+        )
     regions = [c for c in constraints if isinstance(c, Region)]
     zones = [c for c in constraints if isinstance(c, NoFlyZone)]
     region = regions[0].polygon if regions and not regions[0].box else None
+    r_margin = regions[0].margin if region is not None else 0.0
+    polys, z_margins = [z.polygon for z in zones], [z.margin for z in zones]
     out = [knots[:1]]
     for i in range(len(knots) - 1):
         a, b = knots[i], knots[i + 1]
         clear = all(z.clear(a, b) for z in zones) and all(r.clear(a, b) for r in regions)
         if not clear:
-            poly = route(a[:2], b[:2], region, [z.polygon for z in zones], margin)
+            for extra in (slack, 0.0):
+                poly = route(
+                    a[:2], b[:2], region, polys, r_margin + extra, [m + extra for m in z_margins]
+                )
+                if poly is not None:
+                    break
             if poly is None:
                 return f"no clear route from knot {i} to knot {i + 1}"
             inner = np.asarray(poly, float)[1:-1]
