@@ -61,6 +61,16 @@ def curvy_trajectory() -> Trajectory:
     return ClosedFormMinSnap().solve(wps, np.array([14.0, 14, 14, 14, 12])).trajectory
 
 
+def field_trajectory() -> Trajectory:
+    """:func:`curvy_trajectory` drawn in towards the centre: it keeps the default 1 m
+    clearance (x 12.2..46.2, y 11.9..41.3), so mission folders with it export."""
+    wps = np.array(
+        [[25.0, 25, 45], [8, 8, 20], [42, 10, 12], [44, 42, 18], [6, 44, 9], [25, 26, 15]]
+    )
+    wps[:, :2] = 25 + (wps[:, :2] - 25) * 0.55
+    return ClosedFormMinSnap().solve(wps, np.array([14.0, 14, 14, 14, 12])).trajectory
+
+
 def to_field(frame: FieldFrame, lat, lon, alt) -> np.ndarray:
     """Independent inverse: pymap3d's geodetic2enu, then the heading rotation undone."""
     e, n, u = pymap3d.geodetic2enu(
@@ -139,6 +149,11 @@ def test_field_frame_round_trip_and_altitudes():
 @pytest.fixture(scope="module")
 def traj():
     return curvy_trajectory()
+
+
+@pytest.fixture(scope="module")
+def ftraj():
+    return field_trajectory()
 
 
 @pytest.fixture(scope="module")
@@ -484,8 +499,8 @@ def test_read_mission_checks_the_image_count(tmp_path, traj):
 @pytest.mark.parametrize(
     "fmt, suffix", [("qgc", ".plan"), ("geojson", ".geojson"), ("csv", ".csv")]
 )
-def test_export_cli_writes_each_format(tmp_path, capsys, traj, fmt, suffix):
-    folder = make_mission(tmp_path / "m", traj, npz=True)
+def test_export_cli_writes_each_format(tmp_path, capsys, ftraj, fmt, suffix):
+    folder = make_mission(tmp_path / "m", ftraj, npz=True)
     out = tmp_path / "out" / f"mission{suffix}"
     code = main(["export", str(folder), "--format", fmt, "--origin", "47.397742,8.545594,488",
                  "--heading", "30", "--out", str(out)])  # fmt: skip
@@ -496,7 +511,7 @@ def test_export_cli_writes_each_format(tmp_path, capsys, traj, fmt, suffix):
         plan = json.loads(text)
         assert plan["fileType"] == "Plan"
         wps = waypoints_of(plan, ZURICH)
-        assert nearest(wps, traj.waypoints).max() <= ROUND_TRIP_TOL_M
+        assert nearest(wps, ftraj.waypoints).max() <= ROUND_TRIP_TOL_M
     elif fmt == "geojson":
         assert json.loads(text)["type"] == "FeatureCollection"
     else:
@@ -504,17 +519,17 @@ def test_export_cli_writes_each_format(tmp_path, capsys, traj, fmt, suffix):
     assert not list(out.parent.glob(".*.tmp"))
 
 
-def test_export_cli_from_the_csv_only(tmp_path, capsys, traj):
-    folder = make_mission(tmp_path / "m", traj)
+def test_export_cli_from_the_csv_only(tmp_path, capsys, ftraj):
+    folder = make_mission(tmp_path / "m", ftraj)
     out = tmp_path / "m.plan"
     assert main(["export", str(folder), "--origin", "47.397742,8.545594,488", "--heading",
                  "30", "--out", str(out)]) == 0  # fmt: skip
     plan = json.loads(out.read_text())
     assert sum(it["command"] == 2000 for it in plan["mission"]["items"]) == len(
-        image_positions(traj, 5.0)
+        image_positions(ftraj, 5.0)
     )
     wps = waypoints_of(plan, ZURICH)
-    assert nearest(wps, image_positions(traj, 5.0)[:, 1:]).max() <= ROUND_TRIP_TOL_M
+    assert nearest(wps, image_positions(ftraj, 5.0)[:, 1:]).max() <= ROUND_TRIP_TOL_M
 
 
 @pytest.mark.parametrize(
@@ -560,8 +575,8 @@ def test_export_cli_missing_or_empty_folder(tmp_path, capsys):
     assert "no trajectory" in capsys.readouterr().err
 
 
-def test_export_cli_southern_origin_written_with_equals(tmp_path, capsys, traj):
-    folder = make_mission(tmp_path / "m", traj)
+def test_export_cli_southern_origin_written_with_equals(tmp_path, capsys, ftraj):
+    folder = make_mission(tmp_path / "m", ftraj)
     out = tmp_path / "s.geojson"
     assert main(["export", str(folder), "--format", "geojson", "--origin=-33.9,151.2,5",
                  "--out", str(out)]) == 0  # fmt: skip

@@ -28,7 +28,8 @@ from ipp_opt.export.geodesy import LONLAT_LINE_TOL_M, POLE_MIN_DISTANCE_M
 from ipp_opt.scenario import Scenario
 from ipp_opt.trajectory import ClosedFormMinSnap
 
-WPS = np.array([[5.0, 5, 20], [45, 10, 20], [40, 40, 15], [10, 45, 20]])
+# inside the default field and its 1 m clearance (x 12..43.4, y 11.1..35.1)
+WPS = np.array([[12.0, 12, 20], [34, 14, 20], [33, 33, 15], [14, 35, 20]])
 TRAJ = ClosedFormMinSnap().solve(WPS, np.array([20.0, 15, 15])).trajectory
 BUDGET_S = float(TRAJ.duration)
 L_SHAPE = ((0.0, 0.0), (50.0, 0.0), (50.0, 20.0), (20.0, 20.0), (20.0, 50.0), (0.0, 50.0))

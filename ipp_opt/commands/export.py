@@ -62,6 +62,14 @@ def check_out(out_text: str, mission_dir: Path) -> Path:
     return out
 
 
+def _kept(clearance, radius: float) -> str:
+    """The output line's note of the clearance every leg was checked to keep."""
+    margins = sorted({clearance.boundary_m, *clearance.zone_m})
+    text = "/".join(f"{m:g}" for m in margins)
+    turn = f", turns cut within {radius:g} m included" if radius > 0 else ""
+    return f"; every leg keeps the clearance ({text} m{turn})"
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "export",
@@ -90,6 +98,13 @@ def register(subparsers) -> None:
         metavar="M",
         help="qgc, geojson: largest distance (m) between the straight lines between "
         "points and the polynomial path (default 1)",
+    )
+    p.add_argument(
+        "--acceptance-radius",
+        default="0",
+        metavar="M",
+        help="qgc: the autopilot's acceptance radius (m): every turn's corner cut within it "
+        "keeps the field's clearance too (default 0: the legs as drawn keep it)",
     )
     p.add_argument(
         "--yaw",
@@ -157,6 +172,9 @@ def run(args) -> int:
     heading = _number("--heading", args.heading)
     frame = FieldFrame.parse(args.origin, heading_deg=heading)
     tolerance = _number("--tolerance", args.tolerance, positive=True)
+    radius = _number("--acceptance-radius", args.acceptance_radius)
+    if radius < 0:
+        raise ValueError(f"--acceptance-radius must be >= 0, got {args.acceptance_radius!r}")
     rate = _number("--rate", args.rate, positive=True)
     yaw = _number("--yaw", args.yaw)
     period = _number("--camera-period", args.camera_period, positive=True)
@@ -188,6 +206,8 @@ def run(args) -> int:
             takeoff=args.takeoff,
             boundary=mission.fence,
             no_fly=mission.zones,
+            clearance=mission.clearance,
+            acceptance_radius=radius,
         )
         cmds = [item["command"] for item in plan["mission"]["items"]]
         detail = (
@@ -196,6 +216,7 @@ def run(args) -> int:
         )
         if plan["geoFence"]["polygons"]:
             detail += f"; geofence: boundary and {len(mission.zones)} no-fly zone(s)"
+        detail += _kept(mission.clearance, radius)
         write = lambda: write_qgc_plan(out, plan)  # noqa: E731
     elif args.format == "geojson":
         doc = geojson(
@@ -206,6 +227,7 @@ def run(args) -> int:
             tolerance,
             knots=mission.exact,
             no_fly=mission.zones,
+            clearance=mission.clearance,
         )
         line = doc["features"][0]["geometry"]
         if line["type"] == "LineString":
@@ -216,6 +238,7 @@ def run(args) -> int:
         detail += f", {len(images)} images, field boundary"
         if mission.zones:
             detail += f", {len(mission.zones)} no-fly zone(s)"
+        detail += _kept(mission.clearance, 0.0)
         write = lambda: write_geojson(out, doc)  # noqa: E731
     else:
         columns, table = geo_csv(traj, frame, rate, yaw)

@@ -36,6 +36,7 @@ import numpy as np
 
 from ipp_opt._files import atomic_write_text
 from ipp_opt.export.geodesy import FieldFrame, band, unwrap_longitude
+from ipp_opt.export.legs import safe_waypoint_times
 from ipp_opt.export.path import waypoint_times
 from ipp_opt.trajectory.polynomial import Trajectory
 
@@ -198,6 +199,7 @@ def geojson(
     tolerance: float = 1.0,
     knots: bool = True,
     no_fly=(),
+    clearance=None,
 ) -> dict:
     """A GeoJSON ``FeatureCollection`` (a JSON-ready dict).
 
@@ -218,6 +220,10 @@ def geojson(
         Include the trajectory's knots among the LineString's points.
     no_fly : sequence of (Q, 2) arrays, metres
         No-fly zones in the field frame (either orientation; closed or not).
+    clearance : ipp_opt.export.legs.Clearance, optional
+        Polygons and margins every straight piece of the LineString must keep (points
+        are added where a chord would eat a margin; ``ValueError`` when they cannot);
+        the field's and zones' features then carry their ``clearance_m``.
 
     Returns
     -------
@@ -234,6 +240,9 @@ def geojson(
         required=img[:, 0],
         optional=trajectory.knot_times[1:-1] if knots else (),
     )
+    if clearance is not None:
+        t_img = np.clip(img[:, 0], 0.0, trajectory.duration)
+        times = safe_waypoint_times(trajectory, times, clearance, 0.0, (t_img, img[:, 1:]))
     points = trajectory(times)
     frame.check_lonlat_lines(points, "the path")
     if img.size:
@@ -279,10 +288,16 @@ def geojson(
                 }
             )
     if boundary is not None:
-        features.append(_polygon(frame, boundary, "boundary", {"kind": "field"}))
+        props = {"kind": "field"}
+        if clearance is not None:
+            props["clearance_m"] = clearance.boundary_m
+        features.append(_polygon(frame, boundary, "boundary", props))
     zones = () if no_fly is None else no_fly
     for i, zone in enumerate(zones):
-        features.append(_polygon(frame, zone, f"no_fly[{i}]", {"kind": "no-fly", "index": i}))
+        props = {"kind": "no-fly", "index": i}
+        if clearance is not None and i < len(clearance.zone_m):
+            props["clearance_m"] = clearance.zone_m[i]
+        features.append(_polygon(frame, zone, f"no_fly[{i}]", props))
     return {"type": "FeatureCollection", "features": features}
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ipp_opt._validate import positive
+from ipp_opt.export.legs import Clearance
 from ipp_opt.trajectory.io import TRAJECTORY_COLUMNS
 from ipp_opt.trajectory.polynomial import Trajectory
 
@@ -76,6 +77,9 @@ class MissionPath:
     is_rectangle : bool
         True for the plain rectangle (no boundary polygon, no zones): its plan has no
         geofence, as before polygon fields existed.
+    clearance : ipp_opt.export.legs.Clearance or None
+        The field's boundary (or rectangle) and zones with their clearances
+        (``field.clearance_m``, a zone's own): what every exported leg must keep.
     """
 
     trajectory: Trajectory
@@ -85,6 +89,7 @@ class MissionPath:
     sources: tuple
     zones: tuple = ()
     is_rectangle: bool = True
+    clearance: object = None
 
     @property
     def fence(self) -> np.ndarray | None:
@@ -322,4 +327,5 @@ def read_mission(folder, camera_period_s: float | None = None, scenario=None) ->
         tuple(sources),
         zones=field_zones(field),
         is_rectangle=bool(field.is_rectangle),
+        clearance=Clearance.of_field(field),
     )

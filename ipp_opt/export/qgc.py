@@ -15,13 +15,21 @@ The plan is a list of MAVLink mission items, as QGroundControl writes them
   image position;
 * optionally ``MAV_CMD_NAV_TAKEOFF`` (22) first, to the start's altitude.
 
+With a ``clearance`` (:class:`~ipp_opt.export.legs.Clearance`: the field's boundary and
+zones with their margins) waypoints are added until every straight leg, and with
+``acceptance_radius > 0`` every corner's cut, keeps the margins exactly
+(:func:`~ipp_opt.export.legs.safe_waypoint_times`); the plan is refused (``ValueError``,
+one line) when they cannot.
+
 Command items have ``frame`` ``MAV_FRAME_MISSION`` (2), as QGroundControl writes them.
 
 The ``geoFence`` (version 2) holds the field's boundary as an *inclusion* polygon and
 each no-fly zone as an *exclusion* polygon when they are given (``boundary``,
-``no_fly``), each ``{"inclusion": bool, "polygon": [[lat, lon], ...], "version": 1}``
-as QGroundControl's ``QGCFencePolygon`` saves it (vertices not closed, on the ground);
-without them (the plain rectangle) the geofence stays empty.
+``no_fly``): the polygons themselves, not offset by the clearance, so that the fence is
+breached only where the margin is used up (the legs keep the margin inside it), each
+``{"inclusion": bool, "polygon": [[lat, lon], ...], "version": 1}`` as QGroundControl's
+``QGCFencePolygon`` saves it (vertices not closed, on the ground); without them (the
+plain rectangle) the geofence stays empty.
 
 **Where the plan is refused.** A plan whose waypoints or fence cross the antimeridian
 (±180° longitude) is refused: PX4 tests its fence with straight lines in raw longitude
@@ -43,6 +51,7 @@ import numpy as np
 from ipp_opt._files import atomic_write_text
 from ipp_opt._validate import positive
 from ipp_opt.export.geodesy import FieldFrame, band, unwrap_longitude
+from ipp_opt.export.legs import safe_waypoint_times
 from ipp_opt.export.path import waypoint_times
 from ipp_opt.trajectory.polynomial import Trajectory
 
@@ -196,6 +205,8 @@ def qgc_plan(
     takeoff: bool = False,
     boundary=None,
     no_fly=(),
+    clearance=None,
+    acceptance_radius: float = 0.0,
 ) -> dict:
     """A QGroundControl plan (a JSON-ready dict) that flies ``trajectory``.
 
@@ -224,6 +235,12 @@ def qgc_plan(
         (:func:`geofence`). Leave it ``None`` for the plain rectangle (empty geofence).
     no_fly : sequence of (Q, 2) arrays, metres
         No-fly zones (field frame): the geofence's exclusion polygons.
+    clearance : ipp_opt.export.legs.Clearance, optional
+        Polygons and margins every straight leg must keep (exact check; waypoints are
+        added where a chord would eat a margin); ``None``: legs are not checked.
+    acceptance_radius : float, metres, >= 0
+        The autopilot's acceptance radius: with ``clearance``, each corner's cut
+        within it is checked too (default 0: the legs as drawn).
 
     Returns
     -------
@@ -259,10 +276,13 @@ def qgc_plan(
         required=img[:, 0],
         optional=trajectory.knot_times[1:-1] if knots else (),
     )
-    pos = trajectory(times)
     # waypoint_times keeps every required time exactly; those waypoints sit where the
     # pictures were taken
     t_img = np.clip(img[:, 0], 0.0, trajectory.duration)
+    if clearance is not None:
+        fixed = (t_img, img[:, 1:])
+        times = safe_waypoint_times(trajectory, times, clearance, acceptance_radius, fixed)
+    pos = trajectory(times)
     img_idx = np.searchsorted(times, t_img).astype(int)
     assert np.array_equal(times[img_idx], t_img), "image times must be waypoint times"
     pos[img_idx] = img[:, 1:]
