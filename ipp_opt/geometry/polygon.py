@@ -299,7 +299,11 @@ class Polygon:
             Vertex ``i`` moved to the point at signed distance ``margin`` from the lines
             of both adjacent edges (``|margin| / sin(angle / 2)`` from the vertex, so far
             away at sharp vertices). Meant for routing waypoints, not as an offset polygon
-            (which may self-intersect).
+            (which may self-intersect). It is not the distance set: outward at a convex
+            vertex the true set at ``margin`` is rounded and lies inside the mitre, so the
+            exact clearance checks (:func:`~ipp_opt.geometry.path_excursion` with
+            ``margin_m``, ``segment_inside`` / ``segment_outside`` with ``margin``) test the
+            distance itself, never this offset.
         """
         m = finite("margin", margin)
         _, n, _, _ = self._lines
