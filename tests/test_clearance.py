@@ -341,6 +341,15 @@ def test_an_acceptance_radius_checks_the_corner_cut():
         ShapelyPolygon(SQUARE)) >= 1.0  # fmt: skip
 
 
+def test_a_leg_exactly_at_the_margin_passes_and_one_a_millimetre_inside_does_not():
+    c = Clearance.of_field(FieldSpec(no_fly=(SQUARE,)))  # the square's top edge at y = 13
+    assert leg_problems(np.array([[20.0, 14.0], [45.0, 14.0]]), c) == []
+    (kind, i, msg), = leg_problems(np.array([[20.0, 13.999], [45.0, 13.999]]), c)
+    assert (kind, i) == ("leg", 0) and "0.999 m of field.no_fly[0]" in msg
+    # the oracle agrees on both
+    assert LineString([(20, 14), (45, 14)]).distance(ShapelyPolygon(SQUARE)) == 1.0
+
+
 def _too_close_mission(tmp_path):
     """A mission folder whose path passes 0.6 m from the square zone (inside its 1 m)."""
     wps = np.array([[30.0, 14.0, 10.0], [36.6, 9.0, 10.0], [30.0, 4.0, 10.0]])

@@ -34,8 +34,14 @@ from ipp_opt._validate import finite
 from ipp_opt.geometry import Polygon, rectangle
 from ipp_opt.geometry._base import _cross, _seg_seg_dist
 from ipp_opt.geometry.clearance import segments_clear
+from ipp_opt.trajectory.limits import GEOMETRY_TOL_M
 
-__all__ = ["MIN_LEG_S", "Clearance", "leg_problems", "safe_waypoint_times"]
+__all__ = ["LEG_TOL_M", "MIN_LEG_S", "Clearance", "leg_problems", "safe_waypoint_times"]
+
+LEG_TOL_M = GEOMETRY_TOL_M
+"""Legs may come this much (m) inside a margin: the slack the flown path's own exact check
+allows (:data:`~ipp_opt.trajectory.limits.GEOMETRY_TOL_M`, 1 µm), so a waypoint on a path
+that touches the margin passes."""
 
 MIN_LEG_S = 0.05
 """Shortest leg (s) :func:`safe_waypoint_times` makes by splitting; a leg that still
@@ -89,6 +95,10 @@ class Clearance:
         out = [(self.boundary, self.boundary_m, True)]
         return out + [(z, m, False) for z, m in zip(self.zones, self.zone_m, strict=True)]
 
+    def checked(self) -> list[tuple[Polygon, float, float, bool]]:
+        """``(polygon, margin, margin tested, inside)``: the margin less :data:`LEG_TOL_M`."""
+        return [(p, m, max(m - LEG_TOL_M, 0.0), inside) for p, m, inside in self.polygons()]
+
 
 def _margin(name: str, value) -> float:
     m = finite(name, value)
@@ -122,8 +132,8 @@ def leg_problems(points, clearance: Clearance, acceptance_radius: float = 0.0) -
     out = []
     a, b = p[:-1], p[1:]
     bad = np.zeros(len(a), bool)
-    for poly, m, inside in clearance.polygons():
-        ok = segments_clear(poly, a, b, inside, m) if len(a) else np.zeros(0, bool)
+    for poly, m, m_test, inside in clearance.checked():
+        ok = segments_clear(poly, a, b, inside, m_test) if len(a) else np.zeros(0, bool)
         for i in np.flatnonzero(~ok & ~bad):
             bad[i] = True
             out.append(("leg", int(i), _message(f"leg {i}", poly, m, inside, a[i], b[i])))
@@ -159,8 +169,8 @@ def _corner(w0, w, w1, r, clearance: Clearance) -> str | None:
     p_out = w + u1 * min(1.0, r / l1)
     tri = np.array([p_in, w, p_out])
     area2 = abs(float(_cross(tri[1] - tri[0], tri[2] - tri[0])))
-    for poly, m, inside in clearance.polygons():
-        if not segments_clear(poly, p_in[None], p_out[None], inside, m)[0]:
+    for poly, m, m_test, inside in clearance.checked():
+        if not segments_clear(poly, p_in[None], p_out[None], inside, m_test)[0]:
             d = segment_clearance(poly, p_in, p_out)
             return f"cuts to within {d:.3g} m of {poly.name} ({m:g} m clear)"
         if not inside and area2 > 0 and _any_inside(tri, poly.vertices):
