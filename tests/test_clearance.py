@@ -324,6 +324,25 @@ def test_exported_legs_keep_the_clearance_where_plain_chords_would_not():
     assert kinds["field"]["clearance_m"] == 1.0 and kinds["no-fly"]["clearance_m"] == 1.0
 
 
+@pytest.mark.slow
+def test_the_readme_field_flies_and_exports_clear_of_its_zones(tmp_path):
+    # the README's L-shaped field with two zones (suite "l-shaped-nofly"), where a flown
+    # path once passed 1.4 mm from zone 0 and an exported leg entered zone 1 by 7 cm
+    from ipp_opt import suite
+
+    scen = dataclasses.replace(suite.load("l-shaped-nofly"), budget_s=90.0)
+    field = scen.field
+    result = run_mission(scen, formulations.get("information-global"), seed=0)
+    edge, zones = _clearances(result.trajectory, field)
+    assert edge >= 1.0 - SAMPLE_TOL_M and min(zones) >= 1.0 - SAMPLE_TOL_M
+    for radius in (0.0, 0.5):
+        plan = qgc_plan(result.trajectory, result.images, ZURICH, 1.0, boundary=field.boundary,
+                        no_fly=field.no_fly, clearance=Clearance.of_field(field),
+                        acceptance_radius=radius)  # fmt: skip
+        edge, zones = _legs_clearance(_waypoints(plan), field)
+        assert edge >= 1.0 - 1e-6 and min(zones) >= 1.0 - 1e-6
+
+
 def test_an_acceptance_radius_checks_the_corner_cut():
     # a right-angle turn whose corner is 1.5 m (diagonally) off the square's corner: the
     # legs keep 1 m, a cut within 2 m of the turn comes within 1 m (shapely agrees)
