@@ -43,8 +43,9 @@ from ipp_opt.trajectory import (
 # re-recorded when the objective's draws got their own stream (common random numbers
 # across formulations, ipp_opt/planning/mission.py); the others did not change with it.
 # information-global/5/60 was re-recorded when the 1 m clearance (field.clearance_m) came:
-# its global CMA-ES may no longer place viewpoints within 1 m of the edges (the others, and
-# the lawnmower, fly as before).
+# its global CMA-ES may no longer place viewpoints within 1 m of the edges; so were the two
+# chaotic *-nlp goldens, whose missions moved within their coarse tolerance (the other
+# four, and both lawnmower missions, fly exactly as before).
 RECTANGLE = [k for k in goldens.CASES if k != "lawnmower/0/300"]
 
 
