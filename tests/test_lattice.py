@@ -57,7 +57,7 @@ def test_it_is_a_candidate_lattice_and_both_kinds_read_from_a_file(tmp_path):
     spacing=st.floats(0.5, 3.0),
 )
 def test_points_keep_the_stated_spacing_in_footprints(sx, sy, fov_x, fov_y, spacing):
-    field = FieldSpec(size_x=sx, size_y=sy, cell_size=1.0)
+    field = FieldSpec(size_x=sx, size_y=sy, cell_size=1.0, clearance_m=0.0)
     camera = Camera(fov_x_deg=fov_x, fov_y_deg=fov_y)
     lat = FootprintLattice(spacing=spacing, max_points=10**6)
     pts = lat.points(field, camera)

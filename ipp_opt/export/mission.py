@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ipp_opt._validate import positive
+from ipp_opt.export.legs import Clearance
 from ipp_opt.trajectory.io import TRAJECTORY_COLUMNS
 from ipp_opt.trajectory.polynomial import Trajectory
 
@@ -78,6 +79,9 @@ class MissionPath:
         geofence, as before polygon fields existed.
     geo : FieldFrame or None
         Where the scenario's ``[geo]`` origin puts the field frame (None: not recorded).
+    clearance : ipp_opt.export.legs.Clearance or None
+        The field's boundary (or rectangle) and zones with their clearances
+        (``field.clearance_m``, a zone's own): what every exported leg must keep.
     """
 
     trajectory: Trajectory
@@ -88,6 +92,7 @@ class MissionPath:
     zones: tuple = ()
     is_rectangle: bool = True
     geo: object = None
+    clearance: object = None
 
     @property
     def fence(self) -> np.ndarray | None:
@@ -326,4 +331,5 @@ def read_mission(folder, camera_period_s: float | None = None, scenario=None) ->
         zones=field_zones(field),
         is_rectangle=bool(field.is_rectangle),
         geo=scenario.geo,
+        clearance=Clearance.of_field(field),
     )
