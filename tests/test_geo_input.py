@@ -262,3 +262,44 @@ def test_missing_file_and_misplaced_options(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main(["scenario", "--default", "--origin", "47,8"]) == 2
     assert "--origin and --cell-size go with --field" in capsys.readouterr().err
+
+
+def test_from_a_gis_polygon_one_command_each_to_a_plan_that_keeps_its_margin(
+    field_file, tmp_path
+):
+    """The issue's "done": a field drawn in a GIS -> ``scenario --field`` -> ``mission`` ->
+    ``export --format qgc``, and every leg of the plan, as an autopilot flies it (straight
+    lines between waypoints), keeps the 1 m clearance inside the field and off both zones
+    — measured by shapely on the waypoints brought back to metres by pymap3d, not by the
+    project's own geometry or frame code."""
+    import contextlib
+    import io
+
+    from shapely.geometry import LineString
+    from shapely.geometry import Polygon as ShapelyPolygon
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["scenario", "--field", str(field_file), "--cell-size", "1"]) == 0
+    text = out.getvalue().replace("budget_s = 300.0", "budget_s = 40.0")
+    (tmp_path / "s.toml").write_text(text)
+    assert main(["mission", "--scenario", str(tmp_path / "s.toml"), "--formulation",
+                 "information-none", "--out", str(tmp_path / "m"), "--no-reference",
+                 "--quiet"]) == 0  # fmt: skip
+    assert main(["export", str(tmp_path / "m"), "--format", "qgc", "--acceptance-radius",
+                 "0.5", "--out", str(tmp_path / "m.plan")]) == 0  # fmt: skip
+    scenario = scenario_io.load(tmp_path / "s.toml")
+    origin = scenario.geo
+    items = json.loads((tmp_path / "m.plan").read_text())["mission"]["items"]
+    wps = np.array([i["params"][4:6] for i in items if i["command"] == 16])  # lat, lon
+    e, n, _ = pymap3d.geodetic2enu(wps[:, 0], wps[:, 1], 0.0 * wps[:, 0], origin.latitude,
+                                   origin.longitude, 0.0)  # fmt: skip
+    assert len(wps) >= 3
+    legs = LineString(np.column_stack([e, n]))
+    outline = ShapelyPolygon(scenario.field.boundary)
+    margin = scenario.field.clearance_m
+    assert margin == 1.0
+    assert outline.contains(legs)
+    assert legs.distance(outline.exterior) >= margin - 1e-3  # mm: the lat/lon round trip
+    for zone in scenario.field.no_fly:
+        assert legs.distance(ShapelyPolygon(zone)) >= margin - 1e-3
