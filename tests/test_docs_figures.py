@@ -139,3 +139,23 @@ def test_compare_numbers_match_the_code_for_the_smooth_formulations():
         for key in ("entropy_bits", "f1"):
             got = float(np.mean([getattr(m, key) for m in finals]))
             assert got == pytest.approx(data["final"][name][key], rel=SMOOTH_RTOL), (name, key)
+
+
+def test_the_planning_page_table_is_the_5_seed_figures_numbers():
+    """docs/planning.md's 5-field table states compare_5_seeds.json's numbers (rounded as
+    printed), so redrawing the figure without the table (or the reverse) fails here."""
+    import re
+
+    numbers = json.loads((DOCS / "compare_5_seeds.json").read_text())["final"]
+    page = (ROOT / "docs" / "planning.md").read_text()
+    rows = re.findall(
+        r"^\| ([\w-]+) \| (\d+) ± (\d+) \| ([\d.]+) \| ([\d.]+) \| [\d.]+ s \|$", page, re.M
+    )
+    assert {r[0] for r in rows} == set(numbers)
+    for name, mean, sd, rate, f1 in rows:
+        got = numbers[name]
+        assert (int(mean), int(sd)) == (round(got["entropy_bits"]), round(got["entropy_sd"]))
+        assert (float(rate), float(f1)) == (
+            round(got["classification_rate"], 3),
+            round(got["f1"], 3),
+        )
