@@ -84,7 +84,7 @@ def main() -> None:
         sim = MLSimulation(
             scen.sensor, grid, Information().cell_value(scen), gain, np.random.default_rng(1)
         )
-        ev = PathEvaluator(scen, sim, ClosedFormMinSnap(), start, 2.0)
+        ev = PathEvaluator.from_state(scen, sim, ClosedFormMinSnap(), start, 2.0)
         for j in jitter[:20]:
             ev.evaluate(np.clip(j, ev.lower, ev.upper))
         times = []

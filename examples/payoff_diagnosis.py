@@ -57,7 +57,7 @@ class Spy:
         truth = self.truth
 
         def score(traj, sim):
-            ev = PathEvaluator(
+            ev = PathEvaluator.from_state(
                 scenario, sim, self.inner.generator, state, first_image_s, 1.0, remaining
             )
             return ev.score(traj).utility, ev

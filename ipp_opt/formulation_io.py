@@ -362,7 +362,7 @@ def digest(obj) -> str:
 
 def same(a, b) -> bool:
     """Whether two formulations are made of the same parts (their resolved tables are
-    equal; parts such as :class:`~ipp_opt.planning.flyable.NLPTiming` compare by identity)."""
+    equal)."""
     return to_table(a) == to_table(b)
 
 

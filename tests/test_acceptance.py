@@ -42,12 +42,20 @@ NOW_BITS = 5.0  # what a plan over certain cells can gain (0.005 bits a cell)
 def context(grid, remaining_s, seed=0):
     sim = MLSimulation(SCEN.sensor, grid, entropy_bits, "sampled", np.random.default_rng(99))
     start = BoundaryState(np.array([25.0, 25.0, 15.0]))
-    ev = PathEvaluator(SCEN, sim, GEN, start, 0.0, 1.0, remaining_s)
     lattice = Lattice().points(SCEN.field, SCEN.camera)
     ctx = AcceptanceContext(
-        SCEN, grid, entropy_bits, lattice, remaining_s, ev, np.random.default_rng(seed)
+        SCEN,
+        grid,
+        start,
+        0.0,
+        0.0,
+        np.random.default_rng(seed),
+        lattice=lattice,
+        cell_value=entropy_bits,
+        generator=GEN,
+        remaining_s=remaining_s,
     )
-    return ctx, ev, start
+    return ctx, PathEvaluator(ctx, sim), start
 
 
 def candidates(ev, start, ends):

@@ -253,36 +253,42 @@ def test_nlp_time_shape_times_the_evaluator_like_the_flown_plan():
     shape = timing.time_shape(SCEN, GEN, state, wps, 1.0)
     assert shape.shape == (4,) and np.isclose(shape.mean(), 1.0) and np.ptp(shape) > 0.05
     sim = MLSimulation(SCEN.sensor, OccupancyGrid(SCEN.field.shape), entropy_bits, "expected")
-    ev = PathEvaluator(SCEN, sim, GEN, state, 0.0, 1.0, 300.0, None, shape)
+    ev = PathEvaluator.from_state(SCEN, sim, GEN, state, 0.0, 1.0, 300.0, None, shape)
     scored = ev.trajectory(wps)[0]
     flown, _ = make_flyable(SCEN, GEN, state, wps, timing=timing)
     assert flown.rounds == 0 and flown.timing == "nlp"  # the planned knots, NLP-timed
     rel = scored.segment_times / scored.duration
     assert np.allclose(rel, flown.trajectory.segment_times / flown.trajectory.duration, atol=0.02)
     assert abs(scored.duration / flown.trajectory.duration - 1.0) < 0.05
-    plain = PathEvaluator(SCEN, sim, GEN, state, 0.0, 1.0, 300.0).trajectory(wps)[0]
+    plain = PathEvaluator.from_state(SCEN, sim, GEN, state, 0.0, 1.0, 300.0).trajectory(wps)[0]
     assert not np.allclose(plain.segment_times / plain.duration, rel, atol=0.02)
 
 
 def test_nlp_timing_remembers_its_last_allocation_and_only_that():
+    """In a workspace (the mission's caches), not on the part: without one nothing is
+    kept, and another workspace starts empty."""
+    from ipp_opt.planning.context import Workspace
     from ipp_opt.planning.evaluation import path_points
     from ipp_opt.planning.flyable import NLPTiming
 
     state = BoundaryState(np.array([25.0, 25.0, 20.0]))
     wps = np.array([[15.0, 15.0, 15.0], [35.0, 16.0, 18.0], [34.0, 35.0, 12.0]])
     pts = path_points(state.position, wps, SCEN.limits.max_altitude)
-    timing = NLPTiming()
-    first = timing.allocate(SCEN.limits, GEN, pts, state)
-    assert timing.allocate(SCEN.limits, GEN, pts.copy(), state) is first  # same question
+    timing, ws = NLPTiming(), Workspace()
+    first = timing.allocate(SCEN.limits, GEN, pts, state, ws)
+    assert timing.allocate(SCEN.limits, GEN, pts.copy(), state, ws) is first  # same question
+    assert timing.allocate(SCEN.limits, GEN, pts, state, Workspace()) is not first
+    assert timing.allocate(SCEN.limits, GEN, pts, state) is not first  # no workspace: no memo
     fresh = NLPTiming().allocator(SCEN.limits).allocate(GEN, pts, state)
     assert np.array_equal(first.times, fresh.times)  # the remembered answer is the answer
+    assert timing.allocator(SCEN.limits, ws) is timing.allocator(SCEN.limits, ws)
     moved = pts.copy()
     moved[-1, 0] += 1.0
-    assert timing.allocate(SCEN.limits, GEN, moved, state) is not first
+    assert timing.allocate(SCEN.limits, GEN, moved, state, ws) is not first
     moving = BoundaryState(state.position, np.array([0.5, 0.0, 0.0]))
-    assert timing.allocate(SCEN.limits, GEN, pts, moving).times is not first.times
+    assert timing.allocate(SCEN.limits, GEN, pts, moving, ws).times is not first.times
     slower = UAVLimits(max_speed=2.0, max_accel=1.0)
-    assert not np.array_equal(timing.allocate(slower, GEN, pts, state).times, first.times)
+    assert not np.array_equal(timing.allocate(slower, GEN, pts, state, ws).times, first.times)
 
 
 def test_repairs_are_a_formulation_part_with_a_default_order():

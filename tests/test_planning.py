@@ -176,7 +176,7 @@ def _evaluator(grid=None, state=None):
     grid = grid if grid is not None else OccupancyGrid(SCEN.field.shape)
     state = state or BoundaryState(np.array([25.0, 25.0, 45.0]))
     sim = MLSimulation(SCEN.sensor, grid, Information().cell_value(SCEN))
-    return PathEvaluator(SCEN, sim, ClosedFormMinSnap(), state, SCEN.camera.period_s)
+    return PathEvaluator.from_state(SCEN, sim, ClosedFormMinSnap(), state, SCEN.camera.period_s)
 
 
 def test_cmaes_never_worse_than_its_start_and_leaves_global_rng_alone():

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ipp_opt import OccupancyGrid, Scenario
+from ipp_opt.planning.context import ReplanContext
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.lattice import Lattice
 from ipp_opt.planning.objectives import Classification, Information
-from ipp_opt.planning.refine import RefineContext, SurrogateRefinement, affine_maps
+from ipp_opt.planning.refine import SurrogateRefinement, affine_maps
 from ipp_opt.planning.viewpoints import select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap
@@ -37,21 +40,24 @@ def replan_state(seed, first_image_s=2.0, moving=False, n_images=None):
     lattice = Lattice().points(SCEN.field, SCEN.camera)
     vps = select_viewpoints(SCEN, grid, lattice, obj, pos, 0.0, rng, 7, 1, "expected")
     sim = MLSimulation(SCEN.sensor, grid, obj.cell_value(SCEN), "sampled", rng)
-    ev = PathEvaluator(SCEN, sim, GEN, start, first_image_s, 1.0, SCEN.budget_s)
-    ctx = RefineContext(
+    ctx = ReplanContext(
         SCEN,
         grid,
-        obj,
         start,
-        vps.waypoints,
+        0.0,
         first_image_s,
-        SCEN.camera.period_s,
-        SCEN.budget_s,
-        GEN,
-        1.0,
-        lambda w: ev.evaluate(w).utility,
+        rng,
+        lattice=lattice,
+        objective=obj,
+        generator=GEN,
+        remaining_s=SCEN.budget_s,
     )
-    return ctx, ev
+    return ctx, PathEvaluator(ctx, sim), vps.waypoints
+
+
+def refine(ref, ctx, ev, waypoints):
+    """``ref`` on ``waypoints`` in ``ctx``, judged by ``ev``'s utility (as the planner)."""
+    return ref.refine(ctx, waypoints, lambda w: ev.evaluate(w).utility)
 
 
 def test_affine_maps_reproduce_the_generator():
@@ -71,39 +77,39 @@ def test_affine_maps_reproduce_the_generator():
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), moving=st.booleans())
 def test_refinement_never_returns_a_worse_true_objective_and_stays_in_bounds(seed, moving):
-    ctx, ev = replan_state(seed, moving=moving)
+    ctx, ev, wps = replan_state(seed, moving=moving)
     ref = SurrogateRefinement(max_iter=10)
-    res = ref.refine(ctx)
-    assert res.true_before == pytest.approx(ev.evaluate(ctx.waypoints).utility, rel=1e-12)
+    res = refine(ref, ctx, ev, wps)
+    assert res.true_before == pytest.approx(ev.evaluate(wps).utility, rel=1e-12)
     returned = ev.evaluate(res.waypoints).utility
     assert returned >= res.true_before
     assert res.accepted == (res.true_after > res.true_before)
     if res.accepted:
         assert returned == pytest.approx(res.true_after, rel=1e-12)
     else:
-        assert np.array_equal(res.waypoints, ctx.waypoints)
-    assert res.waypoints.shape == ctx.waypoints.shape
+        assert np.array_equal(res.waypoints, wps)
+    assert res.waypoints.shape == wps.shape
     assert np.all(res.waypoints >= ev.lower - BOX_TOL_M)
     assert np.all(res.waypoints <= ev.upper + BOX_TOL_M)
-    assert np.all(np.abs(res.waypoints - ctx.waypoints) <= ref.max_step_m + BOX_TOL_M)
+    assert np.all(np.abs(res.waypoints - wps) <= ref.max_step_m + BOX_TOL_M)
     assert res.iterations >= 1 and res.status
     assert res.n_images >= 1 and res.n_cells >= 1
 
 
 def test_refinement_improves_a_greedy_plan_on_a_fresh_map():
     # on a fresh map greedy plans leave room: the surrogate's gradient finds some
-    ctx, ev = replan_state(1, n_images=0)
-    res = SurrogateRefinement().refine(ctx)
+    ctx, ev, wps = replan_state(1, n_images=0)
+    res = refine(SurrogateRefinement(), ctx, ev, wps)
     assert res.surrogate_after > res.surrogate_before
     assert res.accepted and res.true_after > res.true_before
 
 
 def test_classification_is_skipped_and_returns_the_input():
-    ctx, ev = replan_state(2)
-    ctx = RefineContext(**{**ctx.__dict__, "objective": Classification()})
-    res = SurrogateRefinement().refine(ctx)
+    ctx, ev, wps = replan_state(2)
+    ctx = dataclasses.replace(ctx, objective=Classification(), cell_value=None)
+    res = refine(SurrogateRefinement(), ctx, ev, wps)
     assert res.status.startswith("skipped") and "classification" in res.status
-    assert not res.accepted and np.array_equal(res.waypoints, ctx.waypoints)
+    assert not res.accepted and np.array_equal(res.waypoints, wps)
     assert res.true_after == res.true_before
 
 
@@ -125,7 +131,6 @@ def test_bad_settings_are_named(kw, word):
 
 
 def test_bad_waypoints_are_named():
-    ctx, _ = replan_state(3)
-    ctx = RefineContext(**{**ctx.__dict__, "waypoints": np.zeros((3, 2))})
+    ctx, ev, _ = replan_state(3)
     with pytest.raises(ValueError, match="waypoints"):
-        SurrogateRefinement().refine(ctx)
+        refine(SurrogateRefinement(), ctx, ev, np.zeros((3, 2)))

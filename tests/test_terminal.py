@@ -25,7 +25,9 @@ def evaluator(logodds, terminal=None, remaining_s=300.0):
     grid = OccupancyGrid(SCEN.field.shape, logodds=logodds)
     sim = MLSimulation(SCEN.sensor, grid, entropy_bits, "expected")
     start = BoundaryState(np.array([25.0, 25.0, 20.0]))
-    return PathEvaluator(SCEN, sim, ClosedFormMinSnap(), start, 0.0, 1.0, remaining_s, terminal)
+    return PathEvaluator.from_state(
+        SCEN, sim, ClosedFormMinSnap(), start, 0.0, 1.0, remaining_s, terminal
+    )
 
 
 def test_next_image_is_the_best_lattice_image_with_its_travel_time():

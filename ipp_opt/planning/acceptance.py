@@ -34,38 +34,21 @@ import numpy as np
 
 from ipp_opt.belief import OccupancyGrid
 from ipp_opt.constraints import limits_of
+from ipp_opt.planning.context import ReplanContext
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.objectives import Objective, TimeVarying
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState
 
-
-@dataclass(frozen=True, eq=False)
-class AcceptanceContext:
-    """What an acceptance rule may look at: the ``scenario``, the replan's belief
-    ``grid``, the scoring objective's ``cell_value``, the ``lattice`` points
-    ((M, 3), m), the ``remaining_s`` budget, the evaluator ``ev`` (image times,
-    scoring), the planner's generator ``rng`` (fresh draws come from it), and the
-    planner's trajectory ``generator``, ``horizon`` and ``n_intermediate`` (for a
-    continuation that flies greedy plans as the planner does), and the mission's
-    ``constraints`` (``None``: the scenario's own)."""
-
-    scenario: object
-    grid: OccupancyGrid
-    cell_value: object
-    lattice: np.ndarray
-    remaining_s: float
-    ev: object
-    rng: np.random.Generator
-    generator: object = None
-    horizon: int = 7
-    n_intermediate: int = 1
-    constraints: tuple | None = None
-
-    def __post_init__(self):
-        if self.constraints is None:
-            object.__setattr__(self, "constraints", self.scenario.constraints)
+AcceptanceContext = ReplanContext
+"""What an acceptance rule may look at: the replan's
+:class:`~ipp_opt.planning.context.ReplanContext` (``scenario``, belief ``grid``, the
+scoring objective's ``cell_value``, ``lattice`` points ((M, 3), m), ``remaining_s``,
+the camera's clock ``image_times`` / ``first_image_s`` (also as ``ev.image_times`` /
+``ev.first_image_s``), ``rng`` (fresh draws come from it), the planner's trajectory
+``generator``, ``horizon`` and ``n_intermediate`` (for a continuation that flies greedy
+plans as the planner does), and the mission's ``constraints``)."""
 
 
 CONTINUATIONS = ("hops", "plans")
@@ -526,7 +509,7 @@ def plan_continuation(
         )
         sim = MLSimulation(sc.sensor, grid, context.cell_value, "sampled", rng)
         first = (phase_s - clock) % period
-        ev = PathEvaluator(
+        ev = PathEvaluator.from_state(
             sc,
             sim,
             context.generator,

@@ -269,11 +269,13 @@ class Lawnmower:
         rng: np.random.Generator,
         objective_rng: np.random.Generator | None = None,
         constraints=None,
+        workspace=None,
     ) -> PlanResult:
         """The whole coverage mission from ``state`` at mission time ``t`` (s).
         ``constraints``: the mission's list (``None``: the scenario's own); each leg
         gets the fewest camera periods that meet its speed, acceleration and jerk
-        norms (:meth:`unenforceable` says which constraints it cannot take)."""
+        norms (:meth:`unenforceable` says which constraints it cannot take).
+        ``workspace``: the mission's caches (unused: the lawnmower keeps none)."""
         wall0 = time.perf_counter()
         constraints = scenario.constraints if constraints is None else tuple(constraints)
         lim = limits_of(constraints)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.constraints import geometric, limits_of
+from ipp_opt.planning.context import ReplanContext
 from ipp_opt.planning.objectives import rate
 from ipp_opt.planning.routing import needs_routing, route_knots
 from ipp_opt.simulate import MLSimulation
@@ -55,6 +56,17 @@ def path_points(position, waypoints, max_altitude: float) -> np.ndarray:
     return pts
 
 
+def _box(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` (3,) m: the field's rectangle shrunk by its clearance (the
+    field's edge keeps it) and the altitude range."""
+    f, lim = scenario.field, scenario.limits
+    m = float(getattr(f, "clearance_m", 0.0))
+    return (
+        np.array([m, m, lim.min_altitude]),
+        np.array([f.size_x - m, f.size_y - m, lim.max_altitude]),
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Candidate:
     """A scored candidate path.
@@ -79,70 +91,45 @@ class PathEvaluator:
 
     Parameters
     ----------
-    scenario : Scenario
-    sim : MLSimulation
-        The belief and the objective's cell value, fixed for this replan.
-    generator
-        Trajectory generator with ``solve(waypoints, segment_times, start)``
-        (the closed form in the inner loop).
-    start : BoundaryState
-        The UAV's current position, velocity and acceleration.
-    first_image_s : float, seconds
-        Time from now to the next image of the camera's schedule.
-    limit_fraction : float in (0, 1]
-        Plans are timed to this fraction of the speed and acceleration limits
-        (1 when the next replan starts at rest; :data:`HEADROOM` otherwise).
-    remaining_s : float, seconds
-        Budget left: a plan is cut there, so only the images and the time before
-        it count.
+    context : :class:`~ipp_opt.planning.context.ReplanContext`
+        The replan's values, read from it (never copied): the scenario, the UAV's
+        ``state`` (position, velocity, acceleration), ``first_image_s`` and
+        ``period_s`` (the camera's clock, :meth:`ReplanContext.image_times`),
+        ``remaining_s`` (a plan is cut there: only the images and the time before it
+        count), ``generator`` (the closed form in the inner loop), ``limit_fraction``
+        (plans are timed to this fraction of the speed and acceleration limits: 1 when
+        the next replan starts at rest, :data:`HEADROOM` otherwise) and
+        ``constraints`` (the timing aims at ``limit_fraction`` x their tightest speed,
+        acceleration (and jerk) norms, :attr:`limits`; their geometric constraints are
+        routed around and penalised).
+    sim : MLSimulation or None
+        The belief and the objective's cell value, fixed for this replan (``None``: an
+        evaluator that only times paths, :meth:`trajectory`).
+    terminal : optional terminal value (:mod:`ipp_opt.planning.terminal`): what the
+        belief a candidate leaves is worth to the next step; its gain and time are
+        added to the candidate's before the rate is taken (only while budget is
+        left after the candidate).
     time_shape : (S,) array, optional
         Per-segment factors applied to the velocity-ramp times before the uniform
         scaling (a candidate with another segment count ignores them): the ratios
         the segment-timing NLP chose for the greedy path, so candidates are timed
         like the flown plan (:class:`~ipp_opt.planning.flyable.NLPTiming`).
-    terminal : optional terminal value (:mod:`ipp_opt.planning.terminal`): what the
-        belief a candidate leaves is worth to the next step; its gain and time are
-        added to the candidate's before the rate is taken (only while budget is
-        left after the candidate).
-    constraints : the mission's constraint list (default: the scenario's own,
-        :attr:`Scenario.constraints`): the timing aims at ``limit_fraction`` x its
-        tightest speed, acceleration (and jerk) norms (:attr:`limits`), and its
-        geometric constraints are routed around and penalised.
     """
 
     def __init__(
-        self,
-        scenario,
-        sim: MLSimulation,
-        generator,
-        start: BoundaryState,
-        first_image_s: float,
-        limit_fraction: float = 1.0,
-        remaining_s: float = np.inf,
-        terminal=None,
-        time_shape=None,
-        constraints=None,
+        self, context: ReplanContext, sim: MLSimulation | None, *, terminal=None, time_shape=None
     ):
-        self.scenario = scenario
+        self.context = context
         self.sim = sim
-        self.generator = generator
-        self.start = start
-        self.first_image_s = float(first_image_s)
-        self.remaining_s = float(remaining_s)
         self.terminal = terminal
         self.time_shape = None if time_shape is None else np.asarray(time_shape, float)
-        self.period_s = scenario.camera.period_s
-        f, lim = scenario.field, scenario.limits
-        m = float(getattr(f, "clearance_m", 0.0))  # the field's edge keeps the clearance
-        self.lower = np.array([m, m, lim.min_altitude])
-        self.upper = np.array([f.size_x - m, f.size_y - m, lim.max_altitude])
-        self.constraints = scenario.constraints if constraints is None else tuple(constraints)
-        self.limits = limits_of(self.constraints)
-        self.geometric = geometric(self.constraints)
+        self.lower, self.upper = _box(context.scenario)
+        self.limits = limits_of(context.constraints)
+        self.geometric = geometric(context.constraints)
         self._route = needs_routing(self.geometric)
         self.evaluations = 0
-        self.limit_fraction = float(limit_fraction)
-        self.target = self.limits.scaled(limit_fraction)
+        self.target = self.limits.scaled(context.limit_fraction)
+        start = context.state
         # time scaling is exact only when no start derivative is fixed away from zero
         self._from_rest = not (
             np.any(start.velocity)
@@ -151,6 +138,47 @@ class PathEvaluator:
         )
         self._tau = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
         self._basis_cache = None
+
+    @classmethod
+    def from_state(
+        cls,
+        scenario,
+        sim: MLSimulation | None,
+        generator,
+        start: BoundaryState,
+        first_image_s: float,
+        limit_fraction: float = 1.0,
+        remaining_s: float = np.inf,
+        terminal=None,
+        time_shape=None,
+        constraints=None,
+    ) -> PathEvaluator:
+        """An evaluator outside a replan (a rollout's continuation, tests, benchmarks):
+        its own :class:`~ipp_opt.planning.context.ReplanContext` from these values
+        (``start`` the UAV's state, ``first_image_s`` and ``remaining_s`` in seconds,
+        ``constraints`` the list, default the scenario's own)."""
+        context = ReplanContext(
+            scenario,
+            None,
+            start,
+            0.0,
+            first_image_s,
+            constraints=constraints,
+            generator=generator,
+            limit_fraction=limit_fraction,
+            remaining_s=remaining_s,
+        )
+        return cls(context, sim, terminal=terminal, time_shape=time_shape)
+
+    # the replan's values, read from the context (one copy of each)
+    scenario = property(lambda self: self.context.scenario)
+    start = property(lambda self: self.context.state)
+    generator = property(lambda self: self.context.generator)
+    first_image_s = property(lambda self: self.context.first_image_s)
+    period_s = property(lambda self: self.context.period_s)
+    remaining_s = property(lambda self: self.context.remaining_s)
+    limit_fraction = property(lambda self: self.context.limit_fraction)
+    constraints = property(lambda self: self.context.constraints)
 
     def trajectory(self, waypoints) -> tuple[Trajectory, tuple[float, float]]:
         """Minimum-snap trajectory through ``waypoints`` ((H, 3), m) from the
@@ -229,12 +257,9 @@ class PathEvaluator:
         return float(j2 ** (1.0 / 6.0) / self.target.max_jerk ** (1.0 / 3.0))
 
     def image_times(self, duration: float) -> np.ndarray:
-        """(K,) seconds after the plan starts at which the camera fires."""
-        if duration < self.first_image_s:
-            return np.empty(0)
-        return self.first_image_s + self.period_s * np.arange(
-            int(np.floor((duration - self.first_image_s) / self.period_s + 1e-9)) + 1
-        )
+        """(K,) seconds after the plan starts at which the camera fires
+        (:meth:`ReplanContext.image_times`)."""
+        return self.context.image_times(duration)
 
     def evaluate(self, waypoints) -> Candidate:
         """Score one candidate ((H, 3) viewpoints, m)."""

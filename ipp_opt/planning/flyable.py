@@ -36,11 +36,12 @@ rest, or — at rest — a hover of one camera period, after which it replans.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ipp_opt.constraints import check, geometric, limits_of
+from ipp_opt.planning.context import Workspace
 from ipp_opt.planning.evaluation import path_points
 from ipp_opt.planning.routing import admissible, route_knots
 from ipp_opt.trajectory import (
@@ -107,21 +108,23 @@ class Repairs:
         return self.densify_rounds if "densify" in self.steps else 0
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True)
 class NLPTiming:
     """Near time-optimal segment timing for flown plans: once a path is flyable, the
     segment times are re-chosen by IPOPT (:class:`~ipp_opt.trajectory.TimeAllocator`:
     minimum duration under the speed and acceleration limits, exactly checked) and the
     faster trajectory is flown if it also stays in the box.  The evaluator keeps its
-    uniform scaling; the flown plan is scored again on its own images.  One allocator
-    (its CasADi models) is kept per limit pair."""
+    uniform scaling; the flown plan is scored again on its own images.
+
+    The part holds no state: its allocators (CasADi models, one per limit pair) and its
+    last answer live in the mission's
+    :class:`~ipp_opt.planning.context.Workspace` (``workspace``; ``None``: a fresh one,
+    nothing kept between calls)."""
 
     samples_per_segment: int = 10
-    _allocators: dict = field(default_factory=dict, init=False, repr=False)
-    _last: list = field(default_factory=list, init=False, repr=False)
 
     def time_shape(
-        self, scenario, generator, state, waypoints, limit_fraction, limits=None
+        self, scenario, generator, state, waypoints, limit_fraction, limits=None, workspace=None
     ) -> np.ndarray | None:
         """(S,) ratios of the NLP's segment times to the velocity-ramp times for the
         path from ``state`` through ``waypoints`` ((H, 3) m), normalised to a mean of
@@ -132,7 +135,7 @@ class NLPTiming:
         target = lim.scaled(limit_fraction)
         pts = path_points(state.position, waypoints, scenario.limits.max_altitude)
         try:
-            res = self.allocate(target, generator, pts, state)
+            res = self.allocate(target, generator, pts, state, workspace)
         except (ValueError, TrajectoryInfeasible):
             return None
         if not res.status.startswith("nlp"):
@@ -140,10 +143,12 @@ class NLPTiming:
         shape = res.times / velocity_ramp_times(pts, lim)
         return shape / shape.mean()
 
-    def allocate(self, limits, generator, pts, state):
-        """``self.allocator(limits).allocate(generator, pts, state)``, remembering the last
-        call: a replan asks for the greedy path's timing twice (its time shape for the
-        evaluator, then the flown plan), and IPOPT is a quarter of a replan."""
+    def allocate(self, limits, generator, pts, state, workspace=None):
+        """``self.allocator(limits, workspace).allocate(generator, pts, state)``,
+        remembering the last call in ``workspace``: a replan asks for the greedy path's
+        timing twice (its time shape for the evaluator, then the flown plan), and IPOPT
+        is a quarter of a replan."""
+        ws = Workspace() if workspace is None else workspace
         pts = np.asarray(pts, dtype=float)
         key = (
             float(limits.max_speed),
@@ -152,21 +157,26 @@ class NLPTiming:
             pts.tobytes(),
             *(np.asarray(state.derivative(k), float).tobytes() for k in range(4)),
         )
-        if self._last and self._last[0] == key and self._last[1] is generator:
-            return self._last[2]
-        res = self.allocator(limits).allocate(generator, pts, state)
-        self._last[:] = [key, generator, res]
+        last = ws.get(("NLPTiming.last", self.samples_per_segment), list)
+        if last and last[0] == key and last[1] is generator:
+            return last[2]
+        res = self.allocator(limits, ws).allocate(generator, pts, state)
+        last[:] = [key, generator, res]
         return res
 
-    def allocator(self, limits):
+    def allocator(self, limits, workspace=None):
+        """The :class:`~ipp_opt.trajectory.TimeAllocator` for ``limits`` (``max_speed``,
+        ``max_accel``), kept in ``workspace`` (``None``: a new one)."""
         from ipp_opt.trajectory import TimeAllocator
 
         key = (float(limits.max_speed), float(limits.max_accel))
-        if key not in self._allocators:
-            self._allocators[key] = TimeAllocator(
-                DynamicLimits(*key), samples_per_segment=self.samples_per_segment
-            )
-        return self._allocators[key]
+
+        def build():
+            return TimeAllocator(DynamicLimits(*key), samples_per_segment=self.samples_per_segment)
+
+        if workspace is None:
+            return build()
+        return workspace.get(("NLPTiming.allocator", self.samples_per_segment, key), build)
 
 
 class PlanningError(RuntimeError):
@@ -260,6 +270,7 @@ def make_flyable(
     timing: NLPTiming | None = None,
     constraints=None,
     repairs: Repairs | None = None,
+    workspace: Workspace | None = None,
 ) -> tuple[Flyable | None, str | None]:
     """A trajectory from ``state`` through ``waypoints`` that meets every constraint.
 
@@ -279,6 +290,8 @@ def make_flyable(
         (:func:`~ipp_opt.planning.routing.route_knots`).  Every constraint of the list
         is checked exactly on the result.
     repairs : which repairs to try, in which order (default :class:`Repairs`).
+    workspace : the mission's :class:`~ipp_opt.planning.context.Workspace`, handed to
+        ``timing`` (its caches; ``None``: a fresh one).
 
     Returns
     -------
@@ -299,7 +312,7 @@ def make_flyable(
         for label, make in timings:
             if (got := att.attempt(label, i, pts, make)) is not None:
                 if timing is not None:
-                    got = _faster(timing, att, generator, pts, state, got)
+                    got = _faster(timing, att, generator, pts, state, got, workspace)
                 return got, None
         if not att.geo_failed:
             break  # the limits, not the geometry, failed: more knots will not help
@@ -389,11 +402,12 @@ def _makers(generator, state, att: _Attempts, repairs: Repairs, limit_fraction: 
     return timings, qps
 
 
-def _faster(timing, att: _Attempts, generator, pts, state, got: Flyable) -> Flyable:
-    """``got`` re-timed by the NLP (``timing`` at the target limits) if that is faster
-    and passes the exact checks."""
+def _faster(timing, att: _Attempts, generator, pts, state, got: Flyable, workspace) -> Flyable:
+    """``got`` re-timed by the NLP (``timing`` at the target limits, its caches in
+    ``workspace``) if that is faster and passes the exact checks."""
     try:
-        traj = timing.allocate(att.target, generator, pts, state).solution.trajectory
+        traj = timing.allocate(att.target, generator, pts, state, workspace)
+        traj = traj.solution.trajectory
     except (ValueError, TrajectoryInfeasible):
         return got
     if (

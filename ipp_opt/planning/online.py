@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt.constraints import Constraint, check
+from ipp_opt.planning.context import Workspace
 from ipp_opt.planning.flyable import PlanningError
 from ipp_opt.sensor import Measurement
 from ipp_opt.trajectory import BoundaryState, Trajectory
@@ -401,23 +402,32 @@ def mission_constraints(scenario, formulation, extra) -> tuple:
 def takes_constraints(plan) -> bool:
     """Whether ``plan`` accepts a ``constraints`` keyword (older formulations do not:
     they plan with the scenario's own)."""
+    return takes_keyword(plan, "constraints")
+
+
+def takes_keyword(plan, name: str) -> bool:
+    """Whether ``plan`` accepts the keyword ``name`` (or any keyword)."""
     try:
         params = inspect.signature(plan).parameters.values()
     except (TypeError, ValueError):
         return False
-    return any(p.name == "constraints" or p.kind is p.VAR_KEYWORD for p in params)
+    return any(p.name == name or p.kind is p.VAR_KEYWORD for p in params)
 
 
 class _Replanner:
     """The replans: each call plans from the state reached (or, when that raises
     :class:`PlanningError`, keeps flying the rest of the previous plan) and returns
     ``(plan, piece, fallback)``: the plan, the piece of it to fly now (to its
-    ``execute_s`` or the budget) and whether it is the previous plan's rest."""
+    ``execute_s`` or the budget) and whether it is the previous plan's rest.  The
+    mission's :class:`~ipp_opt.planning.context.Workspace` (its caches, made here once)
+    goes into every replan of a formulation that takes one."""
 
     def __init__(self, scenario, formulation, constraints, plan_rng, objective_seq) -> None:
         self.scenario, self.formulation = scenario, formulation
         self.plan_rng, self.objective_seq = plan_rng, objective_seq
         self.kwargs = {"constraints": constraints} if takes_constraints(formulation.plan) else {}
+        if takes_keyword(formulation.plan, "workspace"):
+            self.kwargs["workspace"] = Workspace()
         self.previous, self.remainder = None, None  # the last plan and what is left of it
 
     def __call__(self, grid, state, t: float, first_image_s: float):

@@ -21,9 +21,9 @@ from ipp_opt.planning.objectives import Objective
 from ipp_opt.trajectory.generator import TrajectoryGenerator
 
 if TYPE_CHECKING:
-    from ipp_opt.planning.acceptance import AcceptanceContext
     from ipp_opt.planning.cmaes import OptimiserResult
-    from ipp_opt.planning.refine import RefineContext, RefineResult
+    from ipp_opt.planning.context import ReplanContext, Workspace
+    from ipp_opt.planning.refine import RefineResult
     from ipp_opt.trajectory import BoundaryState, Trajectory
 
 __all__ = [
@@ -95,7 +95,7 @@ class AcceptanceRule(Protocol):
     """Chooses the plan to fly among the flyable candidates
     (:mod:`ipp_opt.planning.acceptance`)."""
 
-    def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
+    def choose(self, context: ReplanContext, candidates: dict) -> tuple[str, dict]:
         """``(label, info)``: the label of the chosen candidate (``candidates`` maps a
         label to a scored :class:`~ipp_opt.planning.evaluation.Candidate`) and a dict of
         numbers for the replan record.  Fresh randomness only from ``context.rng``."""
@@ -120,17 +120,27 @@ class Timing(Protocol):
         waypoints: np.ndarray,
         limit_fraction: float,
         limits=None,
+        workspace: Workspace | None = None,
     ) -> np.ndarray | None:
         """(S,) ratios of its segment times to the velocity-ramp times for the path from
         ``state`` through ``waypoints`` ((H, 3) m), mean 1, or ``None`` (uniform timing);
         the evaluator times candidates with it.  ``limit_fraction``: of the limits, in
-        (0, 1]; ``limits``: the mission's dynamic limits (``None``: the scenario's)."""
+        (0, 1]; ``limits``: the mission's dynamic limits (``None``: the scenario's);
+        ``workspace``: the mission's caches (``None``: keep nothing)."""
         ...
 
-    def allocate(self, limits, generator: TrajectoryGenerator, pts: np.ndarray, state):
+    def allocate(
+        self,
+        limits,
+        generator: TrajectoryGenerator,
+        pts: np.ndarray,
+        state,
+        workspace: Workspace | None = None,
+    ):
         """Segment times for the path ``pts`` ((N, 3) m, from ``state``) under ``limits``
         (``max_speed`` m/s, ``max_accel`` m/s²): a result with ``solution.trajectory``
-        and ``status``; may raise ``ValueError``."""
+        and ``status``; may raise ``ValueError``.  ``workspace``: the mission's caches
+        (``None``: keep nothing); the part itself holds none."""
         ...
 
 
@@ -144,9 +154,15 @@ class Refinement(Protocol):
         time-varying objective's classification draws."""
         ...
 
-    def refine(self, context: RefineContext) -> RefineResult:
-        """Refined ``context.waypoints`` ((H, 3) m) and its report; the planner flies them
-        only if ``accepted``."""
+    def refine(
+        self,
+        context: ReplanContext,
+        waypoints: np.ndarray,
+        true_utility: Callable[[np.ndarray], float],
+    ) -> RefineResult:
+        """Refined ``waypoints`` ((H, 3) m, the optimiser's) in the replan ``context``,
+        judged by ``true_utility`` (the evaluator's utility of (H, 3) viewpoints), and its
+        report; the planner flies them only if ``accepted``."""
         ...
 
 

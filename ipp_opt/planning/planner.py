@@ -24,8 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ipp_opt.constraints import DerivativeNorm, NoFlyZone, Region, geometric, limits_of
-from ipp_opt.planning.acceptance import AcceptanceContext, ReplanDraws
+from ipp_opt.planning.acceptance import ReplanDraws
 from ipp_opt.planning.cmaes import CMAES
+from ipp_opt.planning.context import ReplanContext, Workspace
 from ipp_opt.planning.evaluation import HEADROOM, PathEvaluator
 from ipp_opt.planning.flyable import (
     BOX_TOL_M,
@@ -49,7 +50,6 @@ from ipp_opt.planning.parts import (
     Timing,
     TrajectoryGenerator,
 )
-from ipp_opt.planning.refine import RefineContext
 from ipp_opt.planning.routing import admissible
 from ipp_opt.planning.viewpoints import select_viewpoints
 from ipp_opt.simulate import GAIN_MODELS, MLSimulation
@@ -220,6 +220,7 @@ class Formulation:
         rng: np.random.Generator,
         objective_rng: np.random.Generator | None = None,
         constraints=None,
+        workspace: Workspace | None = None,
     ) -> PlanResult:
         """Plan from ``state`` at mission time ``t`` (s) with the belief ``grid``.
 
@@ -230,9 +231,47 @@ class Formulation:
         stream, so the draws are common to all formulations; ``None`` draws from ``rng``.
         ``constraints``: the mission's constraint list, handed to every step that
         plans, repairs or checks (the mission builds it once; ``None``: the scenario's
-        own, :attr:`Scenario.constraints`).
+        own, :attr:`Scenario.constraints`).  ``workspace``: the mission's caches
+        (:class:`~ipp_opt.planning.context.Workspace`; ``None``: a fresh one, nothing
+        kept).  The replan's values go into one
+        :class:`~ipp_opt.planning.context.ReplanContext`, read by the evaluator, the
+        refinement and the acceptance rule.
         """
         wall0 = time.perf_counter()
+        context, vps = self._context(
+            scenario, grid, state, t, first_image_s, rng, objective_rng, constraints, workspace
+        )
+        ev = self._evaluator(context, vps)
+        greedy = ev.evaluate(vps.waypoints)
+        status: dict = {}
+        best = self._optimise(ev, vps, greedy, rng, status, context.lattice)
+        if self.refine is not None:  # gradient refinement on a smooth surrogate
+            best = self._refine(context, ev, best, status)
+        final, knot_of, before = self._flown(context, ev, greedy, best, status)
+        traj = final.trajectory
+        status["dynamics"] = "ok"
+        if self.retimer is not None:
+            status.update(_toppra_report(self.retimer, traj, ev.limits, context.remaining_s))
+        return PlanResult(
+            trajectory=traj,
+            execute_s=self._execute_s(traj, knot_of, context.period_s),
+            waypoints=final.waypoints,
+            is_global=vps.is_global.copy(),
+            objective=context.objective.name,
+            objective_before=before,
+            objective_after=final.utility,
+            evaluations=ev.evaluations,
+            wall_s=time.perf_counter() - wall0,
+            status=status,
+            greedy_waypoints=greedy.waypoints,
+            optimised_waypoints=None if best is greedy else best.waypoints,
+            lattice=context.lattice,
+        )
+
+    def _context(self, scenario, grid, state, t, first_image_s, rng, objective_rng,
+                 constraints, workspace) -> tuple[ReplanContext, object]:  # fmt: skip
+        """The replan's :class:`ReplanContext` (built once: the admitted lattice, the
+        scoring objective drawn for mission time ``t``) and the greedy viewpoints."""
         constraints = scenario.constraints if constraints is None else tuple(constraints)
         draws = rng if objective_rng is None else objective_rng
         lattice = self._lattice(scenario, constraints)
@@ -249,47 +288,24 @@ class Formulation:
             "expected" if self.gain == "sampled" else self.gain,
             constraints=constraints,
         )
-        scoring = self.objective.at(t, scenario.budget_s, draws)
-        sim = MLSimulation(scenario.sensor, grid, scoring.cell_value(scenario), self.gain, rng)
-        ev = self._evaluator(scenario, sim, state, t, first_image_s, lattice, vps, constraints)
-        greedy = ev.evaluate(vps.waypoints)
-        status: dict = {}
-        best = self._optimise(ev, vps, greedy, rng, status, lattice)
-        if self.refine is not None:  # gradient refinement on a smooth surrogate
-            best = self._refine(scenario, grid, scoring, state, t, first_image_s, ev, best, status)
-        accept = AcceptanceContext(
+        context = ReplanContext(
             scenario,
             grid,
-            sim.cell_value,
-            lattice,
-            scenario.budget_s - t,
-            ev,
+            state,
+            t,
+            first_image_s,
             rng,
+            objective_rng,
+            constraints,
+            lattice,
+            self.objective.at(t, scenario.budget_s, draws),
             generator=self.generator,
             horizon=self.horizon,
             n_intermediate=self.n_intermediate,
-            constraints=constraints,
+            limit_fraction=self._limit_fraction(),
+            workspace=Workspace() if workspace is None else workspace,
         )
-        final, knot_of, before = self._flown(scenario, state, ev, greedy, best, accept, status)
-        traj = final.trajectory
-        status["dynamics"] = "ok"
-        if self.retimer is not None:
-            status.update(_toppra_report(self.retimer, traj, ev.limits, scenario.budget_s - t))
-        return PlanResult(
-            trajectory=traj,
-            execute_s=self._execute_s(traj, knot_of, scenario.camera.period_s),
-            waypoints=final.waypoints,
-            is_global=vps.is_global.copy(),
-            objective=scoring.name,
-            objective_before=before,
-            objective_after=final.utility,
-            evaluations=ev.evaluations,
-            wall_s=time.perf_counter() - wall0,
-            status=status,
-            greedy_waypoints=greedy.waypoints,
-            optimised_waypoints=None if best is greedy else best.waypoints,
-            lattice=lattice,
-        )
+        return context, vps
 
     def unenforceable(self, scenario, constraints) -> tuple[str, ...]:
         """The constraints of the list no part of this formulation enforces, each as
@@ -324,33 +340,31 @@ class Formulation:
             raise ValueError("no lattice viewpoint lies outside the geometric constraints")
         return points[keep]
 
-    def _evaluator(self, scenario, sim, state, t, first_image_s, lattice, vps, constraints):
-        """The replan's :class:`PathEvaluator`: candidates timed like the flown plan."""
-        # whole plans end at rest, so the next replan starts at rest and plans may use
-        # the full limits; a plan cut short hands a moving state on: leave headroom
-        fraction = 1.0 if self.replan_after is None and self.generator.ends_at_rest else HEADROOM
-        shape = None  # candidates timed like the flown plan: the NLP's time shape on greedy
+    def _limit_fraction(self) -> float:
+        """Of the limits plans aim at: whole plans end at rest, so the next replan
+        starts at rest and plans may use the full limits; a plan cut short hands a
+        moving state on: leave headroom."""
+        return 1.0 if self.replan_after is None and self.generator.ends_at_rest else HEADROOM
+
+    def _evaluator(self, context: ReplanContext, vps) -> PathEvaluator:
+        """The replan's :class:`PathEvaluator`: candidates timed like the flown plan
+        (with a timing part, the NLP's time shape on the greedy viewpoints)."""
+        shape = None
         if self.timing is not None:
             shape = self.timing.time_shape(
-                scenario,
+                context.scenario,
                 self.generator,
-                state,
+                context.state,
                 vps.waypoints,
-                fraction,
-                limits=limits_of(constraints),
+                context.limit_fraction,
+                limits=limits_of(context.constraints),
+                workspace=context.workspace,
             )
-        return PathEvaluator(
-            scenario,
-            sim,
-            self.generator,
-            state,
-            first_image_s,
-            fraction,
-            scenario.budget_s - t,
-            self.terminal(lattice) if self.terminal is not None else None,
-            shape,
-            constraints=constraints,
+        sim = MLSimulation(
+            context.scenario.sensor, context.grid, context.cell_value, self.gain, context.rng
         )
+        terminal = self.terminal(context.lattice) if self.terminal is not None else None
+        return PathEvaluator(context, sim, terminal=terminal, time_shape=shape)
 
     def _optimise(self, ev, vps, greedy, rng, status, lattice):
         """The optimiser's candidate (``greedy`` if there is none or it found nothing)."""
@@ -372,24 +386,10 @@ class Formulation:
         status["optimiser"] = res.status
         return ev.evaluate(res.x) if res.improved else greedy
 
-    def _refine(self, scenario, grid, scoring, state, t, first_image_s, ev, best, status):
-        """``best`` after the refinement part, if it improves the discrete utility."""
-        ref = self.refine.refine(
-            RefineContext(
-                scenario,
-                grid,
-                scoring,
-                state,
-                best.waypoints,
-                first_image_s,
-                scenario.camera.period_s,
-                scenario.budget_s - t,
-                self.generator,
-                ev.limit_fraction,
-                lambda w: ev.evaluate(w).utility,
-                constraints=ev.constraints,
-            )
-        )
+    def _refine(self, context: ReplanContext, ev: PathEvaluator, best, status):
+        """``best`` after the refinement part, if it improves the discrete utility
+        (``ev``'s)."""
+        ref = self.refine.refine(context, best.waypoints, lambda w: ev.evaluate(w).utility)
         status.update(
             refine=ref.status,
             refine_iterations=ref.iterations,
@@ -402,7 +402,7 @@ class Formulation:
         )
         return ev.evaluate(ref.waypoints) if ref.accepted else best
 
-    def _flown(self, scenario, state, ev, greedy, best, accept, status):
+    def _flown(self, context: ReplanContext, ev: PathEvaluator, greedy, best, status):
         """The plan to fly: the greedy and the optimised paths (and the acceptance rule's
         ``extra_candidates``) made flyable (exact timing, repairs,
         checks), one chosen by the acceptance rule; if none can be flown, a safe plan.
@@ -410,6 +410,7 @@ class Formulation:
         the start and of each viewpoint, ``None`` for a safe plan flown whole; the
         utility NaN when the greedy path could not be flown: there is no flown value to
         compare)."""
+        scenario, state = context.scenario, context.state
         flown = {}
         tries = [("greedy", greedy)]
         if best is not greedy:
@@ -424,10 +425,11 @@ class Formulation:
                 self.generator,
                 state,
                 cand.waypoints,
-                ev.limit_fraction,
+                context.limit_fraction,
                 self.timing,
-                constraints=ev.constraints,
+                constraints=context.constraints,
                 repairs=self.repairs,
+                workspace=context.workspace,
             )
             if got is None:
                 status[f"rejected_{label}"] = why
@@ -436,7 +438,7 @@ class Formulation:
         before = flown["greedy"][0].utility if "greedy" in flown else float("nan")
         if flown:
             path, info = (
-                self.acceptance.choose(accept, {k: v[0] for k, v in flown.items()})
+                self.acceptance.choose(context, {k: v[0] for k, v in flown.items()})
                 if len(flown) > 1
                 else (next(iter(flown)), {})
             )
@@ -449,8 +451,8 @@ class Formulation:
             self.generator,
             state,
             greedy.waypoints,
-            ev.limit_fraction,
-            constraints=ev.constraints,
+            context.limit_fraction,
+            constraints=context.constraints,
         )
         if safe is None:
             raise PlanningError(

@@ -36,49 +36,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ipp_opt._ipopt import ipopt_options
+from ipp_opt.planning.context import ReplanContext
 from ipp_opt.planning.evaluation import PathEvaluator, path_points
-from ipp_opt.planning.objectives import Information, Objective, TimeVarying
+from ipp_opt.planning.objectives import Information, TimeVarying
 from ipp_opt.planning.surrogate import DEFAULT_SHARPNESS, InformationSurrogate
 
 SIGMOID_TAIL = 8.0  # footprint sigmoids are below e^-8 beyond this many 1/sharpness outside
 UNIT_STEP_M = 1.0  # waypoint perturbation of the affine map (exact: the map is linear)
 LIMIT_SLACK = 1e-9  # relative slack on the start path's own maxima used as bounds
-
-
-@dataclass(frozen=True, eq=False)
-class RefineContext:
-    """What one replan hands to the refinement.
-
-    Attributes
-    ----------
-    scenario : Scenario
-    grid : OccupancyGrid — the belief (log-odds) the images will be taken on.
-    objective : the objective scoring this replan (after ``at``); only
-        :class:`~ipp_opt.planning.objectives.Information` has a surrogate.
-    start : BoundaryState — the UAV's state now.
-    waypoints : (H, 3) m — the path to refine (after greedy / CMA-ES).
-    first_image_s : s — time to the camera's next image.
-    period_s : s — camera period.
-    remaining_s : s — budget left (images after it do not count).
-    generator : the closed-form minimum-snap generator of the evaluator.
-    limit_fraction : in (0, 1] — plans are timed to this fraction of the limits.
-    true_utility : callable (H, 3) -> float — the planner's discrete objective
-        (``PathEvaluator.evaluate(w).utility``).
-    constraints : the mission's constraint list (``None``: the scenario's own).
-    """
-
-    scenario: object
-    grid: object
-    objective: Objective
-    start: object
-    waypoints: np.ndarray
-    first_image_s: float
-    period_s: float
-    remaining_s: float
-    generator: object
-    limit_fraction: float
-    true_utility: Callable[[np.ndarray], float]
-    constraints: tuple | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,13 +162,23 @@ class SurrogateRefinement:
             )
         return isinstance(objective, Information)
 
-    def refine(self, context: RefineContext) -> RefineResult:
-        """Refine ``context.waypoints``; see the module docstring."""
+    def refine(
+        self,
+        context: ReplanContext,
+        waypoints: np.ndarray,
+        true_utility: Callable[[np.ndarray], float],
+    ) -> RefineResult:
+        """Refine ``waypoints`` ((H, 3) m, after greedy / CMA-ES) in the replan
+        ``context`` (its scenario, belief ``grid``, scoring ``objective`` — only
+        :class:`~ipp_opt.planning.objectives.Information` has a surrogate — ``state``,
+        camera clock, ``remaining_s``, ``generator``, ``limit_fraction`` and
+        ``constraints``); ``true_utility`` ((H, 3) -> float) is the planner's discrete
+        objective (``PathEvaluator.evaluate(w).utility``).  See the module docstring."""
         wall0 = time.perf_counter()
-        w0 = np.asarray(context.waypoints, dtype=float)
+        w0 = np.asarray(waypoints, dtype=float)
         if w0.ndim != 2 or w0.shape[1] != 3 or w0.shape[0] < 1 or not np.all(np.isfinite(w0)):
             raise ValueError(f"waypoints must be a finite (H, 3) array, got shape {w0.shape}")
-        true_before = float(context.true_utility(w0))
+        true_before = float(true_utility(w0))
 
         def skipped(why: str) -> RefineResult:
             ms = (time.perf_counter() - wall0) * 1e3
@@ -215,27 +190,17 @@ class SurrogateRefinement:
         if not isinstance(context.objective, Information):
             return skipped(f"objective {context.objective.name!r} has no smooth surrogate")
         sc = context.scenario
-        ev = PathEvaluator(
-            sc,
-            None,
-            context.generator,
-            context.start,
-            context.first_image_s,
-            context.limit_fraction,
-            context.remaining_s,
-            constraints=context.constraints,
-        )
-        ev.period_s = float(context.period_s)
+        ev = PathEvaluator(context, None)  # the segment times are fixed by the closed form's
         traj, _ = ev.trajectory(w0)
         t_img = ev.image_times(min(traj.duration, ev.remaining_s))
         if t_img.size == 0:
             return skipped("no image on the path")
-        pts = path_points(context.start.position, w0, ev.upper[2])
+        pts = path_points(context.state.position, w0, ev.upper[2])
         times = traj.segment_times
         tau = np.linspace(0.0, 1.0, self.samples_per_segment)
         t_chk = (traj.knot_times[:-1, None] + times[:, None] * tau[None]).ravel()
-        maps = affine_maps(context.generator, context.start, pts, times, t_chk)
-        G_img, g_img = affine_maps(context.generator, context.start, pts, times, t_img, (0,))[0]
+        maps = affine_maps(context.generator, context.state, pts, times, t_chk)
+        G_img, g_img = affine_maps(context.generator, context.state, pts, times, t_img, (0,))[0]
         P0 = G_img @ pts[1:] + g_img
         lo_x = np.minimum(np.maximum(ev.lower, pts[1:] - self.max_step_m), pts[1:])
         hi_x = np.maximum(np.minimum(ev.upper, pts[1:] + self.max_step_m), pts[1:])
@@ -252,7 +217,7 @@ class SurrogateRefinement:
         w1 = np.clip(np.asarray(sol["x"]).reshape(-1, 3, order="F"), lo_x, hi_x)
         sur_before = float(fn(x0))
         sur_after = float(fn(w1.ravel(order="F")))
-        true_after = float(context.true_utility(w1))
+        true_after = float(true_utility(w1))
         accepted = bool(true_after > true_before)
         return RefineResult(
             waypoints=w1 if accepted else w0,
