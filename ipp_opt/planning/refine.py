@@ -190,7 +190,7 @@ class SurrogateRefinement:
         if not isinstance(context.objective, Information):
             return skipped(f"objective {context.objective.name!r} has no smooth surrogate")
         sc = context.scenario
-        ev = PathEvaluator(context, None)  # the segment times are fixed by the closed form's
+        ev = PathEvaluator(context, None)  # times w0 by the velocity ramp (no NLP time shape)
         traj, _ = ev.trajectory(w0)
         t_img = ev.image_times(min(traj.duration, ev.remaining_s))
         if t_img.size == 0:
