@@ -184,7 +184,7 @@ def test_nlp_timing_keeps_its_caches_in_the_mission_workspace():
     planner = OnlinePlanner(SHORT, f, seed=1)
     step = planner.plan(BoundaryState(SHORT.start.position), 0.0)
     assert step.plan.status["timing"] == "nlp"
-    ws = planner._replan.kwargs["workspace"]
+    ws = planner.workspace
     assert len(ws) >= 2  # an allocator and its last answer
     assert _mutable_state(f) == [] and vars(f.timing) == vars(NLPTiming())
 

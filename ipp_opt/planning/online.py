@@ -231,6 +231,12 @@ class OnlinePlanner:
         self.images, self.replans = 0, 0
 
     @property
+    def workspace(self):
+        """The mission's :class:`~ipp_opt.planning.context.Workspace` (its caches, handed
+        to every replan; ``None`` for a formulation whose ``plan`` takes none)."""
+        return self._replan.kwargs.get("workspace")
+
+    @property
     def belief(self):
         """The planner's map, an :class:`~ipp_opt.belief.OccupancyGrid` (log-odds);
         read it, do not change it (copy it to keep a snapshot)."""
