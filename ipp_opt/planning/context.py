@@ -68,7 +68,9 @@ class ReplanContext:
     lattice : (M, 3) m — the candidate viewpoints the constraints admit, or None.
     objective : the objective scoring this replan (after ``Objective.at``), or None.
     cell_value : callable log-odds -> per-cell value of the scoring objective (default:
-        ``objective.cell_value(scenario)``).
+        ``objective.cell_value(scenario)``, computed once here; a ``dataclasses.replace``
+        of ``objective`` passes ``cell_value=None`` to derive it again, while a rule that
+        measures in another objective replaces ``cell_value`` alone).
     generator : trajectory generator of the planner (``solve(waypoints, times, start)``).
     horizon : viewpoints per plan; n_intermediate : intermediates before each global one.
     limit_fraction : in (0, 1] — plans are timed to this fraction of the limits.
