@@ -21,6 +21,7 @@ from ipp_opt.planning.objectives import Objective
 from ipp_opt.trajectory.generator import TrajectoryGenerator
 
 if TYPE_CHECKING:
+    from ipp_opt.planning.acceptance import AcceptanceContext
     from ipp_opt.planning.cmaes import OptimiserResult
     from ipp_opt.planning.context import ReplanContext, Workspace
     from ipp_opt.planning.refine import RefineResult
@@ -95,7 +96,7 @@ class AcceptanceRule(Protocol):
     """Chooses the plan to fly among the flyable candidates
     (:mod:`ipp_opt.planning.acceptance`)."""
 
-    def choose(self, context: ReplanContext, candidates: dict) -> tuple[str, dict]:
+    def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
         """``(label, info)``: the label of the chosen candidate (``candidates`` maps a
         label to a scored :class:`~ipp_opt.planning.evaluation.Candidate`) and a dict of
         numbers for the replan record.  Fresh randomness only from ``context.rng``."""
