@@ -34,7 +34,7 @@ from pathlib import Path
 
 from ipp_opt import formulation_io
 from ipp_opt.formulation_io import register_part
-from ipp_opt.planning.acceptance import Rollout
+from ipp_opt.planning.acceptance import Dominance, EveryImage, PlanContinuation, Rollout, Shrink
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower
 from ipp_opt.planning.flyable import NLPTiming
@@ -115,11 +115,10 @@ def _adaptive(name: str, objective, optimiser, **parts) -> Callable[[], Formulat
 
 def _dominant_every() -> Rollout:
     return Rollout(
-        continuation="plans",
-        dominance=True,
+        continuation=PlanContinuation(),
+        verdict=Dominance(checks=EveryImage()),
+        candidates=Shrink(fractions=(0.5, 0.25)),
         value=Information(),
-        shrink=(0.5, 0.25),
-        checks="every-image",
     )
 
 

@@ -48,7 +48,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ipp_opt.planning.acceptance import HoldOut, ReplanDraws, Rollout
+from ipp_opt.planning.acceptance import (
+    BestTotal,
+    Dominance,
+    EveryImage,
+    HoldOut,
+    HopsContinuation,
+    PlanContinuation,
+    PlanEnds,
+    ReplanDraws,
+    Rollout,
+    Shrink,
+)
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower
 from ipp_opt.planning.flyable import NLPTiming, Repairs
@@ -85,6 +96,10 @@ GROUPS = (
     "objective",
     "optimiser",
     "acceptance",
+    "continuation",
+    "verdict",
+    "checks",
+    "candidates",
     "timing",
     "refine",
     "terminal",
@@ -181,6 +196,13 @@ for _group, _kind, _cls, _factory in (
     ("acceptance", "replan-draws", ReplanDraws, False),
     ("acceptance", "hold-out", HoldOut, False),
     ("acceptance", "rollout", Rollout, False),
+    ("continuation", "hops", HopsContinuation, False),
+    ("continuation", "plans", PlanContinuation, False),
+    ("verdict", "best-total", BestTotal, False),
+    ("verdict", "dominance", Dominance, False),
+    ("checks", "plan-ends", PlanEnds, False),
+    ("checks", "every-image", EveryImage, False),
+    ("candidates", "shrink", Shrink, False),
     ("timing", "nlp", NLPTiming, False),
     ("refine", "surrogate", SurrogateRefinement, False),
     ("terminal", "next-image", NextImage, True),
@@ -208,6 +230,76 @@ register_slot(Lawnmower, "generator", "generator")
 register_slot(TimeVarying, "information", "objective")
 register_slot(TimeVarying, "classification", "objective")
 register_slot(Rollout, "value", "objective", nullable=True)
+register_slot(Rollout, "candidates", "candidates", nullable=True)
+
+
+# ---------------------------------------------------------------------- old keys
+
+OLD_ROLLOUT_KEYS = ("confidence", "dominance", "shrink", "checks")
+"""Keys of the rollout table before it was composed of parts (still read)."""
+
+
+def _old_rollout_keys(table: dict, start, path: str) -> dict:
+    """A rollout table with the old keys (``confidence``, ``dominance = true``,
+    ``shrink = [...]``, ``checks``; ``continuation = "plans"`` is the new form too) as
+    its ``verdict`` and ``candidates`` tables: the old keys given, the others as
+    ``start`` (a :class:`Rollout`, or ``None``: the defaults) has them."""
+    old = [k for k in OLD_ROLLOUT_KEYS if k in table]
+    if not old:
+        return table
+    for new in ("verdict", "candidates"):
+        if new in table:
+            raise ValueError(
+                f"{path}.{old[0]}: an old key of the rollout, not allowed with {path}.{new} "
+                f"(give it in the [{path}.verdict] or [{path}.candidates] table)"
+            )
+    start = Rollout() if start is None else start
+    verdict, shrink = start.verdict, start.candidates
+    if type(verdict) not in (BestTotal, Dominance) or type(shrink) not in (Shrink, type(None)):
+        raise ValueError(
+            f"{path}.{old[0]}: an old key of the rollout, which cannot change a "
+            f"{type(verdict).__name__} verdict; give the [{path}.verdict] table"
+        )
+    dominance = table.pop("dominance", isinstance(verdict, Dominance))
+    if not isinstance(dominance, bool):
+        raise ValueError(f"{path}.dominance: must be true or false, got {_show(dominance)}")
+    checks = "plan-ends"  # the start's, if it has dominance checks
+    if isinstance(verdict, Dominance):
+        checks = _kind_of("checks", verdict.checks, f"{path}.verdict.checks", False).kind
+    checks = table.pop("checks", checks)
+    if not isinstance(checks, str):
+        raise ValueError(f"{path}.checks: must be a string, got {_show(checks)}")
+    checks = {"plans": "plan-ends"}.get(checks, checks)  # its old spelling
+    if not dominance and checks != "plan-ends":
+        raise ValueError(f"{path}.checks: {checks!r} needs {path}.dominance = true")
+    confidence = table.pop("confidence", _plain_out(verdict.confidence, path))
+    _old_key_check(BestTotal, None if confidence == NONE else confidence, f"{path}.confidence")
+    fractions = table.pop("shrink", list(shrink.fractions) if shrink is not None else [])
+    if not isinstance(fractions, list):
+        raise ValueError(f"{path}.shrink: must be an array, got {_show(fractions)}")
+    if fractions:
+        _old_key_check(Shrink, tuple(fractions), f"{path}.shrink")
+    if fractions and not dominance:
+        raise ValueError(f"{path}.shrink: {_show(fractions)} needs {path}.dominance = true")
+    table["verdict"] = {
+        "kind": "dominance" if dominance else "best-total",
+        "confidence": confidence,
+        **({"checks": checks} if dominance else {}),
+    }
+    table["candidates"] = {"kind": "shrink", "fractions": fractions} if fractions else NONE
+    return table
+
+
+def _old_key_check(cls, value, path: str) -> None:
+    """``cls(value)``'s error, if any, as one line naming the old key ``path``."""
+    try:
+        cls(value)
+    except (ValueError, TypeError) as exc:
+        text = re.sub(r"^[\w.-]+ (?=must)", "", " ".join(str(exc).split()))
+        raise ValueError(f"{path}: {text}") from None
+
+
+_OLD_KEYS = {Rollout: _old_rollout_keys}
 
 
 # ------------------------------------------------------------------------------ fields
@@ -569,11 +661,13 @@ def _build(kind: PartKind, table: dict, path: str, start):
         return kind.cls
     fields = _fields(kind.cls)
     by_name = {f.name: f for f in fields}
+    same_kind = start is not _MISSING and start is not None and type(start) is kind.cls
+    if kind.cls in _OLD_KEYS:  # keys of an older form of the class, read as the new
+        table = _OLD_KEYS[kind.cls](table, start if same_kind else None, path)
     for key in table:
         if key not in by_name:
             expected = ["kind", *by_name] + (list(META_KEYS) if kind.group == "formulation" else [])
             raise ValueError(f"{path}.{key}: unknown key; expected one of: {', '.join(expected)}")
-    same_kind = start is not _MISSING and start is not None and type(start) is kind.cls
     kwargs = {}
     for f in fields:
         where = f"{path}.{f.name}"

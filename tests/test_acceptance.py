@@ -19,9 +19,16 @@ from ipp_opt import OccupancyGrid, Scenario
 from ipp_opt.belief import entropy_bits
 from ipp_opt.planning.acceptance import (
     AcceptanceContext,
+    BestTotal,
+    Dominance,
+    EveryImage,
     HoldOut,
+    HopsContinuation,
+    PlanContinuation,
+    PlanEnds,
     ReplanDraws,
     Rollout,
+    Shrink,
     _dominance_margin,
     _step_margin,
     greedy_continuation,
@@ -199,7 +206,7 @@ def test_rollout_with_confidence_flies_the_optimised_plan_only_when_it_proves_be
         "optimised": (np.array([[16.0, 16.0, 3.0]]), np.array([20.0])),
     }
     cands = candidates(ev, start, ends)
-    rule = Rollout(draws=4, confidence=0.95)
+    rule = Rollout(draws=4, verdict=BestTotal(confidence=0.95))
     label, info = rule.choose(ctx, cands)
     assert label == "optimised" and info["rollout_advantage_low"] > 0
     # swapped: the optimised plan is the worse one, and it is never flown
@@ -212,11 +219,14 @@ def test_rollout_with_confidence_flies_the_optimised_plan_only_when_it_proves_be
 
 
 def test_rollout_confidence_is_validated():
-    for bad in (0.4, 1.0, 2):
-        with pytest.raises(ValueError, match="acceptance.confidence"):
-            Rollout(draws=4, confidence=bad)
-    with pytest.raises(ValueError, match="draws >= 2"):
-        Rollout(draws=1, confidence=0.95)
+    for bad in (0.4, 1.0, 2, True, "0.9"):
+        for verdict in (BestTotal, lambda c: Dominance(confidence=c)):
+            with pytest.raises(ValueError, match="verdict.confidence must be None or in"):
+                verdict(bad)
+    with pytest.raises(ValueError, match="acceptance.draws must be >= 2 with a verdict"):
+        Rollout(draws=1, verdict=BestTotal(0.95))
+    with pytest.raises(ValueError, match="acceptance.draws must be >= 2 with a verdict"):
+        Rollout(draws=1, continuation=PlanContinuation(), verdict=Dominance(confidence=0.95))
 
 
 def test_dominance_rollout_flies_the_optimised_plan_only_when_its_curve_is_never_below():
@@ -243,8 +253,8 @@ def test_dominance_rollout_flies_the_optimised_plan_only_when_its_curve_is_never
         "optimised": [(np.array([0.0, 30.0, 90.0]), np.array([0.0, 150.0, v])) for v in (409, 411)],
     }
     assert _dominance_margin(steady, 90.0, confidence=0.95) >= 0.0
-    with pytest.raises(ValueError, match="dominance"):
-        Rollout(dominance=True)  # needs the plan continuation
+    with pytest.raises(ValueError, match="needs the plan continuation's curves"):
+        Rollout(verdict=Dominance())  # needs the plan continuation
 
 
 def test_plan_continuation_is_zero_without_time_and_grows_with_time_within_the_map():
@@ -267,8 +277,12 @@ def test_plan_continuation_is_zero_without_time_and_grows_with_time_within_the_m
 
 
 def test_rollout_continuation_is_validated():
-    with pytest.raises(ValueError, match="continuation"):
+    with pytest.raises(ValueError, match="acceptance.continuation must be a Continuation"):
         Rollout(continuation="teleport")
+    with pytest.raises(ValueError, match="old keyword form is Rollout.from_flags"):
+        Rollout(continuation="plans")  # a string: the old form
+    with pytest.raises(ValueError, match="acceptance.continuation must be one of"):
+        Rollout.from_flags(continuation="teleport")
 
 
 @pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
@@ -291,7 +305,7 @@ def test_shrunk_plans_are_tried_in_order_after_the_optimised_one():
     quick = (np.array([[30.0, 25.0, 15.0]]), np.array([4.0]))
     idle = (np.array([[30.0, 25.0, 15.0]]), np.array([30.0]))  # the same hop, 30 s long
     cands = candidates(ev, start, {"greedy": quick, "optimised": idle, "optimised-0.5": quick})
-    rule = Rollout(continuation="plans", dominance=True, shrink=(0.5,))
+    rule = Rollout(continuation=PlanContinuation(), verdict=Dominance(), candidates=Shrink((0.5,)))
     label, info = rule.choose(ctx, cands)
     assert info["rollout_dominance_margin"] < 0.0
     assert info["rollout_dominance_margin_optimised-0.5"] == 0.0
@@ -301,20 +315,24 @@ def test_shrunk_plans_are_tried_in_order_after_the_optimised_one():
     fresh = dataclasses.replace(context(grid, 60.0)[0], generator=GEN)
     assert rule.choose(fresh, two)[0] == "greedy"
     g, o = np.zeros((2, 3)), np.ones((2, 3))
-    blends = Rollout(continuation="plans", dominance=True, shrink=(0.5, 0.25)).extra_candidates(
-        g, o
-    )
+    blends = dataclasses.replace(rule, candidates=Shrink((0.5, 0.25))).extra_candidates(g, o)
     assert list(blends) == ["optimised-0.5", "optimised-0.25"]
     np.testing.assert_array_equal(blends["optimised-0.25"], np.full((2, 3), 0.25))
+    with pytest.raises(ValueError, match="needs acceptance.verdict=Dominance"):
+        Rollout(continuation=PlanContinuation(), candidates=Shrink((0.5,)))
+    for bad in ((1.0,), (0.5, 0.0), (), (True,), ("0.5",)):
+        with pytest.raises(ValueError, match="candidates.fractions must be one or more"):
+            Shrink(bad)
     for bad in ({"shrink": (0.5,)}, {"shrink": (1.0,), "dominance": True}):
-        with pytest.raises(ValueError, match="shrink"):
-            Rollout(continuation="plans", **bad)
+        with pytest.raises(ValueError, match="shrink|fractions"):
+            Rollout.from_flags(continuation="plans", **bad)
 
 
 @pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
 def test_a_shrinking_formulation_flies_the_blend_it_tested(seed, t):
     base = formulations.get("information-global-dominant-nlp")
-    f = dataclasses.replace(base, acceptance=dataclasses.replace(base.acceptance, shrink=(0.5,)))
+    blend = dataclasses.replace(base.acceptance, candidates=Shrink((0.5,)))
+    f = dataclasses.replace(base, acceptance=blend)
     grid = fresh_grid(seed)
     start = BoundaryState(np.array([25.0, 25.0, 15.0]))
     res = f.plan(SCEN, grid, start, t, 0.0, np.random.default_rng(seed))
@@ -351,10 +369,12 @@ def test_every_image_checks_catch_a_plan_that_is_behind_between_plan_ends():
     ]  # mean ahead, draws disagree
     assert _step_margin({"greedy": two, "optimised": wobbly}, 40.0) == 0.0
     assert _step_margin({"greedy": two, "optimised": wobbly}, 40.0, confidence=0.95) < 0.0
+    with pytest.raises(ValueError, match="verdict.checks must be PlanEnds"):
+        Dominance(checks="images")
     with pytest.raises(ValueError, match="checks"):
-        Rollout(continuation="plans", dominance=True, checks="images")
-    with pytest.raises(ValueError, match="dominance"):
-        Rollout(continuation="plans", checks="every-image")
+        Rollout.from_flags(continuation="plans", dominance=True, checks="images")
+    with pytest.raises(ValueError, match="needs acceptance.dominance=True"):
+        Rollout.from_flags(continuation="plans", checks="every-image")
 
 
 def test_every_image_checks_compare_steps_on_the_shared_clock():
@@ -492,8 +512,8 @@ def test_a_lookahead_judges_only_to_its_horizon_and_a_long_one_is_the_whole_budg
     quick = (np.array([[30.0, 25.0, 15.0]]), np.array([4.0]))
     far = (np.array([[12.0, 40.0, 10.0]]), np.array([12.0]))
     for rule in (
-        Rollout(continuation="plans"),
-        Rollout(continuation="plans", dominance=True, checks="every-image"),
+        Rollout(continuation=PlanContinuation()),
+        Rollout(continuation=PlanContinuation(), verdict=Dominance(checks=EveryImage())),
     ):
         ctx, ev, start = context(grid, 120.0)
         ctx = dataclasses.replace(ctx, generator=GEN)
@@ -508,12 +528,51 @@ def test_a_lookahead_judges_only_to_its_horizon_and_a_long_one_is_the_whole_budg
         fresh = [dataclasses.replace(context(grid, 120.0)[0], generator=GEN) for _ in range(2)]
         assert long.choose(fresh[0], cands) == rule.choose(fresh[1], cands)
         # and the horizon matters: judged to the whole budget, the totals are larger
-        assert rule.choose(fresh[1], cands)[1]["rollout_greedy"] > short.choose(
-            dataclasses.replace(context(grid, 120.0)[0], generator=GEN), cands
-        )[1]["rollout_greedy"]
+        assert (
+            rule.choose(fresh[1], cands)[1]["rollout_greedy"]
+            > short.choose(dataclasses.replace(context(grid, 120.0)[0], generator=GEN), cands)[1][
+                "rollout_greedy"
+            ]
+        )
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), True, "2"])
 def test_the_lookahead_is_validated(bad):
     with pytest.raises(ValueError, match="acceptance.lookahead must be None or a positive"):
         Rollout(lookahead=bad)
+
+
+# every combination of the old keyword form, as the composed parts it means
+FLAG_COMBINATIONS = [
+    dict(continuation=c, dominance=d, checks=k, shrink=s, confidence=q, draws=n)
+    for c in ("hops", "plans")
+    for d in (False, True)
+    for k in ("plan-ends", "plans", "every-image")
+    for s in ((), (0.5,), (0.5, 0.25))
+    for q in (None, 0.95)
+    for n in (1, 4)
+]
+
+
+@pytest.mark.parametrize("flags", FLAG_COMBINATIONS, ids=str)
+def test_every_old_flag_combination_maps_to_the_composed_parts_or_is_refused(flags):
+    """The old accumulated flags and their if-chain of rules (dominance needs the plan
+    continuation, checks and shrink need dominance, confidence needs draws >= 2), written
+    out independently: a valid combination is exactly the composed rule, an invalid one is
+    refused by both forms."""
+    keys = ("continuation", "dominance", "checks", "shrink", "confidence", "draws")
+    c, d, k, s, q, n = (flags[key] for key in keys)
+    needs_dominance = k == "every-image" or bool(s)
+    valid = (not d or c == "plans") and (d or not needs_dominance) and (q is None or n >= 2)
+    if not valid:
+        with pytest.raises(ValueError, match="acceptance"):
+            Rollout.from_flags(**flags)
+        return
+    checks = EveryImage() if k == "every-image" else PlanEnds()
+    want = Rollout(
+        draws=n,
+        continuation=PlanContinuation() if c == "plans" else HopsContinuation(),
+        verdict=Dominance(checks, q) if d else BestTotal(q),
+        candidates=Shrink(s) if s else None,
+    )
+    assert Rollout.from_flags(**flags) == want

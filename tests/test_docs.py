@@ -26,6 +26,13 @@ def test_formulations_guide_examples_run():
     import formulations
 
     assert "weed-weighted-local" in formulations.names()
+    # the custom optimiser, written against the Optimiser protocol, flew a mission with
+    # its own moves (an OptimisationProblem per replan)
+    searched = env["searched"]
+    assert searched.formulation == "random-search"
+    assert searched.trajectory.duration <= 25.0 + 1e-9
+    assert {r.status["optimiser"] for r in searched.replans} == {"random search"}
+    assert any(r.status["path"] == "optimised" for r in searched.replans)
 
 
 def test_readme_python_example_runs():

@@ -42,8 +42,11 @@ LINE = 100  # characters of a listing line
 
 
 def old(name):
-    """The old registry's formulation ``name``, rebuilt from its recorded repr."""
-    return eval(OLD[name]["repr"])  # noqa: S307 - our own recorded reprs
+    """The old registry's formulation ``name``, rebuilt from its recorded repr: the old
+    keyword form ``Rollout(draws, confidence, continuation, dominance, value, shrink,
+    checks)`` is read by :meth:`Rollout.from_flags`, so an old repr maps to the composed
+    rule it meant (test_every_old_rollout_maps_to_its_composed_parts checks the mapping)."""
+    return eval(OLD[name]["repr"], {**globals(), "Rollout": Rollout.from_flags})  # noqa: S307
 
 
 # ------------------------------------------------------------------- the 42, as before
@@ -246,9 +249,56 @@ BAD = [
         '[formulation.optimiser]\nscope = "local"\nlattice = true',
         "formulation.optimiser: cmaes.lattice=True needs cmaes.scope='global', got 'local'",
     ),
-    (
+    (  # an old key of the rollout, named as written
         '[formulation.acceptance]\nkind = "rollout"\nconfidence = 2',
-        "formulation.acceptance.confidence: must be in [0.5, 1) with draws >= 2",
+        "formulation.acceptance.confidence: must be None or in [0.5, 1), got 2",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nshrink = [0.5, 1.5]\ndominance = true\n'
+        'continuation = "plans"',
+        "formulation.acceptance.shrink: must be one or more numbers in (0, 1), got (0.5, 1.5)",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nchecks = "every-image"',
+        "formulation.acceptance.checks: 'every-image' needs formulation.acceptance.dominance = "
+        "true",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ndominance = true\nverdict = "dominance"',
+        "formulation.acceptance.dominance: an old key of the rollout, not allowed with "
+        "formulation.acceptance.verdict",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nverdict = {kind = "best-total", '
+        "confidence = 2}",
+        "formulation.acceptance.verdict.confidence: must be None or in [0.5, 1), got 2.0",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nverdict = "dominance"',
+        "formulation.acceptance.verdict: Dominance(checks=PlanEnds(), confidence=None) needs "
+        "the plan continuation's curves: acceptance.continuation=PlanContinuation(), got "
+        "HopsContinuation()",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ncandidates = "shrink"',
+        "formulation.acceptance.candidates: Shrink(fractions=(0.5, 0.25)) needs "
+        "acceptance.verdict=Dominance(...)",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ndraws = 1\nverdict = {confidence = 0.9}',
+        "formulation.acceptance: acceptance.draws must be >= 2 with a verdict confidence, got "
+        "draws=1, confidence=0.9",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\n'
+        '[formulation.acceptance.verdict]\nkind = "dominance"\nchecks = "images"',
+        "formulation.acceptance.verdict.checks.kind: unknown checks kind 'images'; choose one "
+        "of: plan-ends, every-image",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "teleport"',
+        "formulation.acceptance.continuation.kind: unknown continuation kind 'teleport'; "
+        "choose one of: hops, plans",
     ),
     (
         '[formulation.acceptance]\nkind = "rollout"\nvalue = "time-varying"',

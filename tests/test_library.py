@@ -48,10 +48,11 @@ def test_cma_is_imported_by_the_first_cmaes_run_only():
     seen = _fresh_modules(
         "import numpy as np\n"
         "from ipp_opt.planning.cmaes import CMAES\n"
+        "from ipp_opt.planning.parts import OptimisationProblem\n"
         "import sys; assert 'cma' not in sys.modules\n"
-        "CMAES(iterations=2, popsize=4).minimise(lambda x: float((x ** 2).sum()), "
-        "np.ones((2, 3)), np.ones(2, bool), np.full(3, -5.0), np.full(3, 5.0), "
-        "np.random.default_rng(0))"
+        "CMAES(iterations=2, popsize=4).minimise(OptimisationProblem("
+        "lambda x: float((x ** 2).sum()), np.ones((2, 3)), np.ones(2, bool), "
+        "np.full(3, -5.0), np.full(3, 5.0), np.random.default_rng(0)))"
     )
     assert seen["cma"]
 

@@ -14,7 +14,18 @@ import pytest
 
 import formulations
 from ipp_opt.planning import parts
-from ipp_opt.planning.acceptance import HoldOut, ReplanDraws, Rollout
+from ipp_opt.planning.acceptance import (
+    BestTotal,
+    Dominance,
+    EveryImage,
+    HoldOut,
+    HopsContinuation,
+    PlanContinuation,
+    PlanEnds,
+    ReplanDraws,
+    Rollout,
+    Shrink,
+)
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying
 from ipp_opt.planning.planner import Formulation
 from ipp_opt.planning.refine import SurrogateRefinement
@@ -76,9 +87,24 @@ def test_every_shipped_part_satisfies_its_protocol(name):
         _check(f.objective.classification, parts.Objective)
 
 
+# a Rollout's parts -> their protocol
+ROLLOUT_PARTS = {
+    "continuation": parts.Continuation,
+    "verdict": parts.Verdict,
+    "candidates": parts.FurtherCandidates,
+}
+
+
 def test_the_part_classes_satisfy_their_protocols():
-    for rule in (ReplanDraws(), HoldOut(), Rollout(), Rollout(continuation="plans")):
+    for rule in (ReplanDraws(), HoldOut(), Rollout(), Rollout(continuation=PlanContinuation())):
         _check(rule, parts.AcceptanceRule)
+    for c in (HopsContinuation(), PlanContinuation()):
+        _check(c, parts.Continuation)
+    for v in (BestTotal(), BestTotal(0.9), Dominance(), Dominance(EveryImage(), 0.95)):
+        _check(v, parts.Verdict)
+    for c in (PlanEnds(), EveryImage()):
+        _check(c, parts.DominanceChecks)
+    _check(Shrink(), parts.FurtherCandidates)
     for objective in (Information(), Classification(), TimeVarying()):
         _check(objective, parts.Objective)
     _check(SurrogateRefinement(), parts.Refinement)
@@ -89,12 +115,24 @@ def test_every_acceptance_rule_offers_extra_candidates():
     assert ReplanDraws().extra_candidates(g, o) == {}
     assert HoldOut().extra_candidates(g, o) == {}
     assert Rollout().extra_candidates(g, o) == {}
-    blends = Rollout(continuation="plans", dominance=True, shrink=(0.5,)).extra_candidates(g, o)
-    assert list(blends) == ["optimised-0.5"]
+    rule = Rollout(continuation=PlanContinuation(), verdict=Dominance(), candidates=Shrink((0.5,)))
+    assert list(rule.extra_candidates(g, o)) == ["optimised-0.5"]
+
+
+@pytest.mark.parametrize("name", formulations.names())
+def test_every_shipped_rollout_is_made_of_parts_of_their_protocols(name):
+    rule = getattr(formulations.get(name), "acceptance", None)
+    if not isinstance(rule, Rollout):
+        return
+    for slot, protocol in ROLLOUT_PARTS.items():
+        if getattr(rule, slot) is not None:
+            _check(getattr(rule, slot), protocol)
+    if isinstance(rule.verdict, Dominance):
+        _check(rule.verdict.checks, parts.DominanceChecks)
 
 
 def test_the_protocols_document_their_methods():
-    for protocol in SLOTS.values():
+    for protocol in [*SLOTS.values(), *ROLLOUT_PARTS.values(), parts.DominanceChecks]:
         assert protocol.__doc__
         for name in _methods(protocol):
             assert getattr(protocol, name).__doc__, (protocol.__name__, name)
@@ -144,7 +182,8 @@ def test_the_docs_part_interfaces_are_the_codes():
     section = doc.split("## Part interfaces", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"`(\w+)\.(\w+)\(([^`]*)\)`", section)
     documented = {(p, m) for p, m, _ in rows}
-    protocols = [*SLOTS.values(), parts.TerminalValue]
+    protocols = [*SLOTS.values(), parts.TerminalValue, *ROLLOUT_PARTS.values()]
+    protocols.append(parts.DominanceChecks)
     want = {(proto.__name__, m) for proto in protocols for m in _methods(proto)}
     assert documented == want
     for protocol, method, args in rows:
@@ -154,11 +193,17 @@ def test_the_docs_part_interfaces_are_the_codes():
 def test_the_old_spelling_of_checks_is_read_as_the_new():
     from ipp_opt import formulation_io
 
-    assert Rollout().checks == "plan-ends"
-    old = Rollout(continuation="plans", dominance=True, checks="plans")
-    assert old == Rollout(continuation="plans", dominance=True)
+    old = Rollout.from_flags(continuation="plans", dominance=True, checks="plans")
+    assert old == Rollout(continuation=PlanContinuation(), verdict=Dominance(checks=PlanEnds()))
     f = dataclasses.replace(formulations.get("information-global-dominant-nlp"))
     text = formulation_io.dumps(f)
-    assert 'checks = "plan-ends"' in text
-    back = formulation_io.loads(text.replace('checks = "plan-ends"', 'checks = "plans"'))
-    assert formulation_io.same(back, f) and back.acceptance.checks == "plan-ends"
+    assert '[formulation.acceptance.verdict.checks]\nkind = "plan-ends"' in text
+    old_text = text.replace(
+        '[formulation.acceptance.verdict]\nkind = "dominance"\nconfidence = "none"\n\n'
+        '[formulation.acceptance.verdict.checks]\nkind = "plan-ends"\n\n'
+        '[formulation.acceptance.candidates]\nkind = "none"\n',
+        "",
+    ).replace('kind = "rollout"\n', 'kind = "rollout"\ndominance = true\nchecks = "plans"\n')
+    assert old_text != text and "verdict" not in old_text
+    back = formulation_io.loads(old_text)
+    assert formulation_io.same(back, f) and back.acceptance.verdict.checks == PlanEnds()

@@ -14,6 +14,7 @@ from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.lattice import Lattice, LatticeDecoder
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying, rate
+from ipp_opt.planning.parts import OptimisationProblem
 from ipp_opt.planning.viewpoints import select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap, check_dynamics
@@ -196,12 +197,14 @@ def test_cmaes_never_worse_than_its_start_and_leaves_global_rng_alone():
     for scope in ("local", "global"):
         opt = CMAES(scope=scope, popsize=8, iterations=6)
         res = opt.minimise(
-            ev.cost,
-            vps.waypoints,
-            opt.free_mask(vps.is_global),
-            ev.lower,
-            ev.upper,
-            np.random.default_rng(1),
+            OptimisationProblem(
+                ev.cost,
+                vps.waypoints,
+                opt.free_mask(vps.is_global),
+                ev.lower,
+                ev.upper,
+                np.random.default_rng(1),
+            )
         )
         assert res.cost <= ev.cost(vps.waypoints) + 1e-12
         assert np.all(res.x >= ev.lower) and np.all(res.x <= ev.upper)
@@ -210,20 +213,28 @@ def test_cmaes_never_worse_than_its_start_and_leaves_global_rng_alone():
     assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
 
 
+def _problem(ev, x0, seed):
+    """Every viewpoint of ``x0`` free, in the evaluator's box."""
+    return OptimisationProblem(
+        ev.cost, x0, np.ones(len(x0), bool), ev.lower, ev.upper, np.random.default_rng(seed)
+    )
+
+
 def test_cmaes_is_deterministic_given_the_generator():
     ev = _evaluator()
     x0 = np.array([[20.0, 20.0, 20.0], [15.0, 15.0, 10.0], [30.0, 12.0, 10.0]])
     opt = CMAES(popsize=6, iterations=4)
-    a = opt.minimise(ev.cost, x0, np.ones(3, bool), ev.lower, ev.upper, np.random.default_rng(7))
-    b = opt.minimise(ev.cost, x0, np.ones(3, bool), ev.lower, ev.upper, np.random.default_rng(7))
+    a = opt.minimise(_problem(ev, x0, 7))
+    b = opt.minimise(_problem(ev, x0, 7))
     assert np.array_equal(a.x, b.x) and a.cost == b.cost
 
 
 def test_cmaes_keeps_start_on_a_flat_fitness():
     x0 = np.array([[10.0, 10.0, 10.0]])
-    res = CMAES(popsize=4, iterations=5).minimise(
+    flat = OptimisationProblem(
         lambda x: 1.0, x0, np.ones(1, bool), np.zeros(3), np.full(3, 50.0), np.random.default_rng(0)
     )
+    res = CMAES(popsize=4, iterations=5).minimise(flat)
     assert np.array_equal(res.x, x0) and not res.improved
 
 
@@ -231,7 +242,7 @@ def test_cmaes_on_xy_keeps_the_altitudes_and_still_improves():
     ev = _evaluator()
     x0 = np.array([[20.0, 20.0, 20.0], [15.0, 15.0, 10.0], [30.0, 12.0, 10.0]])
     opt = CMAES(popsize=8, iterations=8, axes="xy")
-    res = opt.minimise(ev.cost, x0, np.ones(3, bool), ev.lower, ev.upper, np.random.default_rng(3))
+    res = opt.minimise(_problem(ev, x0, 3))
     assert np.array_equal(res.x[:, 2], x0[:, 2])
     assert res.cost <= ev.cost(x0) + 1e-12
     assert res.improved and not np.array_equal(res.x[:, :2], x0[:, :2])
@@ -241,7 +252,7 @@ def test_cmaes_trust_region_keeps_every_coordinate_near_its_start():
     ev = _evaluator()
     x0 = np.array([[20.0, 20.0, 20.0], [15.0, 15.0, 10.0], [30.0, 12.0, 10.0]])
     opt = CMAES(popsize=8, iterations=10, radius=1.5, sigma=(1.0, 1.0, 1.0))
-    res = opt.minimise(ev.cost, x0, np.ones(3, bool), ev.lower, ev.upper, np.random.default_rng(4))
+    res = opt.minimise(_problem(ev, x0, 4))
     assert np.all(np.abs(res.x - x0) <= 1.5 + 1e-9)
     assert res.cost <= ev.cost(x0) + 1e-12
     assert res.improved  # the region is small, not empty
@@ -257,13 +268,15 @@ def test_cmaes_scores_each_decoded_candidate_once():
 
     x0 = np.array([[10.0, 10.0, 10.0]])
     res = CMAES(popsize=8, iterations=12, sigma=(4.0, 4.0, 4.0)).minimise(
-        cost,
-        x0,
-        np.ones(1, bool),
-        np.zeros(3),
-        np.full(3, 50.0),
-        np.random.default_rng(0),
-        decode=lambda x: np.round(x / 5.0) * 5.0,
+        OptimisationProblem(
+            cost,
+            x0,
+            np.ones(1, bool),
+            np.zeros(3),
+            np.full(3, 50.0),
+            np.random.default_rng(0),
+            decode=lambda x: np.round(x / 5.0) * 5.0,
+        )
     )
     keys = [c.tobytes() for c in calls[1:]]  # after the start's own evaluation
     assert len(keys) == len(set(keys)) and res.evaluations == len(calls)
@@ -342,3 +355,24 @@ def test_evaluator_penalises_leaving_the_field_gradually():
     far = ev.evaluate(np.array([[25.0, 25.0, 20.0], [49.9, 49.9, 1.01]]))
     assert far.penalty >= near.penalty
     assert np.isfinite(far.utility)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"x0": np.zeros((2, 2))}, "problem.x0 must be (H, 3) viewpoints (m), got shape (2, 2)"),
+        ({"free": np.ones(3, int)}, "problem.free must be (2,) bool, got int64 (3,)"),
+        ({"free": np.ones(3, bool)}, "problem.free must be (2,) bool, got bool (3,)"),
+        ({"lower": np.zeros(2)}, "problem.lower must be (3,) m, got shape (2,)"),
+        ({"rng": 3}, "problem.rng must be a numpy.random.Generator, got 3"),
+        ({"cost": None}, "problem.cost (and problem.decode, if given) must be callable"),
+    ],
+)
+def test_an_optimisation_problem_refuses_bad_input_naming_the_field(change, message):
+    good = {"cost": lambda x: 0.0, "x0": np.zeros((2, 3)), "free": np.ones(2, bool),
+            "lower": np.zeros(3), "upper": np.ones(3), "rng": np.random.default_rng(0)}  # fmt: skip
+    p = OptimisationProblem(**good)
+    assert p.x0.dtype == float and p.decode is None
+    with pytest.raises(ValueError) as exc:
+        OptimisationProblem(**{**good, **change})
+    assert str(exc.value) == message

@@ -16,13 +16,16 @@ nothing about the map the plan leaves for the rest of the mission (myopia).  An
   gains) collects from the belief and the position the plan leaves, in the time
   left.  This is one step of policy improvement over the greedy policy (a rollout
   algorithm): it accepts the optimised plan only when it leaves the mission better
-  off, not only faster now.  Its continuation can also fly greedy plans, and with
-  ``dominance=True`` the optimised plan must never be behind greedy's on the whole
-  value curve, not only at the end.
+  off, not only faster now.  It is composed of parts: its continuation
+  (:class:`HopsContinuation`, or :class:`PlanContinuation`, which flies greedy plans),
+  its verdict (:class:`BestTotal`, or :class:`Dominance`: the optimised plan must never
+  be behind greedy's on the whole value curve, checked at :class:`PlanEnds` or after
+  :class:`EveryImage`) and optional further candidates (:class:`Shrink`).
 
 Each rule has ``choose(context, candidates) -> (label, info)`` where ``candidates``
 maps a label to a scored :class:`~ipp_opt.planning.evaluation.Candidate` and
-``info`` is a dict of numbers for the replan record.
+``info`` is a dict of numbers for the replan record.  The parts' interfaces are in
+:mod:`ipp_opt.planning.parts`.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from ipp_opt.belief import OccupancyGrid
 from ipp_opt.constraints import limits_of
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.objectives import Objective, TimeVarying
+from ipp_opt.planning.parts import Continuation, DominanceChecks, FurtherCandidates, Verdict
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState
@@ -66,12 +70,6 @@ class AcceptanceContext:
     def __post_init__(self):
         if self.constraints is None:
             object.__setattr__(self, "constraints", self.scenario.constraints)
-
-
-CONTINUATIONS = ("hops", "plans")
-CHECKS = ("plan-ends", "every-image")
-# old spellings of Rollout.checks, still read ("plans" was also a continuation's name)
-OLD_CHECKS = {"plans": "plan-ends"}
 
 
 @dataclass(frozen=True)
@@ -128,60 +126,243 @@ class HoldOut:
         return {}
 
 
+# ---------------------------------------------------------------- the rollout's parts
+# A Rollout is composed of a continuation (what the rest of the budget is valued with),
+# a verdict (how the candidates' rollouts decide) and optional further candidates.
+
+
+@dataclass(frozen=True)
+class HopsContinuation:
+    """The rest of the budget valued with straight hops between lattice points
+    (:func:`greedy_continuation`): cheap, no value curve."""
+
+    def value(self, context: AcceptanceContext, logodds, position, time_s, rng) -> float:
+        """What the continuation collects in ``time_s`` seconds from ``position`` ((3,) m)
+        on the belief ``logodds`` ((ny, nx)), observations sampled with ``rng``."""
+        return greedy_continuation(context, logodds, position, time_s, rng)
+
+
+@dataclass(frozen=True)
+class PlanContinuation:
+    """The rest of the budget valued with greedy *plans* flown from rest to rest as the
+    mission flies them (:func:`plan_continuation`; dearer: every step plans and solves a
+    trajectory).  Its value curves (``ends``, ``images``) are what :class:`Dominance`
+    compares."""
+
+    def value(
+        self,
+        context: AcceptanceContext,
+        logodds,
+        position,
+        time_s,
+        rng,
+        ends: list | None = None,
+        images: list | None = None,
+        phase_s: float = 0.0,
+    ) -> float:
+        """As :meth:`HopsContinuation.value`; with lists ``ends``/``images`` the curve
+        points at every plan end / after every image (:func:`plan_continuation`)."""
+        return plan_continuation(context, logodds, position, time_s, rng, ends, images, phase_s)
+
+
+@dataclass(frozen=True)
+class Flight:
+    """A candidate as a verdict's :meth:`~BestTotal.draw` sees it: its image ``poses``
+    ((K, 3) m) at ``shots`` ((K,) s) within the budget, its ``flown`` seconds, its ``end``
+    ((3,) m) and the seconds ``left`` after it."""
+
+    poses: np.ndarray
+    shots: np.ndarray
+    flown: float
+    end: np.ndarray
+    left: float
+
+
+def _check_confidence(confidence) -> None:
+    if confidence is None:
+        return
+    number = isinstance(confidence, int | float) and not isinstance(confidence, bool)
+    if not (number and 0.5 <= float(confidence) < 1.0):
+        raise ValueError(f"verdict.confidence must be None or in [0.5, 1), got {confidence!r}")
+
+
+@dataclass(frozen=True)
+class BestTotal:
+    """The candidate with the higher mean total (its gain plus its continuation's) over
+    the draws; with ``confidence`` (e.g. 0.95) the optimised plan is flown only if the
+    one-sided Student-t lower bound of its paired advantage over the greedy plan (per
+    draw: its total minus greedy's, same observations and continuation draws) is above
+    zero (needs ``draws >= 2``)."""
+
+    confidence: float | None = None
+
+    def __post_init__(self):
+        _check_confidence(self.confidence)
+
+    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+        """One draw's total of candidate ``label``."""
+        gain, after = sim.run(flight.poses) if len(flight.poses) else (0.0, sim.logodds)
+        return gain + roll.continuation.value(roll.context, after, flight.end, flight.left, rng)
+
+    def choose(self, roll: Rollouts, candidates: dict, skip_behind: bool = True):
+        """``(label, info)`` by the totals."""
+        return _best_total(roll, candidates, self.confidence)
+
+
+@dataclass(frozen=True)
+class PlanEnds:
+    """Dominance checked on the value curves linear between plan ends, every
+    :data:`CHECK_EVERY_S` seconds from when both plans have ended to the end of the
+    budget."""
+
+    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+        """One draw's total; its curve (the value at every plan's end) in ``roll.curves``."""
+        gain, after = sim.run(flight.poses) if len(flight.poses) else (0.0, sim.logodds)
+        ends: list = []
+        later = roll.continuation.value(roll.context, after, flight.end, flight.left, rng, ends)
+        t_k = np.array([0.0, flight.flown] + [flight.flown + e for e, _ in ends])
+        v_k = np.array([0.0, gain] + [gain + v for _, v in ends])
+        roll.curves.setdefault(label, []).append((t_k, v_k))
+        return gain + later
+
+    def margin(self, pair: dict, remaining_s: float, confidence) -> float:
+        return _dominance_margin(pair, remaining_s, confidence)
+
+    def early_margin(self, roll: Rollouts, label: str, confidence) -> float | None:
+        """None: no shortcut."""
+        return None
+
+
+@dataclass(frozen=True)
+class EveryImage:
+    """Dominance checked after every image, from the plan's first to the end of the
+    budget (each image's gain from :meth:`~ipp_opt.simulate.MLSimulation.run_each`, the
+    continuation's camera on the mission's clock, so both candidates' images fall at the
+    same times): a plan that takes its gains later than greedy's, or leaves the next plan
+    a slower start, is then behind somewhere, and is not flown."""
+
+    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+        """One draw's total; its curve (the value after every image) in ``roll.curves``."""
+        context = roll.context
+        poses, flown = flight.poses, flight.flown
+        each, after = sim.run_each(poses) if len(poses) else (np.zeros(0), sim.logodds)
+        gain = float(each.sum())
+        marks: list = []
+        phase = (context.ev.first_image_s - flown) % context.scenario.camera.period_s
+        later = roll.continuation.value(
+            context, after, flight.end, flight.left, rng, images=marks, phase_s=phase
+        )
+        t_k = np.concatenate([[0.0], flight.shots, [flown + e for e, _ in marks]])
+        v_k = np.concatenate([[0.0], np.cumsum(each), [gain + v for _, v in marks]])
+        roll.curves.setdefault(label, []).append((t_k, v_k))
+        return gain + later
+
+    def margin(self, pair: dict, remaining_s: float, confidence) -> float:
+        return _step_margin(pair, remaining_s, confidence)
+
+    def early_margin(self, roll: Rollouts, label: str, confidence) -> float | None:
+        """The margin during the candidate's own images (:meth:`Rollouts.own_margin`): if
+        negative it fails whatever its continuation does (an exact shortcut)."""
+        return roll.own_margin(label, confidence)
+
+
+@dataclass(frozen=True)
+class Dominance:
+    """The optimised plan (then each further candidate, in order) is flown only if its
+    value curve is at least greedy's at every check (``checks``: :class:`PlanEnds` or
+    :class:`EveryImage`): on the mean over the draws, or with ``confidence`` on the
+    paired Student-t lower bound.  A plan ahead now but behind later is not flown
+    (docs/planning.md, "The dominance rule").  Needs :class:`PlanContinuation` (its
+    curves)."""
+
+    checks: PlanEnds | EveryImage = PlanEnds()
+    confidence: float | None = None
+
+    def __post_init__(self):
+        _check_confidence(self.confidence)
+        if not isinstance(self.checks, DominanceChecks):
+            raise ValueError(
+                f"verdict.checks must be PlanEnds() or EveryImage(), got {self.checks!r}"
+            )
+
+    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+        """One draw's total, its curve traced by ``checks``."""
+        return self.checks.draw(roll, label, sim, rng, flight)
+
+    def choose(self, roll: Rollouts, candidates: dict, skip_behind: bool = True):
+        """The optimised plan, then the further ones in order, until one dominates
+        greedy's value curve; greedy if none does.  ``skip_behind``: take the
+        :meth:`EveryImage.early_margin` shortcut (the same decisions)."""
+        if "greedy" not in candidates or len(candidates) < 2:
+            return _best_total(roll, candidates, self.confidence)
+        info = {"rollout_greedy": float(roll.totals("greedy").mean())}
+        for label in candidates:
+            if label == "greedy":
+                continue
+            key = "" if label == "optimised" else f"_{label}"
+            early = self.checks.early_margin(roll, label, self.confidence) if skip_behind else None
+            if early is not None and early < 0.0:  # behind already: not rolled out
+                info[f"rollout_dominance_margin{key}"] = early
+                continue
+            info[f"rollout_{label}"] = float(roll.totals(label).mean())
+            pair = {"greedy": roll.curves["greedy"], "optimised": roll.curves[label]}
+            margin = self.checks.margin(pair, roll.context.remaining_s, self.confidence)
+            info[f"rollout_dominance_margin{key}"] = margin
+            if margin >= 0.0:
+                return label, info
+        return "greedy", info
+
+
+@dataclass(frozen=True)
+class Shrink:
+    """Further candidates for :class:`Dominance`: the plans a fraction of the way from the
+    greedy waypoints to the optimised ones, labels ``"optimised-<fraction>"``, tried in
+    order after the optimised plan."""
+
+    fractions: tuple[float, ...] = (0.5, 0.25)
+
+    def __post_init__(self):
+        fractions = tuple(self.fractions)
+        number = all(isinstance(a, int | float) and not isinstance(a, bool) for a in fractions)
+        if not fractions or not number or not all(0.0 < a < 1.0 for a in fractions):
+            raise ValueError(
+                "candidates.fractions must be one or more numbers in (0, 1), got "
+                f"{self.fractions!r}"
+            )
+        object.__setattr__(self, "fractions", tuple(float(a) for a in fractions))
+
+    def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
+        """``{"optimised-<a>": greedy + a (optimised - greedy)}`` ((H, 3) m) per fraction."""
+        return {f"optimised-{a:g}": greedy + a * (optimised - greedy) for a in self.fractions}
+
+
 @dataclass(frozen=True)
 class Rollout:
-    """The candidate with the higher mean *total* value within the budget on
-    ``draws`` fresh sets of sampled observations: the candidate's gain plus a
-    greedy continuation's (:func:`greedy_continuation`) from where it ends.
+    """The candidate with the higher *total* value within the budget on ``draws`` fresh
+    sets of sampled observations: the candidate's gain plus a greedy continuation's from
+    where it ends, composed of
 
-    With ``confidence`` (e.g. 0.95) the optimised plan must *prove* it is better: it is
-    flown only if the one-sided Student-t lower bound of its paired advantage over the
-    greedy plan (per draw: its total minus greedy's, same observations and continuation
-    draws) is above zero; otherwise the greedy plan is flown.  ``None`` (default)
-    compares the means.
-
-    ``continuation``: ``"hops"`` (default) values the rest of the budget with straight
-    hops between lattice points (:func:`greedy_continuation`); ``"plans"`` with greedy
-    *plans* flown from rest to rest as the mission flies them
-    (:func:`plan_continuation`, dearer: every step plans and solves a trajectory).
-
-    ``dominance=True`` (needs ``continuation="plans"``) asks more than a higher total:
-    the optimised plan is flown only if its value curve (gain against time, linear
-    between plan ends) is at least greedy's at every check, every
-    :data:`CHECK_EVERY_S` seconds from when both plans have ended to the end of the
-    budget: on the mean over the draws, or with ``confidence`` on the paired t lower
-    bound.  A plan ahead now but behind later is not flown (docs/planning.md, "The
-    dominance rule").
+    - ``continuation``: :class:`HopsContinuation` (default) or :class:`PlanContinuation`;
+    - ``verdict``: :class:`BestTotal` (default; the higher mean total, or with
+      ``confidence`` a paired t test) or :class:`Dominance` (a value curve never below
+      greedy's; needs :class:`PlanContinuation`);
+    - ``candidates``: ``None`` (default) or :class:`Shrink` (plans part of the way from
+      greedy's to the optimised one, tried in order; needs :class:`Dominance`).
 
     ``value``: the objective the rule measures in, e.g. ``Information()`` to compare in
     the mission's metric (entropy) whatever objective the replan scored with; ``None``
-    (default) measures in the replan's scoring objective.  With a time-varying
-    objective the scoring objective is one draw (information or classification), so
-    the rule would judge plans by the draw rather than by the map they leave.
+    (default) measures in the replan's scoring objective.  ``lookahead``: judge only to
+    ``(1 + lookahead)`` times greedy's plan duration (``None``: to the end of the budget).
 
-    ``shrink`` (with ``dominance``), e.g. ``(0.5,)``: when the optimised plan does not
-    dominate, the planner also offers the plans a fraction of the way from the greedy
-    waypoints to the optimised ones (:meth:`extra_candidates`, labels
-    ``"optimised-<fraction>"``), tried in order; the first that dominates is flown.
-
-    ``checks`` (with ``dominance``): ``"plan-ends"`` (default; the old spelling
-    ``"plans"`` is read as it) compares the curves, linear
-    between plan ends, every :data:`CHECK_EVERY_S` from when both plans have ended;
-    ``"every-image"`` compares the value after every image, from the plan's first to
-    the end of the budget (each image's gain from
-    :meth:`~ipp_opt.simulate.MLSimulation.run_each`, the continuation's camera on the
-    mission's clock, so both candidates' images fall at the same times): a plan that
-    takes its gains later than greedy's, or leaves the next plan a slower start, is
-    then behind somewhere, and is not flown.
+    The old keyword form (``continuation="plans", dominance=True, shrink=(0.5,),
+    checks="every-image", confidence=0.95``) is :meth:`from_flags`.
     """
 
     draws: int = 2
-    confidence: float | None = None
-    continuation: str = "hops"
-    dominance: bool = False
+    continuation: HopsContinuation | PlanContinuation = HopsContinuation()
+    verdict: BestTotal | Dominance = BestTotal()
+    candidates: Shrink | None = None
     value: object | None = None
-    shrink: tuple[float, ...] = ()
-    checks: str = "plan-ends"
     lookahead: float | None = None
 
     def __post_init__(self):
@@ -193,17 +374,6 @@ class Rollout:
                 "acceptance.lookahead must be None or a positive number of greedy plans, "
                 f"got {la!r}"
             )
-        object.__setattr__(self, "checks", OLD_CHECKS.get(self.checks, self.checks))
-        if self.checks not in CHECKS:
-            raise ValueError(f"acceptance.checks must be one of {CHECKS}, got {self.checks!r}")
-        if self.checks != "plan-ends" and not self.dominance:
-            raise ValueError(f"acceptance.checks={self.checks!r} needs acceptance.dominance=True")
-        shrink = tuple(self.shrink)
-        if shrink and (not self.dominance or not all(0.0 < a < 1.0 for a in shrink)):
-            raise ValueError(
-                "acceptance.shrink needs dominance=True and fractions in (0, 1), got "
-                f"shrink={self.shrink!r}, dominance={self.dominance!r}"
-            )
         if self.value is not None and (
             isinstance(self.value, TimeVarying) or not isinstance(self.value, Objective)
         ):
@@ -211,27 +381,95 @@ class Rollout:
                 "acceptance.value must be None or an objective with a fixed cell value "
                 f"(Information(), Classification()), got {self.value!r}"
             )
-        if self.dominance and self.continuation != "plans":
-            raise ValueError("acceptance.dominance=True needs acceptance.continuation='plans'")
-        if self.continuation not in CONTINUATIONS:
-            raise ValueError(
-                f"acceptance.continuation must be one of {CONTINUATIONS}, got {self.continuation!r}"
-            )
-        if self.confidence is not None:
-            c = float(self.confidence)
-            if not 0.5 <= c < 1.0 or self.draws < 2:
+        self._check_parts()
+
+    def _check_parts(self) -> None:
+        """The composition: each part of its kind (its protocol in
+        :mod:`ipp_opt.planning.parts`); the cross-rules that remain."""
+        for key, protocol, v, shipped in (
+            (
+                "continuation",
+                Continuation,
+                self.continuation,
+                "HopsContinuation(), PlanContinuation()",
+            ),
+            ("verdict", Verdict, self.verdict, "BestTotal(...), Dominance(...)"),
+            ("candidates", FurtherCandidates, self.candidates, "None, Shrink(...)"),
+        ):
+            if not (isinstance(v, protocol) or (v is None and key == "candidates")):
+                old = " (the old keyword form is Rollout.from_flags)" if str(v) in OLD_FLAGS else ""
                 raise ValueError(
-                    "acceptance.confidence must be in [0.5, 1) with draws >= 2, got "
-                    f"confidence={self.confidence!r}, draws={self.draws!r}"
+                    f"acceptance.{key} must be a {protocol.__name__} ({shipped}), got {v!r}{old}"
                 )
+        if isinstance(self.verdict, Dominance) and not isinstance(
+            self.continuation, PlanContinuation
+        ):
+            raise ValueError(
+                f"acceptance.verdict {self.verdict!r} needs the plan continuation's curves: "
+                f"acceptance.continuation=PlanContinuation(), got {self.continuation!r}"
+            )
+        if self.candidates is not None and not isinstance(self.verdict, Dominance):
+            raise ValueError(
+                f"acceptance.candidates {self.candidates!r} needs acceptance.verdict="
+                f"Dominance(...) (the first that dominates is flown), got {self.verdict!r}"
+            )
+        confidence = self.verdict.confidence
+        if confidence is not None and self.draws < 2:
+            raise ValueError(
+                f"acceptance.draws must be >= 2 with a verdict confidence, got "
+                f"draws={self.draws!r}, confidence={confidence!r}"
+            )
+
+    @classmethod
+    def from_flags(
+        cls,
+        draws: int = 2,
+        confidence: float | None = None,
+        continuation: str = "hops",
+        dominance: bool = False,
+        value=None,
+        shrink: tuple = (),
+        checks: str = "plan-ends",
+        lookahead: float | None = None,
+    ) -> Rollout:
+        """The rule the old keyword form ``Rollout(draws, confidence, continuation,
+        dominance, value, shrink, checks, lookahead)`` meant, composed (the old spelling
+        ``checks="plans"`` is ``"plan-ends"``)."""
+        if continuation not in CONTINUATIONS:
+            raise ValueError(
+                f"acceptance.continuation must be one of {tuple(CONTINUATIONS)}, "
+                f"got {continuation!r}"
+            )
+        checks = OLD_CHECKS.get(checks, checks)
+        if checks not in CHECKS:
+            raise ValueError(f"acceptance.checks must be one of {tuple(CHECKS)}, got {checks!r}")
+        if not isinstance(dominance, bool):
+            raise ValueError(f"acceptance.dominance must be true or false, got {dominance!r}")
+        if checks != "plan-ends" and not dominance:
+            raise ValueError(f"acceptance.checks={checks!r} needs acceptance.dominance=True")
+        if tuple(shrink) and not dominance:
+            raise ValueError(f"acceptance.shrink={shrink!r} needs acceptance.dominance=True")
+        _check_confidence(confidence)
+        if dominance:
+            verdict = Dominance(CHECKS[checks](), confidence)
+        else:
+            verdict = BestTotal(confidence)
+        return cls(
+            draws=draws,
+            continuation=CONTINUATIONS[continuation](),
+            verdict=verdict,
+            candidates=Shrink(tuple(shrink)) if tuple(shrink) else None,
+            value=value,
+            lookahead=lookahead,
+        )
 
     def choose(
         self, context: AcceptanceContext, candidates: dict, *, skip_behind: bool = True
     ) -> tuple[str, dict]:
         """``(label, info)`` (see the class docstring).  ``skip_behind`` (with
-        ``checks="every-image"``): do not roll out the continuation of a candidate already
-        behind greedy's during its own images (an exact shortcut: the same decisions;
-        ``False`` rolls every one out, as tests do to check that)."""
+        ``Dominance(checks=EveryImage())``): do not roll out the continuation of a
+        candidate already behind greedy's during its own images (an exact shortcut: the
+        same decisions; ``False`` rolls every one out, as tests do to check that)."""
         if self.value is not None:  # measure in this objective, not the replan's
             context = dataclasses.replace(
                 context, cell_value=self.value.cell_value(context.scenario)
@@ -242,117 +480,74 @@ class Rollout:
         sims = _fresh_sims(context, self.draws)
         # one continuation generator per draw, the same for every candidate (paired)
         seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
-        roll = _Rollouts(self, context, candidates, sims, seeds)
-        if self.dominance and "greedy" in candidates and len(candidates) > 1:
-            return self._first_dominant(roll, candidates, skip_behind)
-        return self._best_total(roll, candidates)
-
-    def _first_dominant(
-        self, roll: _Rollouts, candidates: dict, skip_behind: bool = True
-    ) -> tuple[str, dict]:
-        """The optimised plan, then the shrunk ones in order, until one dominates
-        greedy's value curve; greedy if none does."""
-        info = {"rollout_greedy": float(roll.totals("greedy").mean())}
-        for label in candidates:
-            if label == "greedy":
-                continue
-            key = "" if label == "optimised" else f"_{label}"
-            if self.checks == "every-image" and skip_behind:
-                # behind already during its own images: it fails whatever its
-                # continuation does, so that is not rolled out (the same decision)
-                early = roll.own_margin(label)
-                if early < 0.0:
-                    info[f"rollout_dominance_margin{key}"] = early
-                    continue
-            info[f"rollout_{label}"] = float(roll.totals(label).mean())
-            pair = {"greedy": roll.curves["greedy"], "optimised": roll.curves[label]}
-            if self.checks == "every-image":
-                margin = _step_margin(pair, roll.context.remaining_s, self.confidence)
-            else:
-                margin = _dominance_margin(pair, roll.context.remaining_s, self.confidence)
-            info[f"rollout_dominance_margin{key}"] = margin
-            if margin >= 0.0:
-                return label, info
-        return "greedy", info
-
-    def _best_total(self, roll: _Rollouts, candidates: dict) -> tuple[str, dict]:
-        """The candidate with the higher mean total or, with ``confidence``, the
-        optimised one only if its paired advantage's lower bound is above zero."""
-        values = {label: roll.totals(label) for label in candidates}
-        total = {k: float(v.mean()) for k, v in values.items()}
-        info = {f"rollout_{k}": v for k, v in total.items()}
-        if self.confidence is not None and {"greedy", "optimised"} <= set(values):
-            from scipy import stats
-
-            d = values["optimised"] - values["greedy"]
-            half = stats.t.ppf(self.confidence, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size)
-            info["rollout_advantage_low"] = float(d.mean() - half)
-            return ("optimised" if d.mean() - half > 0.0 else "greedy"), info
-        return max(total, key=total.get), info
+        roll = Rollouts(self, context, candidates, sims, seeds)
+        return self.verdict.choose(roll, candidates, skip_behind)
 
     def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
-        """Waypoints ((H, 3), m) of the plans to try after the optimised one, by label:
-        ``"optimised-<a>"`` a fraction ``a`` of the way from ``greedy``'s waypoints to
-        ``optimised``'s, for each ``a`` in ``shrink``."""
-        return {f"optimised-{a:g}": greedy + a * (optimised - greedy) for a in self.shrink}
+        """Waypoints ((H, 3), m) of the plans to try after the optimised one, by label
+        (``candidates``' :meth:`Shrink.extra_candidates`; ``{}`` without)."""
+        if self.candidates is None:
+            return {}
+        return self.candidates.extra_candidates(greedy, optimised)
 
 
-class _Rollouts:
+CONTINUATIONS = {"hops": HopsContinuation, "plans": PlanContinuation}
+"""The old ``Rollout(continuation=...)`` strings (also the parts' TOML kinds)."""
+CHECKS = {"plan-ends": PlanEnds, "every-image": EveryImage}
+"""The old ``Rollout(checks=...)`` strings (also the parts' TOML kinds)."""
+OLD_CHECKS = {"plans": "plan-ends"}
+"""Old spellings of the checks, still read ("plans" was also a continuation's name)."""
+OLD_FLAGS = (*CONTINUATIONS, *CHECKS, *OLD_CHECKS)
+
+
+def _best_total(roll: Rollouts, candidates: dict, confidence) -> tuple[str, dict]:
+    """The candidate with the higher mean total or, with ``confidence``, the optimised
+    one only if its paired advantage's lower bound is above zero."""
+    values = {label: roll.totals(label) for label in candidates}
+    total = {k: float(v.mean()) for k, v in values.items()}
+    info = {f"rollout_{k}": v for k, v in total.items()}
+    if confidence is not None and {"greedy", "optimised"} <= set(values):
+        from scipy import stats
+
+        d = values["optimised"] - values["greedy"]
+        half = stats.t.ppf(confidence, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size)
+        info["rollout_advantage_low"] = float(d.mean() - half)
+        return ("optimised" if d.mean() - half > 0.0 else "greedy"), info
+    return max(total, key=total.get), info
+
+
+class Rollouts:
     """One :meth:`Rollout.choose` call's rollouts: per candidate and draw, its simulated
-    gain plus its continuation's (:meth:`totals`), and the value curves they trace
-    (``curves[label]``: one ``(times, values)`` per draw)."""
+    gain plus its continuation's (:meth:`totals`, as the rule's verdict draws them), and
+    the value curves a :class:`Dominance` verdict traces (``curves[label]``: one
+    ``(times, values)`` per draw).  Its ``continuation`` and ``context`` are the rule's
+    and the (value- and lookahead-adjusted) acceptance context."""
 
     def __init__(self, rule: Rollout, context: AcceptanceContext, candidates, sims, seeds):
         self.rule, self.context, self.candidates = rule, context, candidates
+        self.continuation = rule.continuation
         self.sims, self.seeds = sims, seeds
         self.curves: dict = {}
 
     def totals(self, label) -> np.ndarray:
-        """Per draw, the candidate's gain plus its continuation's (and its curve)."""
+        """(draws,) the candidate's gain plus its continuation's, per draw."""
         context = self.context
         cand = self.candidates[label]
         poses, flown = _poses(context, cand)
-        end = cand.trajectory.waypoints[-1]
-        left = context.remaining_s - flown
-        shots = context.ev.image_times(flown)  # the times of ``poses``
+        flight = Flight(
+            poses,
+            context.ev.image_times(flown),  # the times of ``poses``
+            flown,
+            cand.trajectory.waypoints[-1],
+            context.remaining_s - flown,
+        )
         per_draw = []
         for s, seq in zip(self.sims, self.seeds, strict=True):
             rng = np.random.default_rng(seq)
-            if self.rule.checks == "every-image":  # the value after every image
-                per_draw.append(self._every_image(label, s, rng, poses, shots, flown, end, left))
-            else:
-                per_draw.append(self._after_plans(label, s, rng, poses, flown, end, left))
+            per_draw.append(self.rule.verdict.draw(self, label, s, rng, flight))
         return np.array(per_draw)
 
-    def _every_image(self, label, s, rng, poses, shots, flown, end, left) -> float:
-        """One draw's total, its curve the value after every image (the plan's, then the
-        continuation's on the mission's camera clock)."""
-        context = self.context
-        each, after = s.run_each(poses) if len(poses) else (np.zeros(0), s.logodds)
-        gain = float(each.sum())
-        marks: list = []
-        phase = (context.ev.first_image_s - flown) % context.scenario.camera.period_s
-        later = plan_continuation(context, after, end, left, rng, images=marks, phase_s=phase)
-        t_k = np.concatenate([[0.0], shots, [flown + e for e, _ in marks]])
-        v_k = np.concatenate([[0.0], np.cumsum(each), [gain + v for _, v in marks]])
-        self.curves.setdefault(label, []).append((t_k, v_k))
-        return gain + later
-
-    def _after_plans(self, label, s, rng, poses, flown, end, left) -> float:
-        """One draw's total; with plan continuations its curve the value at every plan's
-        end."""
-        context = self.context
-        gain, after = s.run(poses) if len(poses) else (0.0, s.logodds)
-        if self.rule.continuation != "plans":
-            return gain + greedy_continuation(context, after, end, left, rng)
-        ends: list = []
-        later = plan_continuation(context, after, end, left, rng, ends)
-        t_k = np.array([0.0, flown] + [flown + e for e, _ in ends])
-        v_k = np.array([0.0, gain] + [gain + v for _, v in ends])
-        self.curves.setdefault(label, []).append((t_k, v_k))
-        return gain + later
-
-    def own_margin(self, label) -> float:
+    def own_margin(self, label, confidence=None) -> float:
         """The margin over greedy's curve at the candidate's own image times before
         its end, where its full curve is its own images' (the continuation starts at
         its end): an upper bound of the every-image margin, so only a negative one
@@ -364,7 +559,7 @@ class _Rollouts:
         own = [(np.append(0.0, shots), np.append(0.0, np.cumsum(e))) for e in each]
         checks = shots[(shots > 0.0) & (shots < flown - 1e-6)]
         pair = {"greedy": self.curves["greedy"], "optimised": own}
-        return _step_margin(pair, context.remaining_s, self.rule.confidence, checks)
+        return _step_margin(pair, context.remaining_s, confidence, checks)
 
 
 def greedy_continuation(

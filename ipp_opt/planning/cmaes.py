@@ -9,10 +9,11 @@ touching numpy's global generator: pycma draws its normal samples through the
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from ipp_opt.planning.parts import OptimisationProblem
 
 SCOPES = ("local", "global")
 AXES = {"xyz": np.array([True, True, True]), "xy": np.array([True, True, False])}
@@ -91,27 +92,20 @@ class CMAES:
         is_global = np.asarray(is_global, dtype=bool)
         return np.ones_like(is_global) if self.scope == "global" else ~is_global
 
-    def minimise(
-        self,
-        cost: Callable[[np.ndarray], float],
-        x0: np.ndarray,
-        free: np.ndarray,
-        lower: np.ndarray,
-        upper: np.ndarray,
-        rng: np.random.Generator,
-        decode: Callable[[np.ndarray], np.ndarray] | None = None,
-    ) -> OptimiserResult:
-        """Minimise ``cost((H, 3) viewpoints)`` over the ``free`` rows of ``x0``.
+    def minimise(self, problem: OptimisationProblem) -> OptimiserResult:
+        """Minimise ``problem.cost((H, 3) viewpoints)`` over the ``problem.free`` rows of
+        ``problem.x0`` (an :class:`~ipp_opt.planning.parts.OptimisationProblem`).
 
-        ``lower``/``upper``: (3,) box of every viewpoint (m).  ``decode``: optional map
-        of a sampled (H, 3) candidate to the one scored and returned (e.g. snapped to
-        the lattice); each distinct decoded candidate is scored once.  The returned
-        point is never worse than ``x0``: if CMA-ES finds nothing better, ``x0`` is
-        kept.
+        ``problem.lower``/``upper``: (3,) box of every viewpoint (m).  ``problem.decode``:
+        optional map of a sampled (H, 3) candidate to the one scored and returned (e.g.
+        snapped to the lattice); each distinct decoded candidate is scored once.  The
+        returned point is never worse than ``x0``: if CMA-ES finds nothing better, ``x0``
+        is kept.  Randomness: ``problem.rng`` only.
         """
-        x0 = np.asarray(x0, dtype=float).reshape(-1, 3)
+        cost, x0, rng = problem.cost, problem.x0, problem.rng
+        lower, upper, decode = problem.lower, problem.upper, problem.decode
         # (H, 3) coordinates that move: the free rows, on this optimiser's axes
-        free = np.asarray(free, dtype=bool)[:, None] & AXES[self.axes][None, :]
+        free = problem.free[:, None] & AXES[self.axes][None, :]
         f0 = float(cost(x0))
         if int(free.sum()) == 0:
             return OptimiserResult(x0, f0, 1, 0, "nothing to optimise", False)

@@ -13,6 +13,7 @@ seconds, utilities in the objective's value units per second.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -21,7 +22,7 @@ from ipp_opt.planning.objectives import Objective
 from ipp_opt.trajectory.generator import TrajectoryGenerator
 
 if TYPE_CHECKING:
-    from ipp_opt.planning.acceptance import AcceptanceContext
+    from ipp_opt.planning.acceptance import AcceptanceContext, Flight, Rollouts
     from ipp_opt.planning.cmaes import OptimiserResult
     from ipp_opt.planning.refine import RefineContext, RefineResult
     from ipp_opt.trajectory import BoundaryState, Trajectory
@@ -29,7 +30,11 @@ if TYPE_CHECKING:
 __all__ = [
     "AcceptanceRule",
     "CandidateLattice",
+    "Continuation",
+    "DominanceChecks",
+    "FurtherCandidates",
     "Objective",
+    "OptimisationProblem",
     "Optimiser",
     "Refinement",
     "RepairSteps",
@@ -38,7 +43,54 @@ __all__ = [
     "TerminalValue",
     "Timing",
     "TrajectoryGenerator",
+    "Verdict",
 ]
+
+
+@dataclass(frozen=True, eq=False)
+class OptimisationProblem:
+    """What an :class:`Optimiser` minimises: one replan's viewpoint problem.
+
+    Attributes
+    ----------
+    cost : callable of (H, 3) viewpoints (m) -> float, lower is better (minus the
+        utility, per second).
+    x0 : (H, 3) m, the greedy viewpoints (the start point; read as float).
+    free : (H,) bool, the viewpoints that may move (from :meth:`Optimiser.free_mask`).
+    lower, upper : (3,) m (or (H, 3)), the box of every viewpoint.
+    rng : numpy.random.Generator, the only source of randomness.
+    decode : optional map of a sampled (H, 3) candidate to the one scored (e.g. snapped
+        to sequences of lattice points); ``None``: candidates are scored as sampled.
+    """
+
+    cost: Callable[[np.ndarray], float]
+    x0: np.ndarray
+    free: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    rng: np.random.Generator
+    decode: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def __post_init__(self):
+        x0 = np.asarray(self.x0, dtype=float)
+        if x0.ndim != 2 or x0.shape[1] != 3 or x0.shape[0] < 1:
+            raise ValueError(f"problem.x0 must be (H, 3) viewpoints (m), got shape {x0.shape}")
+        free = np.asarray(self.free)
+        if free.shape != (x0.shape[0],) or free.dtype != bool:
+            raise ValueError(
+                f"problem.free must be ({x0.shape[0]},) bool, got {free.dtype} {free.shape}"
+            )
+        for name in ("lower", "upper"):
+            bound = np.asarray(getattr(self, name), dtype=float)
+            if bound.shape not in ((3,), x0.shape):
+                raise ValueError(f"problem.{name} must be (3,) m, got shape {bound.shape}")
+            object.__setattr__(self, name, bound)
+        if not isinstance(self.rng, np.random.Generator):
+            raise ValueError(f"problem.rng must be a numpy.random.Generator, got {self.rng!r}")
+        if not callable(self.cost) or not (self.decode is None or callable(self.decode)):
+            raise ValueError("problem.cost (and problem.decode, if given) must be callable")
+        object.__setattr__(self, "x0", x0)
+        object.__setattr__(self, "free", free)
 
 
 @runtime_checkable
@@ -59,28 +111,9 @@ class Optimiser(Protocol):
         """(H,) bool: the viewpoints it moves, from ``is_global`` ((H,) bool)."""
         ...
 
-    def minimise(
-        self,
-        cost: Callable[[np.ndarray], float],
-        x0: np.ndarray,
-        free: np.ndarray,
-        lower: np.ndarray,
-        upper: np.ndarray,
-        rng: np.random.Generator,
-        decode: Callable[[np.ndarray], np.ndarray] | None = None,
-    ) -> OptimiserResult:
-        """Minimise ``cost`` over the ``free`` rows of ``x0``; the planner calls it
-        positionally in this order.
-
-        Parameters
-        ----------
-        cost : callable of (H, 3) viewpoints (m) -> float, lower is better (minus the
-            utility, per second).
-        x0 : (H, 3) m, the greedy viewpoints (the start point).
-        free : (H,) bool, from :meth:`free_mask`.
-        lower, upper : (3,) m, the box of every viewpoint.
-        rng : the only source of randomness.
-        decode : optional map of a sampled (H, 3) candidate to the one scored.
+    def minimise(self, problem: OptimisationProblem) -> OptimiserResult:
+        """Minimise ``problem.cost`` over the ``problem.free`` rows of ``problem.x0``
+        (an :class:`OptimisationProblem`), drawing randomness only from ``problem.rng``.
 
         Returns
         -------
@@ -105,6 +138,75 @@ class AcceptanceRule(Protocol):
         """More candidates to make flyable and offer to :meth:`choose`, ``{label: (H, 3)
         m waypoints}``, from the greedy and the optimised waypoints ((H, 3) m); called
         only when the optimiser's candidate differs from greedy's.  Usually ``{}``."""
+        ...
+
+
+@runtime_checkable
+class Continuation(Protocol):
+    """What a :class:`~ipp_opt.planning.acceptance.Rollout` values the rest of the budget
+    with (:class:`~ipp_opt.planning.acceptance.HopsContinuation`,
+    :class:`~ipp_opt.planning.acceptance.PlanContinuation`)."""
+
+    def value(self, context: AcceptanceContext, logodds, position, time_s, rng) -> float:
+        """The value (the objective's units) it collects in ``time_s`` seconds from
+        ``position`` ((3,) m) on the belief ``logodds`` ((ny, nx)), observations sampled
+        with ``rng``."""
+        ...
+
+
+@runtime_checkable
+class Verdict(Protocol):
+    """How a :class:`~ipp_opt.planning.acceptance.Rollout` decides from its rollouts
+    (:class:`~ipp_opt.planning.acceptance.BestTotal`,
+    :class:`~ipp_opt.planning.acceptance.Dominance`).
+
+    Attributes
+    ----------
+    confidence : float or None
+        The one-sided Student-t level of its paired test (needs ``draws >= 2``), or None.
+    """
+
+    confidence: float | None
+
+    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+        """One draw's total of candidate ``label`` (its gain on ``sim``, the draw's
+        sampled-gain simulation, plus ``roll.continuation``'s with ``rng``); may record
+        its value curve in ``roll.curves``."""
+        ...
+
+    def choose(self, roll: Rollouts, candidates: dict, skip_behind: bool = True):
+        """``(label, info)`` from ``roll.totals(label)`` (and ``roll.curves``)."""
+        ...
+
+
+@runtime_checkable
+class DominanceChecks(Protocol):
+    """Where a :class:`~ipp_opt.planning.acceptance.Dominance` verdict compares the value
+    curves (:class:`~ipp_opt.planning.acceptance.PlanEnds`,
+    :class:`~ipp_opt.planning.acceptance.EveryImage`)."""
+
+    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+        """As :meth:`Verdict.draw`, recording the curve these checks compare."""
+        ...
+
+    def margin(self, pair: dict, remaining_s: float, confidence) -> float:
+        """The smallest margin of ``pair["optimised"]``'s curves over ``pair["greedy"]``'s
+        (one ``(times, values)`` per draw each); non-negative: it dominates."""
+        ...
+
+    def early_margin(self, roll: Rollouts, label: str, confidence) -> float | None:
+        """An upper bound of the margin from the candidate's own images alone (a
+        negative one decides without its continuation), or None (no shortcut)."""
+        ...
+
+
+@runtime_checkable
+class FurtherCandidates(Protocol):
+    """A :class:`~ipp_opt.planning.acceptance.Rollout`'s further candidates
+    (:class:`~ipp_opt.planning.acceptance.Shrink`)."""
+
+    def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
+        """``{label: (H, 3) m waypoints}`` to try, in order, after the optimised plan."""
         ...
 
 

@@ -41,6 +41,7 @@ from ipp_opt.planning.parts import (
     AcceptanceRule,
     CandidateLattice,
     Objective,
+    OptimisationProblem,
     Optimiser,
     Refinement,
     RepairSteps,
@@ -95,7 +96,7 @@ class PlanResult:
     wall_s : wall-clock seconds of the replan.
     status : solver statuses: ``optimiser`` (pycma's stop reasons or "none"),
         ``path`` ("optimised", "greedy", a shrunk optimised plan "optimised-<a>"
-        (``Rollout(shrink=...)``), or a safe plan's kind: "straight",
+        (``Rollout(candidates=Shrink(...))``), or a safe plan's kind: "straight",
         "brake", "hover"), ``timing`` ("scale", "stretch", "qp", "nlp" or "safe"),
         ``repair`` ("none", "densify-<k>" or the safe plan's kind), ``dynamics``
         ("ok"), ``toppra`` (toppra's return code), ``toppra_min_duration_s``,
@@ -360,7 +361,7 @@ class Formulation:
         decode = None
         if self.optimiser.lattice:  # search sequences of lattice points
             decode = LatticeDecoder(lattice, vps.is_global, ev.start.position, ev.geometric)
-        res = self.optimiser.minimise(
+        problem = OptimisationProblem(
             ev.cost,
             vps.waypoints,
             self.optimiser.free_mask(vps.is_global),
@@ -369,6 +370,7 @@ class Formulation:
             rng,
             decode,
         )
+        res = self.optimiser.minimise(problem)
         status["optimiser"] = res.status
         return ev.evaluate(res.x) if res.improved else greedy
 
