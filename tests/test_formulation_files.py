@@ -503,6 +503,46 @@ def test_a_sweep_records_the_parts_and_refuses_a_resume_when_they_changed(tmp_pa
     ]
 
 
+def test_a_sweep_recorded_with_the_old_rollout_keys_resumes(tmp_path, capsys):
+    """sweep.json of a sweep run before the rollout was composed of parts records its
+    table in the old keys: it reads as the same parts, so the sweep resumes."""
+    f = tmp_path / "quick.toml"
+    f.write_text(STUDY.split("\n\n", 1)[1].replace("quick-local", "quick-rollout")
+                 + '[formulation.acceptance]\nkind = "rollout"\n')  # fmt: skip
+    out = tmp_path / "s"
+    assert main(["sweep", "--seeds", "0", "--budget", "10", "--jobs", "1", "--no-progress",
+                 "--out", str(out), "--formulation-file", str(f)]) == 0  # fmt: skip
+    settings = json.loads((out / "sweep.json").read_text())
+    rec = settings["formulation_parts"]["quick-rollout"]
+    new_keys = (
+        '[formulation.acceptance.continuation]\nkind = "hops"\n\n'
+        '[formulation.acceptance.verdict]\nkind = "best-total"\nconfidence = "none"\n\n'
+        '[formulation.acceptance.candidates]\nkind = "none"\n\n'
+    )
+    assert new_keys in rec["toml"]
+    old = (
+        rec["toml"]
+        .replace(new_keys, "")
+        .replace(
+            'kind = "rollout"\ndraws = 2\n',
+            'kind = "rollout"\ndraws = 2\nconfidence = "none"\ncontinuation = "hops"\n'
+            'dominance = false\nshrink = []\nchecks = "plans"\n',
+        )
+    )
+    assert "verdict" not in old and old != rec["toml"]
+    rec.update(toml=old, sha256=formulation_io.hashlib.sha256(old.encode()).hexdigest())
+    (out / "sweep.json").write_text(json.dumps(settings, indent=2) + "\n")
+    capsys.readouterr()
+    assert main(["sweep", "--seeds", "0", "--budget", "10", "--jobs", "1", "--no-progress",
+                 "--out", str(out), "--formulation-file", str(f)]) == 0  # fmt: skip
+    assert "0 run, 1 already done" in capsys.readouterr().out
+    # other parts under the label are still refused
+    f.write_text(f.read_text().replace("popsize = 4", "popsize = 5"))
+    assert main(["sweep", "--seeds", "0", "--budget", "10", "--jobs", "1", "--no-progress",
+                 "--out", str(out), "--formulation-file", str(f)]) == 2  # fmt: skip
+    assert "its parts differ" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("body", "message"),
     [

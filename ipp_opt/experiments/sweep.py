@@ -155,6 +155,19 @@ def sweep_owner(path, figures: bool = True) -> tuple[Path, str] | None:
     return None
 
 
+def _reads_as(recorded: str | None, now: str | None) -> bool:
+    """Whether a recorded resolved table reads today as the resolved table ``now``: one
+    written before a part's keys changed (e.g. the rollout's old keys) still resumes."""
+    if recorded is None or now is None:
+        return False
+    from ipp_opt import formulation_io
+
+    try:
+        return formulation_io.dumps(formulation_io.loads(recorded)) == now
+    except ValueError:
+        return False
+
+
 def check_resume(out, spec: SweepSpec, allow_version_change: bool = False) -> list:
     """Check, writing nothing, that ``spec`` may run into ``out`` (:func:`check_out`; the
     settings of a sweep already there must match, and so must its package versions
@@ -179,7 +192,9 @@ def check_resume(out, spec: SweepSpec, allow_version_change: bool = False) -> li
     was, now = stored.parts(), spec.parts()
     if was is not None and now is not None and stored.formulations == spec.formulations:
         for label in spec.formulations:
-            if was[label]["sha256"] != now[label]["sha256"]:
+            if was[label]["sha256"] != now[label]["sha256"] and not _reads_as(
+                was[label]["toml"], now[label]["toml"]
+            ):
                 diffs.append(
                     f"formulation {label!r}: its parts differ from the ones recorded in "
                     "sweep.json (see formulation_parts there)"
