@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ipp_opt.planning.acceptance import (
+    OLD_CHECKS,
     BestTotal,
     Dominance,
     EveryImage,
@@ -269,7 +270,7 @@ def _old_rollout_keys(table: dict, start, path: str) -> dict:
     checks = table.pop("checks", checks)
     if not isinstance(checks, str):
         raise ValueError(f"{path}.checks: must be a string, got {_show(checks)}")
-    checks = {"plans": "plan-ends"}.get(checks, checks)  # its old spelling
+    checks = OLD_CHECKS.get(checks, checks)  # its old spelling
     if not dominance and checks != "plan-ends":
         raise ValueError(f"{path}.checks: {checks!r} needs {path}.dominance = true")
     confidence = table.pop("confidence", _plain_out(verdict.confidence, path))

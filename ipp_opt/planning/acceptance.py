@@ -72,6 +72,12 @@ class AcceptanceContext:
             object.__setattr__(self, "constraints", self.scenario.constraints)
 
 
+CONTINUATIONS = ("hops", "plans")
+CHECKS = ("plan-ends", "every-image")
+# old spellings of Rollout.checks, still read ("plans" was also a continuation's name)
+OLD_CHECKS = {"plans": "plan-ends"}
+
+
 @dataclass(frozen=True)
 class ReplanDraws:
     """The seed's rule: the candidate with the higher utility on the replan's draws."""
@@ -437,12 +443,11 @@ class Rollout:
         ``checks="plans"`` is ``"plan-ends"``)."""
         if continuation not in CONTINUATIONS:
             raise ValueError(
-                f"acceptance.continuation must be one of {tuple(CONTINUATIONS)}, "
-                f"got {continuation!r}"
+                f"acceptance.continuation must be one of {CONTINUATIONS}, got {continuation!r}"
             )
         checks = OLD_CHECKS.get(checks, checks)
         if checks not in CHECKS:
-            raise ValueError(f"acceptance.checks must be one of {tuple(CHECKS)}, got {checks!r}")
+            raise ValueError(f"acceptance.checks must be one of {CHECKS}, got {checks!r}")
         if not isinstance(dominance, bool):
             raise ValueError(f"acceptance.dominance must be true or false, got {dominance!r}")
         if checks != "plan-ends" and not dominance:
@@ -451,12 +456,12 @@ class Rollout:
             raise ValueError(f"acceptance.shrink={shrink!r} needs acceptance.dominance=True")
         _check_confidence(confidence)
         if dominance:
-            verdict = Dominance(CHECKS[checks](), confidence)
+            verdict = Dominance(CHECK_KINDS[checks](), confidence)
         else:
             verdict = BestTotal(confidence)
         return cls(
             draws=draws,
-            continuation=CONTINUATIONS[continuation](),
+            continuation=CONTINUATION_KINDS[continuation](),
             verdict=verdict,
             candidates=Shrink(tuple(shrink)) if tuple(shrink) else None,
             value=value,
@@ -491,12 +496,10 @@ class Rollout:
         return self.candidates.extra_candidates(greedy, optimised)
 
 
-CONTINUATIONS = {"hops": HopsContinuation, "plans": PlanContinuation}
-"""The old ``Rollout(continuation=...)`` strings (also the parts' TOML kinds)."""
-CHECKS = {"plan-ends": PlanEnds, "every-image": EveryImage}
-"""The old ``Rollout(checks=...)`` strings (also the parts' TOML kinds)."""
-OLD_CHECKS = {"plans": "plan-ends"}
-"""Old spellings of the checks, still read ("plans" was also a continuation's name)."""
+CONTINUATION_KINDS = dict(zip(CONTINUATIONS, (HopsContinuation, PlanContinuation), strict=True))
+"""The old ``Rollout(continuation=...)`` strings' parts (the strings are their TOML kinds)."""
+CHECK_KINDS = dict(zip(CHECKS, (PlanEnds, EveryImage), strict=True))
+"""The old ``Rollout(checks=...)`` strings' parts (the strings are their TOML kinds)."""
 OLD_FLAGS = (*CONTINUATIONS, *CHECKS, *OLD_CHECKS)
 
 
