@@ -171,7 +171,7 @@ class PlanContinuation:
         return plan_continuation(context, logodds, position, time_s, rng, ends, images, phase_s)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Flight:
     """A candidate as a verdict's :meth:`~BestTotal.draw` sees it: its image ``poses``
     ((K, 3) m) at ``shots`` ((K,) s) within the budget, its ``flown`` seconds, its ``end``

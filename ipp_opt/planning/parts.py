@@ -100,9 +100,9 @@ class Optimiser(Protocol):
     Attributes
     ----------
     lattice : bool
-        True: the planner hands :meth:`minimise` a ``decode`` that snaps candidates to
-        sequences of lattice points (:class:`~ipp_opt.planning.lattice.LatticeDecoder`);
-        False: ``decode`` is ``None``.
+        True: the planner's :class:`OptimisationProblem` has a ``decode`` that snaps
+        candidates to sequences of lattice points
+        (:class:`~ipp_opt.planning.lattice.LatticeDecoder`); False: ``decode`` is ``None``.
     """
 
     lattice: bool
