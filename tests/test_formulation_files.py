@@ -19,7 +19,15 @@ import formulations
 from ipp_opt import formulation_io
 from ipp_opt.cli import main
 from ipp_opt.experiments import sweep
-from ipp_opt.planning.acceptance import HoldOut, ReplanDraws, Rollout  # noqa: F401 - eval
+from ipp_opt.planning.acceptance import (  # noqa: F401 - eval
+    Dominance,
+    EveryImage,
+    HoldOut,
+    PlanContinuation,
+    ReplanDraws,
+    Rollout,
+    Shrink,
+)
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower  # noqa: F401 - eval
 from ipp_opt.planning.flyable import NLPTiming, Repairs  # noqa: F401 - eval
@@ -156,6 +164,59 @@ def test_catalogue_entries_fly_bit_for_bit_as_the_old_objects(name):
     b = run_mission(scenario, old(name), seed=3)
     assert np.array_equal(a.trajectory.coeffs, b.trajectory.coeffs)
     assert np.array_equal(a.logodds, b.logodds)
+
+
+# the catalogue files that used the rollout's old keys, as they were written before it was
+# composed of parts (the shipped files are in the new form)
+OLD_FORM = {
+    "information-global-safe-nlp": 'base = "information-global"\n[formulation.acceptance]\n'
+    'kind = "rollout"\ndraws = 4\nconfidence = 0.95\n[formulation.timing]\nkind = "nlp"\n',
+    "information-global-dominant-nlp": 'base = "information-global-trust-nlp"\n'
+    '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ndominance = true\n'
+    'value = "information"\n',
+    "information-local-dominant-nlp": 'base = "information-local-trust-nlp"\n'
+    '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ndominance = true\n'
+    'value = "information"\n',
+    "information-global-dominant-safe-nlp": 'base = "information-global-dominant-nlp"\n'
+    "[formulation.acceptance]\ndraws = 4\nconfidence = 0.95\n",
+    "information-local-dominant-safe-nlp": 'base = "information-local-dominant-nlp"\n'
+    "[formulation.acceptance]\ndraws = 4\nconfidence = 0.95\n",
+    # the preset, as a file of the old keys
+    "information-global-dominant-every-nlp": 'base = "information-global-trust-nlp"\n'
+    '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ndominance = true\n'
+    'value = "information"\nshrink = [0.5, 0.25]\nchecks = "every-image"\n',
+}
+
+
+@pytest.mark.parametrize("name", sorted(OLD_FORM))
+def test_old_form_files_read_as_the_same_formulation(name, tmp_path):
+    text = f'[formulation]\nname = "{name}"\n' + OLD_FORM[name]
+    path = tmp_path / "old.toml"
+    path.write_text(text)
+    f = formulations.from_file(path)
+    assert repr(f) == repr(formulations.get(name)) == repr(old(name))
+    assert formulation_io.same(f, formulations.get(name))
+    if name in formulations.catalogue():  # the shipped file no longer has the old keys
+        shipped = (ROOT / "formulations" / "catalogue" / f"{name}.toml").read_text()
+        assert not re.search(r"^(confidence|dominance|shrink|checks) =", shipped, flags=re.M)
+
+
+def test_the_composed_rollout_reads_from_its_part_tables(tmp_path):
+    text = (
+        '[formulation]\nname = "x"\nbase = "information-global-trust-nlp"\n'
+        '[formulation.acceptance]\nkind = "rollout"\nvalue = "information"\n'
+        '[formulation.acceptance.continuation]\nkind = "plans"\n'
+        '[formulation.acceptance.verdict]\nkind = "dominance"\nchecks = "every-image"\n'
+        '[formulation.acceptance.candidates]\nkind = "shrink"\nfractions = [0.5, 0.25]\n'
+    )
+    want = formulations.get("information-global-dominant-every-nlp").acceptance
+    assert _load(text, tmp_path).acceptance == want
+    assert want == Rollout(
+        continuation=PlanContinuation(),
+        verdict=Dominance(checks=EveryImage()),
+        candidates=Shrink(fractions=(0.5, 0.25)),
+        value=Information(),
+    )
 
 
 # ------------------------------------------------------------------- the table format
