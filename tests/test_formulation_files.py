@@ -1,8 +1,10 @@
 """Formulations as TOML tables: every preset and catalogue entry reads back as itself and
 is the formulation the registry built before (tests/data/formulations_before_parts.json,
-recorded at 2b62cef); missions fly as before; file errors are one line naming the key;
-mission and sweep take formulation files; a sweep records each formulation's parts and
-refuses a resume when they changed; the docs' table of kinds is the registry's."""
+recorded at 2b62cef; its old Rollout reprs read by Rollout.from_flags); files with the
+rollout's old keys read as the same formulations; missions fly as before; file errors
+are one line naming the key; mission and sweep take formulation files; a sweep records
+each formulation's parts and refuses a resume when they changed (a table recorded in old
+keys that reads as the same parts resumes); the docs' table of kinds is the registry's."""
 
 from __future__ import annotations
 
