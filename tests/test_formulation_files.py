@@ -1,8 +1,10 @@
 """Formulations as TOML tables: every preset and catalogue entry reads back as itself and
 is the formulation the registry built before (tests/data/formulations_before_parts.json,
-recorded at 2b62cef); missions fly as before; file errors are one line naming the key;
-mission and sweep take formulation files; a sweep records each formulation's parts and
-refuses a resume when they changed; the docs' table of kinds is the registry's."""
+recorded at 2b62cef; its old Rollout reprs read by Rollout.from_flags); files with the
+rollout's old keys read as the same formulations; missions fly as before; file errors
+are one line naming the key; mission and sweep take formulation files; a sweep records
+each formulation's parts and refuses a resume when they changed (a table recorded in old
+keys that reads as the same parts resumes); the docs' table of kinds is the registry's."""
 
 from __future__ import annotations
 
@@ -19,7 +21,15 @@ import formulations
 from ipp_opt import formulation_io
 from ipp_opt.cli import main
 from ipp_opt.experiments import sweep
-from ipp_opt.planning.acceptance import HoldOut, ReplanDraws, Rollout  # noqa: F401 - eval
+from ipp_opt.planning.acceptance import (  # noqa: F401 - eval
+    Dominance,
+    EveryImage,
+    HoldOut,
+    PlanContinuation,
+    ReplanDraws,
+    Rollout,
+    Shrink,
+)
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower  # noqa: F401 - eval
 from ipp_opt.planning.flyable import NLPTiming, Repairs  # noqa: F401 - eval
@@ -42,8 +52,11 @@ LINE = 100  # characters of a listing line
 
 
 def old(name):
-    """The old registry's formulation ``name``, rebuilt from its recorded repr."""
-    return eval(OLD[name]["repr"])  # noqa: S307 - our own recorded reprs
+    """The old registry's formulation ``name``, rebuilt from its recorded repr: the old
+    keyword form ``Rollout(draws, confidence, continuation, dominance, value, shrink,
+    checks)`` is read by :meth:`Rollout.from_flags`, so an old repr maps to the composed
+    rule it meant (test_every_old_rollout_maps_to_its_composed_parts checks the mapping)."""
+    return eval(OLD[name]["repr"], {**globals(), "Rollout": Rollout.from_flags})  # noqa: S307
 
 
 # ------------------------------------------------------------------- the 42, as before
@@ -155,6 +168,59 @@ def test_catalogue_entries_fly_bit_for_bit_as_the_old_objects(name):
     assert np.array_equal(a.logodds, b.logodds)
 
 
+# the catalogue files that used the rollout's old keys, as they were written before it was
+# composed of parts (the shipped files are in the new form)
+OLD_FORM = {
+    "information-global-safe-nlp": 'base = "information-global"\n[formulation.acceptance]\n'
+    'kind = "rollout"\ndraws = 4\nconfidence = 0.95\n[formulation.timing]\nkind = "nlp"\n',
+    "information-global-dominant-nlp": 'base = "information-global-trust-nlp"\n'
+    '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ndominance = true\n'
+    'value = "information"\n',
+    "information-local-dominant-nlp": 'base = "information-local-trust-nlp"\n'
+    '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ndominance = true\n'
+    'value = "information"\n',
+    "information-global-dominant-safe-nlp": 'base = "information-global-dominant-nlp"\n'
+    "[formulation.acceptance]\ndraws = 4\nconfidence = 0.95\n",
+    "information-local-dominant-safe-nlp": 'base = "information-local-dominant-nlp"\n'
+    "[formulation.acceptance]\ndraws = 4\nconfidence = 0.95\n",
+    # the preset, as a file of the old keys
+    "information-global-dominant-every-nlp": 'base = "information-global-trust-nlp"\n'
+    '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ndominance = true\n'
+    'value = "information"\nshrink = [0.5, 0.25]\nchecks = "every-image"\n',
+}
+
+
+@pytest.mark.parametrize("name", sorted(OLD_FORM))
+def test_old_form_files_read_as_the_same_formulation(name, tmp_path):
+    text = f'[formulation]\nname = "{name}"\n' + OLD_FORM[name]
+    path = tmp_path / "old.toml"
+    path.write_text(text)
+    f = formulations.from_file(path)
+    assert repr(f) == repr(formulations.get(name)) == repr(old(name))
+    assert formulation_io.same(f, formulations.get(name))
+    if name in formulations.catalogue():  # the shipped file no longer has the old keys
+        shipped = (ROOT / "formulations" / "catalogue" / f"{name}.toml").read_text()
+        assert not re.search(r"^(confidence|dominance|shrink|checks) =", shipped, flags=re.M)
+
+
+def test_the_composed_rollout_reads_from_its_part_tables(tmp_path):
+    text = (
+        '[formulation]\nname = "x"\nbase = "information-global-trust-nlp"\n'
+        '[formulation.acceptance]\nkind = "rollout"\nvalue = "information"\n'
+        '[formulation.acceptance.continuation]\nkind = "plans"\n'
+        '[formulation.acceptance.verdict]\nkind = "dominance"\nchecks = "every-image"\n'
+        '[formulation.acceptance.candidates]\nkind = "shrink"\nfractions = [0.5, 0.25]\n'
+    )
+    want = formulations.get("information-global-dominant-every-nlp").acceptance
+    assert _load(text, tmp_path).acceptance == want
+    assert want == Rollout(
+        continuation=PlanContinuation(),
+        verdict=Dominance(checks=EveryImage()),
+        candidates=Shrink(fractions=(0.5, 0.25)),
+        value=Information(),
+    )
+
+
 # ------------------------------------------------------------------- the table format
 
 
@@ -246,9 +312,56 @@ BAD = [
         '[formulation.optimiser]\nscope = "local"\nlattice = true',
         "formulation.optimiser: cmaes.lattice=True needs cmaes.scope='global', got 'local'",
     ),
-    (
+    (  # an old key of the rollout, named as written
         '[formulation.acceptance]\nkind = "rollout"\nconfidence = 2',
-        "formulation.acceptance.confidence: must be in [0.5, 1) with draws >= 2",
+        "formulation.acceptance.confidence: must be None or in [0.5, 1), got 2",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nshrink = [0.5, 1.5]\ndominance = true\n'
+        'continuation = "plans"',
+        "formulation.acceptance.shrink: must be one or more numbers in (0, 1), got (0.5, 1.5)",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nchecks = "every-image"',
+        "formulation.acceptance.checks: 'every-image' needs formulation.acceptance.dominance = "
+        "true",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ndominance = true\nverdict = "dominance"',
+        "formulation.acceptance.dominance: an old key of the rollout, not allowed with "
+        "formulation.acceptance.verdict",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nverdict = {kind = "best-total", '
+        "confidence = 2}",
+        "formulation.acceptance.verdict.confidence: must be None or in [0.5, 1), got 2.0",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\nverdict = "dominance"',
+        "formulation.acceptance.verdict: Dominance(checks=PlanEnds(), confidence=None) needs "
+        "the plan continuation's curves: acceptance.continuation=PlanContinuation(), got "
+        "HopsContinuation()",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\ncandidates = "shrink"',
+        "formulation.acceptance.candidates: Shrink(fractions=(0.5, 0.25)) needs "
+        "acceptance.verdict=Dominance(...)",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ndraws = 1\nverdict = {confidence = 0.9}',
+        "formulation.acceptance: acceptance.draws must be >= 2 with a verdict confidence, got "
+        "draws=1, confidence=0.9",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "plans"\n'
+        '[formulation.acceptance.verdict]\nkind = "dominance"\nchecks = "images"',
+        "formulation.acceptance.verdict.checks.kind: unknown checks kind 'images'; choose one "
+        "of: plan-ends, every-image",
+    ),
+    (
+        '[formulation.acceptance]\nkind = "rollout"\ncontinuation = "teleport"',
+        "formulation.acceptance.continuation.kind: unknown continuation kind 'teleport'; "
+        "choose one of: hops, plans",
     ),
     (
         '[formulation.acceptance]\nkind = "rollout"\nvalue = "time-varying"',
@@ -451,6 +564,46 @@ def test_a_sweep_records_the_parts_and_refuses_a_resume_when_they_changed(tmp_pa
     assert json.loads((tmp_path / "t" / "sweep.json").read_text())["formulations"] == [
         "quick-local"
     ]
+
+
+def test_a_sweep_recorded_with_the_old_rollout_keys_resumes(tmp_path, capsys):
+    """sweep.json of a sweep run before the rollout was composed of parts records its
+    table in the old keys: it reads as the same parts, so the sweep resumes."""
+    f = tmp_path / "quick.toml"
+    f.write_text(STUDY.split("\n\n", 1)[1].replace("quick-local", "quick-rollout")
+                 + '[formulation.acceptance]\nkind = "rollout"\n')  # fmt: skip
+    out = tmp_path / "s"
+    assert main(["sweep", "--seeds", "0", "--budget", "10", "--jobs", "1", "--no-progress",
+                 "--out", str(out), "--formulation-file", str(f)]) == 0  # fmt: skip
+    settings = json.loads((out / "sweep.json").read_text())
+    rec = settings["formulation_parts"]["quick-rollout"]
+    new_keys = (
+        '[formulation.acceptance.continuation]\nkind = "hops"\n\n'
+        '[formulation.acceptance.verdict]\nkind = "best-total"\nconfidence = "none"\n\n'
+        '[formulation.acceptance.candidates]\nkind = "none"\n\n'
+    )
+    assert new_keys in rec["toml"]
+    old = (
+        rec["toml"]
+        .replace(new_keys, "")
+        .replace(
+            'kind = "rollout"\ndraws = 2\n',
+            'kind = "rollout"\ndraws = 2\nconfidence = "none"\ncontinuation = "hops"\n'
+            'dominance = false\nshrink = []\nchecks = "plans"\n',
+        )
+    )
+    assert "verdict" not in old and old != rec["toml"]
+    rec.update(toml=old, sha256=formulation_io.hashlib.sha256(old.encode()).hexdigest())
+    (out / "sweep.json").write_text(json.dumps(settings, indent=2) + "\n")
+    capsys.readouterr()
+    assert main(["sweep", "--seeds", "0", "--budget", "10", "--jobs", "1", "--no-progress",
+                 "--out", str(out), "--formulation-file", str(f)]) == 0  # fmt: skip
+    assert "0 run, 1 already done" in capsys.readouterr().out
+    # other parts under the label are still refused
+    f.write_text(f.read_text().replace("popsize = 4", "popsize = 5"))
+    assert main(["sweep", "--seeds", "0", "--budget", "10", "--jobs", "1", "--no-progress",
+                 "--out", str(out), "--formulation-file", str(f)]) == 2  # fmt: skip
+    assert "its parts differ" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
