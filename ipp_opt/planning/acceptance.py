@@ -40,7 +40,13 @@ from ipp_opt.constraints import limits_of
 from ipp_opt.planning.context import ReplanContext
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.objectives import Objective, TimeVarying
-from ipp_opt.planning.parts import Continuation, DominanceChecks, FurtherCandidates, Verdict
+from ipp_opt.planning.parts import (
+    Continuation,
+    DominanceChecks,
+    Flight,
+    FurtherCandidates,
+    Verdict,
+)
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState
@@ -152,19 +158,6 @@ class PlanContinuation:
         """As :meth:`HopsContinuation.value`; with lists ``ends``/``images`` the curve
         points at every plan end / after every image (:func:`plan_continuation`)."""
         return plan_continuation(context, logodds, position, time_s, rng, ends, images, phase_s)
-
-
-@dataclass(frozen=True, eq=False)
-class Flight:
-    """A candidate as a verdict's :meth:`~BestTotal.draw` sees it: its image ``poses``
-    ((K, 3) m) at ``shots`` ((K,) s) within the budget, its ``flown`` seconds, its ``end``
-    ((3,) m) and the seconds ``left`` after it."""
-
-    poses: np.ndarray
-    shots: np.ndarray
-    flown: float
-    end: np.ndarray
-    left: float
 
 
 def _check_confidence(confidence) -> None:

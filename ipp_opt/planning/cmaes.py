@@ -13,25 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ipp_opt.planning.parts import OptimisationProblem
+from ipp_opt.planning.parts import OptimisationProblem, OptimiserResult
 
 SCOPES = ("local", "global")
 AXES = {"xyz": np.array([True, True, True]), "xy": np.array([True, True, False])}
 BOUND_INSET = 1e-6  # x0 is moved this far (relative to the box) inside the bounds
-
-
-@dataclass(frozen=True, eq=False)
-class OptimiserResult:
-    """``x`` (H, 3) best viewpoints, ``cost`` its fitness, ``evaluations``,
-    ``iterations``, ``status`` (pycma's stop reasons, or why nothing ran),
-    ``improved`` (False when the start point was kept)."""
-
-    x: np.ndarray
-    cost: float
-    evaluations: int
-    iterations: int
-    status: str
-    improved: bool
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,6 @@ from ipp_opt.planning.objectives import Objective
 from ipp_opt.trajectory.generator import TrajectoryGenerator
 
 if TYPE_CHECKING:
-    from ipp_opt.planning.acceptance import AcceptanceContext, Flight, Rollouts
-    from ipp_opt.planning.cmaes import OptimiserResult
     from ipp_opt.planning.context import ReplanContext, Workspace
     from ipp_opt.planning.refine import RefineResult
     from ipp_opt.trajectory import BoundaryState, Trajectory
@@ -33,19 +31,78 @@ __all__ = [
     "CandidateLattice",
     "Continuation",
     "DominanceChecks",
+    "Flight",
     "FurtherCandidates",
     "Objective",
     "OptimisationProblem",
     "Optimiser",
+    "OptimiserResult",
     "Refinement",
     "RepairSteps",
     "Retimer",
+    "RolloutCall",
     "TerminalFactory",
     "TerminalValue",
     "Timing",
     "TrajectoryGenerator",
     "Verdict",
 ]
+
+
+@dataclass(frozen=True, eq=False)
+class OptimiserResult:
+    """What :meth:`Optimiser.minimise` returns: ``x`` (H, 3) best viewpoints, ``cost`` its
+    fitness, ``evaluations``, ``iterations``, ``status`` (pycma's stop reasons, or why
+    nothing ran), ``improved`` (False when the start point was kept)."""
+
+    x: np.ndarray
+    cost: float
+    evaluations: int
+    iterations: int
+    status: str
+    improved: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """A candidate as a :class:`Verdict`'s ``draw`` sees it: its image ``poses``
+    ((K, 3) m) at ``shots`` ((K,) s) within the budget, its ``flown`` seconds, its ``end``
+    ((3,) m) and the seconds ``left`` after it."""
+
+    poses: np.ndarray
+    shots: np.ndarray
+    flown: float
+    end: np.ndarray
+    left: float
+
+
+@runtime_checkable
+class RolloutCall(Protocol):
+    """One :meth:`~ipp_opt.planning.acceptance.Rollout.choose` call's rollouts as a
+    :class:`Verdict` and :class:`DominanceChecks` see them
+    (:class:`~ipp_opt.planning.acceptance.Rollouts`).
+
+    Attributes
+    ----------
+    context : ReplanContext
+        The (value- and lookahead-adjusted) replan context.
+    continuation : Continuation
+        The rule's continuation.
+    curves : dict
+        ``{label: [(times, values) per draw]}``, the value curves traced so far.
+    """
+
+    context: ReplanContext
+    continuation: Continuation
+    curves: dict
+
+    def totals(self, label: str) -> np.ndarray:
+        """(draws,) the candidate's gain plus its continuation's, per draw."""
+        ...
+
+    def own_margin(self, label: str, confidence=None) -> float:
+        """The margin over greedy's curve at the candidate's own image times."""
+        ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,7 +186,7 @@ class AcceptanceRule(Protocol):
     """Chooses the plan to fly among the flyable candidates
     (:mod:`ipp_opt.planning.acceptance`)."""
 
-    def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
+    def choose(self, context: ReplanContext, candidates: dict) -> tuple[str, dict]:
         """``(label, info)``: the label of the chosen candidate (``candidates`` maps a
         label to a scored :class:`~ipp_opt.planning.evaluation.Candidate`) and a dict of
         numbers for the replan record.  Fresh randomness only from ``context.rng``."""
@@ -148,7 +205,7 @@ class Continuation(Protocol):
     with (:class:`~ipp_opt.planning.acceptance.HopsContinuation`,
     :class:`~ipp_opt.planning.acceptance.PlanContinuation`)."""
 
-    def value(self, context: AcceptanceContext, logodds, position, time_s, rng) -> float:
+    def value(self, context: ReplanContext, logodds, position, time_s, rng) -> float:
         """The value (the objective's units) it collects in ``time_s`` seconds from
         ``position`` ((3,) m) on the belief ``logodds`` ((ny, nx)), observations sampled
         with ``rng``."""
@@ -169,13 +226,13 @@ class Verdict(Protocol):
 
     confidence: float | None
 
-    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+    def draw(self, roll: RolloutCall, label: str, sim, rng, flight: Flight) -> float:
         """One draw's total of candidate ``label`` (its gain on ``sim``, the draw's
         sampled-gain simulation, plus ``roll.continuation``'s with ``rng``); may record
         its value curve in ``roll.curves``."""
         ...
 
-    def choose(self, roll: Rollouts, candidates: dict, skip_behind: bool = True):
+    def choose(self, roll: RolloutCall, candidates: dict, skip_behind: bool = True):
         """``(label, info)`` from ``roll.totals(label)`` (and ``roll.curves``)."""
         ...
 
@@ -186,7 +243,7 @@ class DominanceChecks(Protocol):
     curves (:class:`~ipp_opt.planning.acceptance.PlanEnds`,
     :class:`~ipp_opt.planning.acceptance.EveryImage`)."""
 
-    def draw(self, roll: Rollouts, label: str, sim, rng, flight: Flight) -> float:
+    def draw(self, roll: RolloutCall, label: str, sim, rng, flight: Flight) -> float:
         """As :meth:`Verdict.draw`, recording the curve these checks compare."""
         ...
 
@@ -195,7 +252,7 @@ class DominanceChecks(Protocol):
         (one ``(times, values)`` per draw each); non-negative: it dominates."""
         ...
 
-    def early_margin(self, roll: Rollouts, label: str, confidence) -> float | None:
+    def early_margin(self, roll: RolloutCall, label: str, confidence) -> float | None:
         """An upper bound of the margin from the candidate's own images alone (a
         negative one decides without its continuation), or None (no shortcut)."""
         ...
