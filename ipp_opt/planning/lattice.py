@@ -79,15 +79,10 @@ class Lattice:
             gx, gy = np.meshgrid(xs, ys)
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(n, h)]))
         points = np.concatenate(out)
-        keep = clear(field, points[:, :2], ROUTE_SLACK_M)
-        if not keep.any():
-            raise ValueError(
-                f"no lattice viewpoint lies field.clearance_m={field.clearance_m:g} m + "
-                f"{ROUTE_SLACK_M:g} m inside the field's boundary and away from field.no_fly "
-                f"(altitudes {self.altitudes}, counts {self.counts}): use more points per "
-                f"level or a smaller clearance"
-            )
-        return points[keep]
+        return _kept(
+            field, points, f"altitudes {self.altitudes}, counts {self.counts}",
+            "use more points per level",
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -161,15 +156,10 @@ class FootprintLattice:
             gx, gy = np.meshgrid(_spread(kx, x0 + hx, x1 - hx), _spread(ky, y0 + hy, y1 - hy))
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(kx * ky, h)]))
         points = np.concatenate(out)
-        keep = clear(field, points[:, :2], ROUTE_SLACK_M)
-        if not keep.any():
-            raise ValueError(
-                f"no lattice viewpoint lies field.clearance_m={field.clearance_m:g} m + "
-                f"{ROUTE_SLACK_M:g} m inside the field's boundary and away from field.no_fly "
-                f"(altitudes {self.altitudes}, spacing {self.spacing}): use a smaller "
-                f"lattice.spacing or a smaller clearance"
-            )
-        return points[keep]
+        return _kept(
+            field, points, f"altitudes {self.altitudes}, spacing {self.spacing}",
+            "use a smaller lattice.spacing",
+        )  # fmt: skip
 
 
 def _count(extent: float, spacing: float) -> int:
@@ -214,6 +204,20 @@ class LatticeDecoder:
                 pending = []
             prev = x[i]
         return x
+
+
+def _kept(field: FieldSpec, points: np.ndarray, settings: str, remedy: str) -> np.ndarray:
+    """The viewpoints of ``points`` ((M, 3) m) that keep the field's clearance plus
+    :data:`~ipp_opt.constraints.ROUTE_SLACK_M`; ``ValueError`` naming the lattice's
+    ``settings`` and a ``remedy`` when none does."""
+    keep = clear(field, points[:, :2], ROUTE_SLACK_M)
+    if not keep.any():
+        raise ValueError(
+            f"no lattice viewpoint lies field.clearance_m={field.clearance_m:g} m + "
+            f"{ROUTE_SLACK_M:g} m inside the field's boundary and away from field.no_fly "
+            f"({settings}): {remedy} or a smaller clearance"
+        )
+    return points[keep]
 
 
 def clear(field: FieldSpec, xy, slack: float = 0.0) -> np.ndarray:
