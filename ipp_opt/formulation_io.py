@@ -68,6 +68,7 @@ from ipp_opt.planning.lattice import FootprintLattice, Lattice
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying
 from ipp_opt.planning.planner import Formulation, ToppraCheck
 from ipp_opt.planning.refine import SurrogateRefinement
+from ipp_opt.planning.saturation import PaceGate, Saturation
 from ipp_opt.planning.terminal import NextImage
 from ipp_opt.trajectory import ClosedFormMinSnap
 
@@ -108,6 +109,7 @@ GROUPS = (
     "retimer",
     "lattice",
     "repairs",
+    "gate",
 )
 """The groups of part kinds shipped; :func:`register_part` may open more."""
 
@@ -197,6 +199,8 @@ for _group, _kind, _cls, _factory in (
     ("acceptance", "replan-draws", ReplanDraws, False),
     ("acceptance", "hold-out", HoldOut, False),
     ("acceptance", "rollout", Rollout, False),
+    ("acceptance", "saturation", Saturation, False),
+    ("gate", "pace", PaceGate, False),
     ("continuation", "hops", HopsContinuation, False),
     ("continuation", "plans", PlanContinuation, False),
     ("verdict", "best-total", BestTotal, False),
@@ -225,6 +229,7 @@ for _field, _group, _nullable in (
     ("terminal", "terminal", True),
     ("timing", "timing", True),
     ("repairs", "repairs", False),
+    ("gate", "gate", True),
 ):
     register_slot(Formulation, _field, _group, _nullable)
 register_slot(Lawnmower, "generator", "generator")
@@ -232,6 +237,8 @@ register_slot(TimeVarying, "information", "objective")
 register_slot(TimeVarying, "classification", "objective")
 register_slot(Rollout, "value", "objective", nullable=True)
 register_slot(Rollout, "candidates", "candidates", nullable=True)
+register_slot(Saturation, "saturated", "acceptance")
+register_slot(Saturation, "unsaturated", "acceptance")
 
 
 # ---------------------------------------------------------------------- old keys

@@ -423,7 +423,7 @@ def test_files_that_are_not_formulations(text, message, tmp_path, capsys):
 
 def test_a_catalogue_name_is_no_name_for_other_parts_but_the_same_parts_are_fine(tmp_path):
     text = formulation_io.dumps(formulations.get("classification-none"))
-    assert repr(_load(text, tmp_path)) == OLD["classification-none"]["repr"]
+    assert repr(_load(text, tmp_path)) == repr(old("classification-none"))
     with pytest.raises(ValueError, match="already a formulation with other parts"):
         _load(text.replace("horizon = 7", "horizon = 6"), tmp_path)
 

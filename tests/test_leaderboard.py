@@ -19,9 +19,10 @@ from ipp_opt.scenario import Scenario
 
 BUDGET_S = 30.0  # s: the grid is 0, 5, ..., 30; B/3, 2B/3, B = 10, 20, 30 s
 A, B, L = "information-local", "information-none", "lawnmower"
+C = "information-global"  # the check's study: 1 % above A's entropy
 SEEDS = tuple(range(8))
 NOISE = 5.0  # bits, sd of each formulation's own noise
-F1 = {A: 0.8, B: 0.6, L: 0.4}
+F1 = {A: 0.8, B: 0.6, L: 0.4, C: 0.8}
 WALLS = (0.1, 0.2, 0.3)  # s, every trial's replans: the median is 0.2
 
 
@@ -29,7 +30,7 @@ def _lawnmower(t):
     return 1000.0 - 10.0 * np.asarray(t)
 
 
-def _fake_sweep(out, factors, rng):
+def _fake_sweep(out, factors, rng, noise_sd=NOISE):
     """A sweep folder whose formulation f has entropy factors[f] * lawnmower + noise."""
     spec = sweep.SweepSpec.create(
         dataclasses.replace(Scenario(), budget_s=BUDGET_S), list(factors), SEEDS
@@ -40,7 +41,7 @@ def _fake_sweep(out, factors, rng):
         for f, k in factors.items():
             metrics = {m: [0.5] * len(t) for m in METRICS}
             metrics["t"] = t.tolist()
-            noise = 0.0 if f == L else rng.normal(0.0, NOISE, len(t))
+            noise = 0.0 if f == L else rng.normal(0.0, noise_sd, len(t))
             metrics["entropy_bits"] = (k * _lawnmower(t) + noise).tolist()
             metrics["f1"] = [F1[f]] * len(t)
             rec = {
@@ -150,3 +151,53 @@ def test_a_folder_that_is_neither_is_a_one_line_error(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "neither a suite study folder" in err
     assert main(["leaderboard", str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------- the check
+
+CLOSE_SD = 1.0  # bits: the check's study is quieter (a paired % difference's sd ≈ 0.3 %)
+
+
+@pytest.fixture(scope="module")
+def close(tmp_path_factory):
+    out = tmp_path_factory.mktemp("close")
+    _fake_sweep(out, {A: 0.7, C: 0.707, B: 0.9, L: 1.0}, np.random.default_rng(11), CLOSE_SD)
+    return out
+
+
+def test_the_check_finds_the_known_best_and_percentages(close):
+    row = leaderboard.check_rows(close, C, greedy=B)
+    times = np.array([10.0, 20.0, 30.0])
+    assert [row[f"best_{k}"] for k in ("B3", "2B3", "B")] == [A, A, A]
+    sd_pct = 100 * CLOSE_SD * np.sqrt(2) / (0.7 * _lawnmower(times))  # of one paired difference
+    for k, key in enumerate(("B3", "2B3", "B")):
+        half = row[f"pct_{key}_high"] - row[f"pct_{key}"]
+        assert row[f"pct_{key}"] == pytest.approx(1.0, abs=4 * sd_pct[k] / np.sqrt(len(SEEDS)))
+        # simultaneous: at least the pointwise t half-width of these 8 paired differences
+        assert half >= sps.t.ppf(0.975, len(SEEDS) - 1) * 0.5 * sd_pct[k] / np.sqrt(len(SEEDS))
+    assert row["f1_diff"] == pytest.approx(0.2) and row["within"]
+    assert not leaderboard.check_rows(close, C, tolerance=0.5, greedy=B)["within"]
+    # the best of the others is the candidate's bar: A against C is 1 % ahead
+    a = leaderboard.check_rows(close, A, greedy=B)
+    assert a["best_B"] == C and a["pct_B"] < 0 and a["within"]
+    # B is 29 % behind A, and a worse F1 than greedy's fails the check too
+    assert not leaderboard.check_rows(close, B, greedy=A)["within"]
+    low_f1 = leaderboard.check_rows(close, C, greedy=A)  # same F1: not shown worse
+    assert low_f1["f1_diff"] == pytest.approx(0.0) and low_f1["within"]
+
+
+def test_the_check_from_the_command_line(close, tmp_path, capsys):
+    args = ["leaderboard", str(close), "--out", str(tmp_path), "--check", C, "--greedy", B]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert f"{C} within 2 % of the best" in out and "check.csv" in out
+    with open(tmp_path / "check.csv") as fh:
+        (row,) = list(csv.DictReader(fh))
+    assert tuple(row) == leaderboard.CHECK_COLUMNS and row["within"] == "True"
+    assert f"## Check: {C} within 2 % of the best" in (tmp_path / "leaderboard.md").read_text()
+    assert main([*args, "--tolerance", "0.5"]) == 0
+    assert "NOT within 0.5 %" in capsys.readouterr().out
+    assert main(["leaderboard", str(close), "--out", str(tmp_path), "--check", "nope"]) == 2
+    assert "no finished trials of the candidate 'nope'" in capsys.readouterr().err
+    assert main([*args, "--tolerance", "-1"]) == 2
+    assert "tolerance" in capsys.readouterr().err

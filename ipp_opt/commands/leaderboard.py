@@ -16,12 +16,37 @@ def register(subparsers):
     )
     p.add_argument("dir", metavar="DIR", help="a suite study folder or a sweep folder")
     p.add_argument("--out", metavar="FOLDER", help="where to write (default: DIR)")
+    p.add_argument(
+        "--check",
+        metavar="NAME",
+        help="also check that formulation NAME is within --tolerance %% of the best at B/3, "
+        "2B/3 and B on every scenario (upper end of the paired simultaneous 95 %% band) with "
+        "F1 at B not shown worse than --greedy's; writes check.csv and a section of "
+        "leaderboard.md, and prints the verdict per scenario",
+    )
+    p.add_argument("--tolerance", type=float, default=2.0, metavar="PCT",
+                   help="the check's tolerance in %% (default 2)")  # fmt: skip
+    p.add_argument("--greedy", default="information-none-nlp", metavar="NAME",
+                   help="the check's F1 reference (default information-none-nlp)")  # fmt: skip
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ipp_opt.experiments import leaderboard
 
-    paths = leaderboard.write(args.dir, args.out)
+    paths = leaderboard.write(args.dir, args.out, args.check, args.tolerance, args.greedy)
     print("wrote " + ", ".join(str(p) for p in paths))
+    if args.check is not None:
+        import csv
+
+        with open(paths[-1], newline="") as fh:
+            checks = list(csv.DictReader(fh))
+        for c in checks:
+            verdict = "within" if c["within"] == "True" else "NOT within"
+            highs = ", ".join(
+                f"{t} {float(c[f'pct_{k}_high']):+.1f} %"
+                for t, k in (("B/3", "B3"), ("2B/3", "2B3"), ("B", "B"))
+            )
+            print(f"{c['scenario']}: {args.check} {verdict} {args.tolerance:g} % of the best "
+                  f"(upper ends {highs})")  # fmt: skip
     return 0

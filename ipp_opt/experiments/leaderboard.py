@@ -26,7 +26,10 @@ import numpy as np
 
 from ipp_opt._files import atomic_write_text
 
-__all__ = ["COLUMNS", "FRACTIONS", "mean_ranks", "scenario_rows", "study_folders", "write"]
+__all__ = [
+    "CHECK_COLUMNS", "COLUMNS", "FRACTIONS", "check_rows", "mean_ranks", "scenario_rows",
+    "study_folders", "write",
+]  # fmt: skip
 
 REFERENCE = "lawnmower"
 FRACTIONS = (1 / 3, 2 / 3, 1.0)  # of the budget
@@ -41,6 +44,15 @@ COLUMNS = (
     "f1_B", "replan_median_s", "rank",
 )  # fmt: skip
 _KEYS = ("B3", "2B3", "B")
+TOLERANCE_PCT = 2.0  # the check's default: within 2 % of the best at every time
+GREEDY = "information-none-nlp"  # the check's default F1 reference
+CHECK_COLUMNS = (
+    "scenario", "candidate", "n",
+    "best_B3", "pct_B3", "pct_B3_high",
+    "best_2B3", "pct_2B3", "pct_2B3_high",
+    "best_B", "pct_B", "pct_B_high",
+    "greedy", "f1_diff", "f1_diff_high", "within",
+)  # fmt: skip
 
 
 def study_folders(path) -> dict[str, Path]:
@@ -124,6 +136,61 @@ def scenario_rows(folder, scenario: str = "") -> list[dict]:
     return rows
 
 
+def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TOLERANCE_PCT,
+               greedy: str = GREEDY) -> dict:  # fmt: skip
+    """Is ``candidate`` within ``tolerance`` % of the best at B/3, 2B/3 and B, with F1 at B
+    no worse than ``greedy``'s, on the sweep folder ``folder``?
+
+    At each time the best is the other formulation with the lowest mean entropy there
+    (lawnmower included). ``pct_*``: the mean paired difference of entropy to it, in % of
+    its mean; ``pct_*_high``: the upper end of a 95 % band simultaneous over the three
+    times (:func:`~ipp_opt.experiments.stats.sup_t_band`, fixed seed). ``f1_diff``: the
+    mean paired difference of F1 at B to ``greedy``'s, ``f1_diff_high`` the upper end of
+    its 95 % t-interval (NaN without ``greedy``). ``within``: every ``pct_*_high <=
+    tolerance`` and ``f1_diff_high >= 0`` (F1 not shown worse). Needs n >= 2 seeds."""
+    from scipy import stats as sps
+
+    from ipp_opt.experiments.compare import paired_curves
+    from ipp_opt.experiments.stats import sup_t_band
+    from ipp_opt.experiments.trials import read_settings, read_trials
+
+    spec = read_settings(folder)
+    trials = read_trials(folder, spec)
+    ok = {f for (f, _), r in trials.items() if r["status"] == "ok"}
+    names = [f for f in spec.formulations if f in ok]
+    if candidate not in names:
+        raise ValueError(f"{folder}: no finished trials of the candidate {candidate!r}")
+    others = [f for f in names if f != candidate]
+    if not others:
+        raise ValueError(f"{folder}: nothing to check {candidate!r} against")
+    pc = paired_curves([folder], names, "entropy_bits")
+    if len(pc.seeds) < 2:
+        raise ValueError(f"{folder}: the check needs at least 2 seeds every formulation finished")
+    budget = float(pc.grid[-1])
+    idx = [int(np.argmin(np.abs(pc.grid - fr * budget))) for fr in FRACTIONS]
+    cand = pc.values[candidate][:, idx]
+    best = [min(others, key=lambda f, k=k: pc.values[f][:, i].mean()) for k, i in enumerate(idx)]
+    ref = np.column_stack([pc.values[b][:, i] for b, i in zip(best, idx, strict=True)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pct = 100.0 * (cand - ref) / ref.mean(axis=0)
+    pct = np.where(np.isfinite(pct), pct, 0.0)
+    mean, _, high, _ = sup_t_band(pct, np.random.default_rng(BAND_SEED))
+    row = {"scenario": scenario or Path(folder).resolve().name, "candidate": candidate,
+           "n": len(pc.seeds), "greedy": greedy if greedy in names else ""}  # fmt: skip
+    for k, key in enumerate(_KEYS):
+        row[f"best_{key}"] = best[k]
+        row[f"pct_{key}"], row[f"pct_{key}_high"] = float(mean[k]), float(high[k])
+    row["f1_diff"] = row["f1_diff_high"] = math.nan
+    if row["greedy"] and greedy != candidate:
+        f1 = paired_curves([folder], [candidate, greedy], "f1")
+        d = f1.values[candidate][:, -1] - f1.values[greedy][:, -1]
+        half = sps.t.ppf(0.975, d.size - 1) * d.std(ddof=1) / math.sqrt(d.size)
+        row["f1_diff"], row["f1_diff_high"] = float(d.mean()), float(d.mean() + half)
+    f1_ok = math.isnan(row["f1_diff_high"]) or row["f1_diff_high"] >= 0.0
+    row["within"] = bool(all(row[f"pct_{k}_high"] <= tolerance for k in _KEYS) and f1_ok)
+    return row
+
+
 def mean_ranks(rows: list[dict]) -> list[tuple[str, float, int]]:
     """``(formulation, mean rank, scenarios)`` over the suite, best first."""
     by: dict[str, list[float]] = {}
@@ -190,6 +257,39 @@ def _markdown(rows, folders) -> str:
     return "\n".join(text) + "\n"
 
 
+def _check_markdown(checks, tolerance) -> list[str]:
+    name = checks[0]["candidate"]
+    held = sum(c["within"] for c in checks)
+    text = [
+        "",
+        f"## Check: {name} within {tolerance:g} % of the best",
+        "",
+        f"Within on {held} of {len(checks)} scenario(s). Per time, the best other formulation "
+        f"and {name}'s mean paired difference to it in % of its mean entropy [upper end of a "
+        "95 % band simultaneous over the three times]; F1 at B minus the greedy "
+        "reference's [upper end of its 95 % interval]; *within*: every upper end at most "
+        f"{tolerance:g} % and F1 not shown worse.",
+        "",
+        "| scenario | n | B/3 | 2B/3 | B | F1 − greedy's | within |",
+        "|---|---:|---|---|---|---|---|",
+    ]
+    for c in checks:
+        cells = [
+            f"{c[f'pct_{k}']:+.1f} % [{c[f'pct_{k}_high']:+.1f}] vs {c[f'best_{k}']}" for k in _KEYS
+        ]
+        f1 = (
+            f"{c['f1_diff']:+.3f} [{c['f1_diff_high']:+.3f}] vs {c['greedy']}"
+            if c["greedy"] and not math.isnan(c["f1_diff"])
+            else "–"
+        )
+        text.append(
+            f"| {c['scenario']} | {c['n']} | "
+            + " | ".join(cells)
+            + f" | {f1} | {'yes' if c['within'] else '**no**'} |"
+        )
+    return text
+
+
 def plot(rows, folders, path) -> None:
     """``leaderboard.png``: the entropy ratio to the lawnmower at B, scenario x
     formulation, and the mean ranks."""
@@ -221,20 +321,36 @@ def plot(rows, folders, path) -> None:
     tmp.replace(path)
 
 
-def write(study, out=None) -> tuple[Path, Path, Path]:
+def write(study, out=None, check: str | None = None, tolerance: float = TOLERANCE_PCT,
+          greedy: str = GREEDY) -> tuple[Path, ...]:  # fmt: skip
     """Write ``leaderboard.md``, ``.csv`` and ``.png`` of the study folder ``study`` into
-    ``out`` (default: ``study``); returns their paths."""
+    ``out`` (default: ``study``); with ``check`` (a formulation's label) also
+    ``check.csv`` and a check section in the Markdown (:func:`check_rows` per scenario).
+    Returns the paths written."""
+    if not (isinstance(tolerance, (int, float)) and 0.0 <= tolerance < math.inf):
+        raise ValueError(f"tolerance must be a finite percentage >= 0, got {tolerance!r}")
     folders = study_folders(study)
-    rows = []
+    rows, checks = [], []
     for name, folder in folders.items():
         try:
             rows += scenario_rows(folder, name)
+            if check is not None:
+                checks.append(check_rows(folder, check, name, tolerance, greedy))
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
     out = Path(study if out is None else out)
     out.mkdir(parents=True, exist_ok=True)
     md, csv, png = (out / f"leaderboard.{x}" for x in ("md", "csv", "png"))
     atomic_write_text(csv, _csv(rows))
-    atomic_write_text(md, _markdown(rows, folders))
+    text = _markdown(rows, folders)
+    paths: tuple[Path, ...] = (md, csv, png)
+    if checks:
+        text += "\n".join(_check_markdown(checks, tolerance)) + "\n"
+        lines = [",".join(CHECK_COLUMNS)]
+        lines += [",".join(str(c[k]) if isinstance(c[k], str | bool) else _num(c[k])
+                           for k in CHECK_COLUMNS) for c in checks]  # fmt: skip
+        atomic_write_text(out / "check.csv", "\n".join(lines) + "\n")
+        paths += (out / "check.csv",)
+    atomic_write_text(md, text)
     plot(rows, folders, png)
-    return md, csv, png
+    return paths

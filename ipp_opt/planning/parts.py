@@ -182,6 +182,17 @@ class Optimiser(Protocol):
 
 
 @runtime_checkable
+class OptimiserGate(Protocol):
+    """Decides, before the optimiser runs, whether this replan is worth optimising
+    (:mod:`ipp_opt.planning.saturation`); without one the optimiser always runs."""
+
+    def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
+        """``(run the optimiser?, numbers for the replan record)`` from the replan's
+        context and greedy's scored :class:`~ipp_opt.planning.evaluation.Candidate`."""
+        ...
+
+
+@runtime_checkable
 class AcceptanceRule(Protocol):
     """Chooses the plan to fly among the flyable candidates
     (:mod:`ipp_opt.planning.acceptance`)."""

@@ -44,6 +44,7 @@ from ipp_opt.planning.parts import (
     Objective,
     OptimisationProblem,
     Optimiser,
+    OptimiserGate,
     Refinement,
     RepairSteps,
     Retimer,
@@ -171,6 +172,10 @@ class Formulation:
         default) skips it.
     repairs : :class:`~ipp_opt.planning.flyable.Repairs`, the flyable-plan repairs
         and their order (default: scale, stretch, densify, qp).
+    gate : optional :class:`~ipp_opt.planning.parts.OptimiserGate` asked before the
+        optimiser runs, e.g. :class:`~ipp_opt.planning.saturation.PaceGate` (optimise
+        only when the budget left cannot clear the map at greedy's pace); ``None``
+        (the default) always optimises.
     """
 
     name: str = "time-varying-global"
@@ -188,6 +193,7 @@ class Formulation:
     terminal: TerminalFactory | None = None
     timing: Timing | None = None
     repairs: RepairSteps = field(default_factory=Repairs)
+    gate: OptimiserGate | None = None
 
     def __post_init__(self):
         if self.gain not in GAIN_MODELS:
@@ -245,7 +251,9 @@ class Formulation:
         ev = self._evaluator(context, vps)
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}
-        best = self._optimise(ev, vps, greedy, rng, status, context.lattice)
+        best = greedy
+        if self.gate is None or self._gate_opens(context, greedy, status):
+            best = self._optimise(ev, vps, greedy, rng, status, context.lattice)
         if self.refine is not None:  # gradient refinement on a smooth surrogate
             best = self._refine(context, ev, best, status)
         final, knot_of, before = self._flown(context, ev, greedy, best, status)
@@ -366,6 +374,14 @@ class Formulation:
         )
         terminal = self.terminal(context.lattice) if self.terminal is not None else None
         return PathEvaluator(context, sim, terminal=terminal, time_shape=shape)
+
+    def _gate_opens(self, context: ReplanContext, greedy, status: dict) -> bool:
+        """Ask the gate; a closed gate records ``optimiser = "gated"``."""
+        opens, info = self.gate.opens(context, greedy)
+        status.update(info)
+        if not opens:
+            status["optimiser"] = "gated"
+        return bool(opens)
 
     def _optimise(self, ev, vps, greedy, rng, status, lattice):
         """The optimiser's candidate (``greedy`` if there is none or it found nothing)."""

@@ -1,0 +1,122 @@
+"""An acceptance rule that asks first whether the mission is short of time or of work.
+
+Two regimes need opposite rules (docs/suite.md):
+
+- *saturated*: the budget left could remove all the value left on the map at the
+  pace greedy plans gain it now (a small field, a long budget). Plans that gain
+  faster now can leave the map fragmented and the rest of the mission poorer, so a
+  rule that looks at the whole rest of the mission (a :class:`Rollout` with a
+  dominance verdict) is needed to fly anything but greedy's plan;
+- *unsaturated*: the budget will run out with value still on the map (a large field,
+  a fast mission). The mission then gains what its plans gain per second until the
+  end, and the plan with the higher rate is the better one (the seed's rule).
+
+:class:`Saturation` measures the ratio
+
+    pace = (greedy's utility, value/s) × (budget left, s) / (value left on the map)
+
+where the value left is the scoring objective's cell value summed over the map (bits
+of entropy for the information objective, unclassified cells for classification),
+and hands the choice to ``saturated`` when ``pace >= threshold`` and to ``unsaturated``
+otherwise. ``threshold = 1`` is the ratio's natural unit: the budget left, at today's
+pace, exactly clears the map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ipp_opt.planning.acceptance import (
+    Dominance,
+    EveryImage,
+    PlanContinuation,
+    ReplanDraws,
+    Rollout,
+    Shrink,
+)
+from ipp_opt.planning.context import ReplanContext
+
+
+def _dominance_every() -> Rollout:
+    """The rollout of ``information-global-dominant-every-nlp``: greedy plans to the
+    budget, the optimised (or a shrunk) plan only if never behind after any image."""
+    return Rollout(
+        continuation=PlanContinuation(),
+        verdict=Dominance(checks=EveryImage()),
+        candidates=Shrink(),
+    )
+
+
+def pace(context: ReplanContext, candidates: dict) -> float:
+    """The saturation ratio (dimensionless, ≥ 0; ``inf`` when no value is left): the
+    value greedy's plan gains per second (its utility; the best candidate's if greedy's
+    could not be flown) times the budget left, over the value left on the map."""
+    grid = context.grid
+    values = np.asarray(context.cell_value(grid.logodds), dtype=float)
+    left = float(values[grid.inside].sum() if grid.inside is not None else values.sum())
+    ref = candidates["greedy"] if "greedy" in candidates else max(
+        candidates.values(), key=lambda c: c.utility
+    )
+    rate = max(float(ref.utility), 0.0)
+    if left <= 0.0:
+        return float("inf")
+    return rate * float(context.remaining_s) / left
+
+
+def _check_threshold(t) -> None:
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not (0.0 < t < np.inf):
+        raise ValueError(f"threshold must be a positive number, got {t!r}")
+
+
+@dataclass(frozen=True)
+class PaceGate:
+    """Run the optimiser only while :func:`pace` ``< threshold`` (default 1): while the
+    budget left cannot clear the map at greedy's pace, faster plans are worth their
+    compute; on a saturated map greedy's plan is flown without optimising (the cheap
+    twin of a dominance rule, which on such maps flies greedy's plan nearly always)."""
+
+    threshold: float = 1.0
+
+    def __post_init__(self):
+        _check_threshold(self.threshold)
+
+    def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
+        p = pace(context, {"greedy": greedy})
+        return p < self.threshold, {"saturation_pace": p}
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """``saturated`` when :func:`pace` ``>= threshold``, else ``unsaturated``.
+
+    ``saturated`` / ``unsaturated``: acceptance rules (default: the dominance-every
+    :class:`Rollout` and the seed's :class:`ReplanDraws`). ``threshold``: a positive
+    number (default 1: the budget left clears the map at greedy's pace). The further
+    candidates offered are ``saturated``'s (a choice by ``unsaturated`` sees them too).
+    The replan record gets ``saturation_pace`` and the chosen rule's numbers.
+    """
+
+    saturated: object = field(default_factory=_dominance_every)
+    unsaturated: object = field(default_factory=ReplanDraws)
+    threshold: float = 1.0
+
+    def __post_init__(self):
+        _check_threshold(self.threshold)
+        for name in ("saturated", "unsaturated"):
+            rule = getattr(self, name)
+            if not callable(getattr(rule, "choose", None)):
+                raise ValueError(
+                    f"acceptance.{name} must be an acceptance rule (with choose), got {rule!r}"
+                )
+
+    def choose(self, context: ReplanContext, candidates: dict) -> tuple[str, dict]:
+        p = pace(context, candidates)
+        rule = self.saturated if p >= self.threshold else self.unsaturated
+        label, info = rule.choose(context, candidates)
+        return label, {"saturation_pace": p, **info}
+
+    def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
+        """``saturated``'s further candidates (waypoints (H, 3), m, by label)."""
+        return self.saturated.extra_candidates(greedy, optimised)

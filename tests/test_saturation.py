@@ -1,0 +1,177 @@
+"""The saturation pace, the optimiser gate and the saturation acceptance rule (issue #20
+[Suite]: a formulation that adapts to the field and the budget left).
+
+The pace is checked against a hand computation on fresh and partly observed maps (the
+value left is the map's entropy in bits, or its unclassified cells), the gate's decision
+at the threshold exactly, and the planner's use of it by spies: a closed gate never calls
+the optimiser, an open one does; the acceptance rule hands the choice to the rule its
+regime names."""
+
+from __future__ import annotations
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import formulations
+from ipp_opt import OccupancyGrid, Scenario
+from ipp_opt.belief import entropy_bits
+from ipp_opt.formulation_io import from_table, to_table
+from ipp_opt.planning.acceptance import ReplanDraws
+from ipp_opt.planning.context import ReplanContext
+from ipp_opt.planning.objectives import Classification, Information
+from ipp_opt.planning.saturation import PaceGate, Saturation, pace
+from ipp_opt.trajectory import BoundaryState
+
+SCEN = Scenario()
+
+
+def context(grid, t=0.0, objective=None, scenario=SCEN):
+    return ReplanContext(scenario, grid, BoundaryState(np.array([25.0, 25.0, 20.0])), t, 1.0,
+                         objective=objective or Information())  # fmt: skip
+
+
+def cand(utility):
+    return SimpleNamespace(utility=float(utility))
+
+
+def test_pace_on_a_fresh_map_is_rate_times_budget_over_the_maps_bits():
+    grid = OccupancyGrid(SCEN.field.shape)  # prior 0.5: one bit a cell
+    ctx = context(grid, t=100.0)
+    n = grid.n_map_cells
+    got = pace(ctx, {"greedy": cand(40.0), "optimised": cand(90.0)})
+    assert got == pytest.approx(40.0 * (SCEN.budget_s - 100.0) / n, rel=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.floats(0.0, 200.0),
+    st.floats(0.0, 299.0),
+)
+def test_pace_equals_a_hand_computation_on_random_beliefs(seed, rate, t):
+    rng = np.random.default_rng(seed)
+    grid = OccupancyGrid((20, 30), logodds=rng.normal(0.0, 3.0, (20, 30)))
+    ctx = context(grid, t=t)
+    want = rate * (SCEN.budget_s - t) / float(entropy_bits(grid.logodds).sum())
+    assert pace(ctx, {"greedy": cand(rate)}) == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+def test_pace_counts_unclassified_cells_for_the_classification_objective():
+    lo = np.zeros((10, 10))
+    lo[:, :4] = 5.0  # 40 classified weed cells, 60 unclassified at p = 0.5
+    ctx = context(OccupancyGrid((10, 10), logodds=lo), objective=Classification())
+    assert pace(ctx, {"greedy": cand(3.0)}) == pytest.approx(3.0 * SCEN.budget_s / 60.0)
+
+
+def test_pace_without_greedy_uses_the_best_candidate_and_a_cleared_map_is_saturated():
+    grid = OccupancyGrid(SCEN.field.shape)
+    ctx = context(grid)
+    both = pace(ctx, {"optimised": cand(10.0), "optimised-0.5": cand(20.0)})
+    assert both == pytest.approx(20.0 * SCEN.budget_s / grid.n_map_cells)
+    assert pace(ctx, {"greedy": cand(-5.0)}) == 0.0  # a losing plan gains nothing
+    cleared = OccupancyGrid(SCEN.field.shape, logodds=np.full(SCEN.field.shape, 1e3))
+    assert pace(context(cleared, objective=Classification()), {"greedy": cand(1.0)}) == np.inf
+
+
+def test_the_gate_opens_strictly_below_its_threshold():
+    grid = OccupancyGrid(SCEN.field.shape)
+    n = grid.n_map_cells
+    rate = n / SCEN.budget_s  # pace exactly 1 at t = 0
+    ctx = context(grid)
+    assert PaceGate().opens(ctx, cand(rate)) == (False, {"saturation_pace": 1.0})
+    opens, info = PaceGate().opens(ctx, cand(rate * 0.999))
+    assert opens and info["saturation_pace"] == pytest.approx(0.999)
+    assert PaceGate(threshold=2.0).opens(ctx, cand(rate * 1.5))[0]
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), True, "1"])
+def test_bad_thresholds_are_named(bad):
+    with pytest.raises(ValueError, match="threshold"):
+        PaceGate(threshold=bad)
+    with pytest.raises(ValueError, match="threshold"):
+        Saturation(threshold=bad)
+
+
+def test_saturation_needs_acceptance_rules():
+    with pytest.raises(ValueError, match="acceptance.saturated"):
+        Saturation(saturated="rollout")
+
+
+class Spy:
+    """An acceptance rule that records its calls and picks a fixed label."""
+
+    def __init__(self, label):
+        self.label, self.calls = label, 0
+
+    def choose(self, context, candidates):
+        self.calls += 1
+        return self.label, {"spy": self.label}
+
+    def extra_candidates(self, greedy, optimised):
+        return {"half": (greedy + optimised) / 2}
+
+
+def test_saturation_hands_the_choice_to_the_rule_of_its_regime():
+    grid = OccupancyGrid(SCEN.field.shape)
+    rate = grid.n_map_cells / SCEN.budget_s
+    sat, uns = Spy("greedy"), Spy("optimised")
+    rule = Saturation(saturated=sat, unsaturated=uns)
+    label, info = rule.choose(context(grid), {"greedy": cand(2 * rate), "optimised": cand(1)})
+    assert (label, sat.calls, uns.calls) == ("greedy", 1, 0)
+    assert info == {"saturation_pace": pytest.approx(2.0), "spy": "greedy"}
+    label, info = rule.choose(context(grid), {"greedy": cand(rate / 2), "optimised": cand(1)})
+    assert (label, sat.calls, uns.calls) == ("optimised", 1, 1)
+    w = np.ones((2, 3))
+    assert set(rule.extra_candidates(w, 3 * w)) == {"half"}  # the saturated rule's
+
+
+class CountingOptimiser:
+    """Wraps an optimiser and counts its calls."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, 0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def minimise(self, problem):
+        self.calls += 1
+        return self.inner.minimise(problem)
+
+
+@pytest.mark.parametrize("t, opens", [(0.0, False), (285.0, True)])
+def test_the_planner_skips_the_optimiser_when_the_gate_is_closed(t, opens):
+    """At the start of the seed's mission the map is saturated (pace ≈ 1.9: the budget
+    clears it at greedy's pace); 15 s before the end it is not."""
+    base = formulations.get("information-global-nlp")
+    opt = CountingOptimiser(dataclasses.replace(base.optimiser, popsize=4, iterations=2))
+    f = dataclasses.replace(base, optimiser=opt, gate=PaceGate())
+    grid = SCEN.belief()
+    state = BoundaryState(SCEN.start.position)
+    plan = f.plan(SCEN, grid, state, t, 1.0, np.random.default_rng(3))
+    p = plan.status["saturation_pace"]
+    assert (p < 1.0) == opens and opt.calls == int(opens)
+    assert (plan.status["optimiser"] == "gated") == (not opens)
+    if not opens:  # greedy's plan, flown as without a gate
+        ungated = dataclasses.replace(f, gate=None, optimiser=None)
+        ref = ungated.plan(SCEN, grid, state, t, 1.0, np.random.default_rng(3))
+        assert np.array_equal(plan.waypoints, ref.waypoints)
+
+
+def test_gate_and_saturation_round_trip_through_toml():
+    f = dataclasses.replace(
+        formulations.get("information-global-nlp"),
+        name="gated",
+        gate=PaceGate(threshold=0.8),
+        acceptance=Saturation(unsaturated=ReplanDraws(), threshold=1.5),
+    )
+    table = to_table(f)
+    assert table["gate"] == {"kind": "pace", "threshold": 0.8}
+    assert table["acceptance"]["kind"] == "saturation"
+    back = from_table(table)
+    assert to_table(back) == table
