@@ -29,6 +29,7 @@ from ipp_opt.planning.acceptance import (
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying
 from ipp_opt.planning.planner import Formulation
 from ipp_opt.planning.refine import SurrogateRefinement
+from ipp_opt.planning.saturation import PaceGate, Saturation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -43,6 +44,7 @@ SLOTS = {
     "terminal": parts.TerminalFactory,
     "timing": parts.Timing,
     "repairs": parts.RepairSteps,
+    "gate": parts.OptimiserGate,
 }
 
 
@@ -108,6 +110,8 @@ def test_the_part_classes_satisfy_their_protocols():
     for objective in (Information(), Classification(), TimeVarying()):
         _check(objective, parts.Objective)
     _check(SurrogateRefinement(), parts.Refinement)
+    _check(PaceGate(), parts.OptimiserGate)
+    _check(Saturation(), parts.AcceptanceRule)
 
 
 def test_every_acceptance_rule_offers_extra_candidates():
