@@ -62,10 +62,15 @@ def section() -> str:
     return rest.split("\n## ", 1)[0]
 
 
+def table() -> str:
+    """The section's first table (its subsections hold other tables)."""
+    return section().split("\n### ", 1)[0]
+
+
 def rows() -> dict[str, list[str]]:
     """{setting: [paper, ours, why, effect]} from the section's table."""
     out = {}
-    for line in section().splitlines():
+    for line in table().splitlines():
         if not line.startswith("| ") or line.startswith("| setting") or line.startswith("|---"):
             continue
         cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]]
