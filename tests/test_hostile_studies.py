@@ -165,8 +165,8 @@ CLI_CASES = [
     ),
     Case(
         "s-other-seeds",
-        S(*STUDY[:2], "--seeds", "0-2", *STUDY[4:], "--out", "study"),
-        words=("different settings", "seeds: 0-1 there, 0-2 asked"),
+        S(*STUDY[:2], "--seeds", "1-2", *STUDY[4:], "--out", "study"),
+        words=("different settings", "seeds: 0-1 there, 1-2 asked"),
     ),
     Case(
         "s-summarise-not-a-sweep",

@@ -198,8 +198,27 @@ def test_different_settings_are_refused(reference, capsys):
     with pytest.raises(ValueError, match="scenario"):
         other = dataclasses.replace(_spec(), scenario_toml=scenario_io.dumps(Scenario()))
         sweep.prepare(reference, other)
-    with pytest.raises(ValueError, match="seeds: 0-2 there, 0-3 asked"):
-        sweep.prepare(reference, _spec(seeds=(0, 1, 2, 3)))
+    with pytest.raises(ValueError, match="seeds: 0-2 there, 1-3 asked"):
+        sweep.prepare(reference, _spec(seeds=(1, 2, 3)))
+    with pytest.raises(ValueError, match="seeds: 0-2 there, 0-1 asked"):
+        sweep.prepare(reference, _spec(seeds=(0, 1)))
+
+
+def test_a_sweep_grows_by_seeds_after_the_recorded_ones(reference, tmp_path):
+    """0-2 now, 0-4 later: the finished trials are kept, only the new seeds run, and
+    the sweep records that it was extended."""
+    out = tmp_path / "grown"
+    shutil.copytree(reference, out)
+    before = _trial_files(out)
+    report = sweep.run_sweep(out, _spec(seeds=(0, 1, 2, 3, 4)), sweep.Backend("local", 1),
+                             progress=False)  # fmt: skip
+    assert report.computed == 2 * len(NAMES) and report.skipped == len(before)
+    after = _trial_files(out)
+    assert {p: after[p] for p in before} == before  # not rewritten
+    settings = json.loads((out / "sweep.json").read_text())
+    assert settings["seeds"] == [0, 1, 2, 3, 4]
+    assert settings["extended"] == [{"seeds_before": 3, "seeds_after": 5}]
+    assert sweep.read_settings(out).seeds == (0, 1, 2, 3, 4)
 
 
 BAD_OPTIONS = [

@@ -168,11 +168,19 @@ def _reads_as(recorded: str | None, now: str | None) -> bool:
         return False
 
 
+def _extends(stored, asked) -> bool:
+    """True when the seeds ``asked`` are the ``stored`` ones followed by new ones (a sweep
+    grown in sittings: 0-9 now, 0-49 later)."""
+    stored, asked = list(stored), list(asked)
+    return len(asked) > len(stored) and asked[: len(stored)] == stored
+
+
 def check_resume(out, spec: SweepSpec, allow_version_change: bool = False) -> list:
     """Check, writing nothing, that ``spec`` may run into ``out`` (:func:`check_out`; the
     settings of a sweep already there must match, and so must its package versions
-    unless ``allow_version_change``).  Returns the version changes, ``(package,
-    recorded, installed)`` triples."""
+    unless ``allow_version_change``; the seeds may extend the recorded ones, the new ones
+    after them).  Returns the version changes, ``(package, recorded, installed)``
+    triples."""
     from ipp_opt.scenario_io import same
 
     out = check_out(out)
@@ -187,7 +195,7 @@ def check_resume(out, spec: SweepSpec, allow_version_change: bool = False) -> li
             f"formulations: {','.join(stored.formulations)} there, "
             f"{','.join(spec.formulations)} asked"
         )
-    if stored.seeds != spec.seeds:
+    if stored.seeds != spec.seeds and not _extends(stored.seeds, spec.seeds):
         diffs.append(f"seeds: {_seed_text(stored.seeds)} there, {_seed_text(spec.seeds)} asked")
     was, now = stored.parts(), spec.parts()
     if was is not None and now is not None and stored.formulations == spec.formulations:
@@ -228,7 +236,16 @@ def prepare(out, spec: SweepSpec, allow_version_change: bool = False) -> SweepSp
     check_resume(out, spec, allow_version_change)
     path = out / "sweep.json"
     if path.exists():
-        return read_settings(out)
+        stored = read_settings(out)
+        if _extends(stored.seeds, spec.seeds):  # grow the sweep: the new seeds after
+            settings = read_settings_json(out)
+            settings.setdefault("extended", []).append(
+                {"seeds_before": len(stored.seeds), "seeds_after": len(spec.seeds)}
+            )
+            settings["seeds"] = list(spec.seeds)
+            atomic_write_text(path, json.dumps(settings, indent=2) + "\n")
+            return read_settings(out)
+        return stored
     out.mkdir(parents=True, exist_ok=True)
     settings = {
         "schema": SWEEP_SCHEMA,
