@@ -38,10 +38,13 @@ from ipp_opt.planning.acceptance import Dominance, EveryImage, PlanContinuation,
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower
 from ipp_opt.planning.flyable import NLPTiming
+from ipp_opt.planning.lattice import FootprintLattice
 from ipp_opt.planning.objectives import Classification, Information, TimeVarying
 from ipp_opt.planning.planner import Formulation
+from ipp_opt.planning.saturation import PaceGate
 
 __all__ = [
+    "RECOMMENDED",
     "catalogue",
     "describe",
     "from_file",
@@ -59,6 +62,9 @@ __all__ = [
 
 ENTRY_POINT_GROUP = "ipp_opt.plugins"
 CATALOGUE_DIR = "catalogue"
+RECOMMENDED = "information-paced-nlp"
+"""The formulation ``ipp-opt mission`` and ``make demo`` fly without ``--formulation``
+(docs/suite.md has the evidence)."""
 TRUST = {"radius": 2.0, "sigma": (1.0, 1.0, 1.0), "popsize": 8, "iterations": 20}
 """CMA-ES within 2 m of the greedy plan, with a quarter of the evaluations."""
 
@@ -150,6 +156,9 @@ for _name, _doc, _factory in (
      _adaptive("information-global-dominant-every-nlp", Information,
                lambda: CMAES(scope="global", **TRUST), timing=NLPTiming,
                acceptance=_dominant_every)),
+    (RECOMMENDED, "default: footprint lattice; global CMA-ES when not saturated",
+     _adaptive(RECOMMENDED, Information, CMAES, timing=NLPTiming, lattice=FootprintLattice,
+               gate=PaceGate)),
     ("lawnmower", "boustrophedon coverage at 8.66 m, lanes one footprint apart",
      Lawnmower),
 ):  # fmt: skip

@@ -45,7 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BEFORE = json.loads((ROOT / "tests" / "data" / "formulations_before_parts.json").read_text())
 OLD = BEFORE["formulations"]  # name -> {"repr", "description"} of the old registry's 42
 RECOMMENDED = ("information-none-nlp", "information-local-trust-nlp",
-               "information-global-dominant-every-nlp")  # fmt: skip
+               "information-global-dominant-every-nlp", formulations.RECOMMENDED)  # fmt: skip
+NEW = {formulations.RECOMMENDED}  # presets added since the old registry's 42
 SEED_STUDY = ("information-local", "classification-local", "time-varying-none",
               "time-varying-local", "time-varying-global", "lawnmower")  # fmt: skip
 LINE = 100  # characters of a listing line
@@ -65,10 +66,11 @@ def old(name):
 def test_the_names_are_the_old_registrys():
     # (other tests in this process may have registered names of their own)
     plugins = set(formulations.registered()) - set(formulations.presets())
-    assert set(formulations.names()) - plugins == set(OLD)
+    assert set(formulations.names()) - plugins == set(OLD) | NEW
     assert len(formulations.presets()) <= 12
     assert set(formulations.presets()) >= {*SEED_STUDY, *RECOMMENDED}
     assert set(formulations.catalogue()) == set(OLD) - set(formulations.presets())
+    assert formulations.RECOMMENDED in formulations.presets()
     assert formulations.names()[: len(formulations.presets())] == formulations.presets()
 
 
@@ -98,6 +100,18 @@ def test_show_prints_a_table_that_runs_as_the_same_formulation(name, tmp_path, c
     path = tmp_path / "f.toml"
     path.write_text(out)
     assert repr(formulations.from_file(path)) == repr(old(name))
+
+
+@pytest.mark.parametrize("name", sorted(NEW))
+def test_a_new_preset_reads_back_as_itself(name, tmp_path, capsys):
+    f = formulations.get(name)
+    text = formulation_io.dumps(f)
+    assert repr(formulation_io.loads(text)) == repr(f)
+    assert main(["formulations", "show", name]) == 0
+    path = tmp_path / "f.toml"
+    path.write_text(capsys.readouterr().out)
+    back = formulations.from_file(path)
+    assert repr(back) == repr(f) and formulation_io.to_table(back) == formulation_io.to_table(f)
 
 
 def test_the_catalogue_files_are_short_and_named_by_their_file():

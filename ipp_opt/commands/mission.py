@@ -78,8 +78,9 @@ def register(subparsers):
     which = p.add_mutually_exclusive_group()
     which.add_argument(
         "--formulation",
-        default="time-varying-global",
-        help="named formulation (see `ipp-opt formulations`; default %(default)s)",
+        default=None,
+        help="named formulation (see `ipp-opt formulations`; default: the recommended "
+        "information-paced-nlp, docs/suite.md)",
     )
     which.add_argument(
         "--formulation-file",
@@ -217,7 +218,7 @@ def read_formulation(args):
 
     if getattr(args, "formulation_file", None):
         return formulations.from_file(args.formulation_file)
-    return formulations.get(args.formulation)
+    return formulations.get(args.formulation or formulations.RECOMMENDED)
 
 
 def marker_text() -> str:

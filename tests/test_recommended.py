@@ -1,0 +1,59 @@
+"""The recommended formulation is the default, and its flown plans are near TOPP-RA's
+minimum time (issue #19 [Parts] item 3).
+
+TOPP-RA's minimum duration along each flown plan's path (``toppra_min_duration_s`` in
+the replan record, an independent time-optimal parameterisation of the same geometry
+under the same speed and acceleration limits) is the reference: the flown plans of the
+default mission (the seed paper's scenario, seed 0, what ``make demo`` flies) take at
+most 1.3 times it, in total and on average per plan."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import formulations
+from ipp_opt import Scenario
+from ipp_opt.cli import main
+from ipp_opt.planning.mission import run_mission
+from ipp_opt.planning.saturation import PaceGate
+
+GAP = 1.3  # flown duration over TOPP-RA's minimum, at most
+
+
+def test_mission_without_a_formulation_flies_the_recommended_one(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["mission", "--budget", "15", "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["formulation"] == formulations.RECOMMENDED
+    with pytest.raises(SystemExit):
+        main(["mission", "--help"])
+    assert formulations.RECOMMENDED in capsys.readouterr().out.replace("\n", " ")
+
+
+def test_the_recommended_formulation_is_a_preset_with_its_parts():
+    f = formulations.get(formulations.RECOMMENDED)
+    assert formulations.RECOMMENDED in formulations.presets()
+    assert isinstance(f.gate, PaceGate) and f.gate.threshold == 1.0
+    assert type(f.lattice).__name__ == "FootprintLattice"
+    assert f.optimiser.scope == "global" and f.timing is not None
+
+
+def _gaps(result):
+    recs = [r.status for r in result.replans if "toppra_gap" in r.status]
+    gap = np.array([s["toppra_gap"] for s in recs])
+    low = np.array([s["toppra_min_duration_s"] for s in recs])
+    return gap, low
+
+
+@pytest.mark.slow
+def test_the_default_missions_plans_are_within_1_3_of_toppras_minimum_time():
+    result = run_mission(Scenario(), formulations.get(formulations.RECOMMENDED), seed=0)
+    gap, low = _gaps(result)
+    assert gap.size == len(result.replans) >= 8  # every replan was checked
+    assert np.all(gap >= 1.0 - 1e-6)  # TOPP-RA's is the minimum
+    assert float((gap * low).sum() / low.sum()) <= GAP  # in total
+    assert float(gap.mean()) <= GAP  # per plan, on average
+    assert float(gap.max()) <= 1.5  # and no plan far from it
