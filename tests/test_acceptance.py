@@ -37,6 +37,7 @@ from ipp_opt.planning.acceptance import (
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.lattice import Lattice
 from ipp_opt.planning.objectives import Information, TimeVarying
+from ipp_opt.planning.streams import part_rng
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState, ClosedFormMinSnap, check_dynamics
 
@@ -97,10 +98,10 @@ def test_holdout_never_accepts_a_plan_that_loses_on_its_draws():
         }
         cands = candidates(ev, start, ends)
         label, info = HoldOut(draws=3).choose(ctx, cands)
-        # independent recomputation on the same fresh draws
+        # independent recomputation on the same fresh draws: the acceptance stream's
         sims = [
             MLSimulation(SCEN.sensor, grid, entropy_bits, "sampled", g)
-            for g in np.random.default_rng(seed).spawn(3)
+            for g in part_rng(np.random.default_rng(seed), "acceptance").spawn(3)
         ]
         score = {}
         for k, c in cands.items():
@@ -293,7 +294,7 @@ def test_rollout_continuation_is_validated():
         Rollout.from_flags(continuation="teleport")
 
 
-@pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
+@pytest.mark.parametrize(("seed", "t"), [(1, 0.0), (14, 150.0)])
 def test_dominant_formulation_flies_the_optimised_plan_only_with_a_non_negative_margin(seed, t):
     f = formulations.get("information-global-dominant-nlp")
     grid = fresh_grid(seed)
@@ -336,7 +337,7 @@ def test_shrunk_plans_are_tried_in_order_after_the_optimised_one():
             Rollout.from_flags(continuation="plans", **bad)
 
 
-@pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
+@pytest.mark.parametrize(("seed", "t"), [(1, 0.0), (14, 150.0)])
 def test_a_shrinking_formulation_flies_the_blend_it_tested(seed, t):
     base = formulations.get("information-global-dominant-nlp")
     blend = dataclasses.replace(base.acceptance, candidates=Shrink((0.5,)))
@@ -424,7 +425,7 @@ def test_plan_continuation_images_follow_the_camera_clock():
     )
 
 
-@pytest.mark.parametrize(("seed", "t"), [(5, 0.0), (8, 150.0)])
+@pytest.mark.parametrize(("seed", "t"), [(1, 0.0), (14, 150.0)])
 def test_every_image_formulation_flies_what_its_margin_allows(seed, t):
     f = formulations.get("information-global-dominant-every-nlp")
     grid = fresh_grid(seed)
@@ -496,7 +497,7 @@ def test_the_every_image_shortcut_changes_no_decision():
     variants = {True: f, False: dataclasses.replace(f, acceptance=_EveryRollout(f.acceptance))}
     start = BoundaryState(np.array([25.0, 25.0, 15.0]))
     skipped = 0
-    for seed, t in [(5, 0.0), (8, 150.0), (2, 50.0), (9, 100.0)]:
+    for seed, t in [(1, 0.0), (14, 150.0), (36, 0.0), (15, 150.0)]:
         runs = {}
         for skip, g in variants.items():
             runs[skip] = g.plan(SCEN, fresh_grid(seed), start, t, 0.0, np.random.default_rng(seed))

@@ -47,6 +47,7 @@ from ipp_opt.planning.parts import (
     FurtherCandidates,
     Verdict,
 )
+from ipp_opt.planning.streams import part_rng
 from ipp_opt.planning.viewpoints import best_next, select_viewpoints
 from ipp_opt.simulate import MLSimulation
 from ipp_opt.trajectory import BoundaryState
@@ -56,7 +57,8 @@ AcceptanceContext = ReplanContext
 :class:`~ipp_opt.planning.context.ReplanContext` (``scenario``, belief ``grid``, the
 scoring objective's ``cell_value``, ``lattice`` points ((M, 3), m), ``remaining_s``,
 the camera's clock ``image_times`` / ``first_image_s`` (also as ``ev.image_times`` /
-``ev.first_image_s``), ``rng`` (fresh draws come from it), the planner's trajectory
+``ev.first_image_s``), ``rng`` (the replan's generator: fresh draws come from its
+``"acceptance"`` stream, :func:`acceptance_rng`), the planner's trajectory
 ``generator``, ``horizon`` and ``n_intermediate`` (for a continuation that flies greedy
 plans as the planner does), and the mission's ``constraints``)."""
 
@@ -79,13 +81,20 @@ class ReplanDraws:
         return {}
 
 
-def _fresh_sims(context: AcceptanceContext, draws: int) -> list[MLSimulation]:
-    """``draws`` sampled-gain simulations on fresh uniforms, one generator each,
-    shared by all candidates (paired comparison)."""
+def acceptance_rng(context: AcceptanceContext) -> np.random.Generator:
+    """The acceptance rule's generator: the ``"acceptance"`` stream of the replan's
+    ``context.rng`` (:func:`~ipp_opt.planning.streams.part_rng`; a fresh generator each
+    call, the same stream: call it once per :meth:`choose`)."""
+    return part_rng(context.rng, "acceptance", label="context.rng")
+
+
+def _fresh_sims(context: AcceptanceContext, draws: int, rng) -> list[MLSimulation]:
+    """``draws`` sampled-gain simulations on fresh uniforms, one child generator of
+    ``rng`` each, shared by all candidates (paired comparison)."""
     sc = context.scenario
     return [
         MLSimulation(sc.sensor, context.grid, context.cell_value, "sampled", g)
-        for g in context.rng.spawn(draws)
+        for g in rng.spawn(draws)
     ]
 
 
@@ -106,7 +115,7 @@ class HoldOut:
         _check_draws(self.draws)
 
     def choose(self, context: AcceptanceContext, candidates: dict) -> tuple[str, dict]:
-        sims = _fresh_sims(context, self.draws)
+        sims = _fresh_sims(context, self.draws, acceptance_rng(context))
         period = context.scenario.camera.period_s
         score = {}
         for label, cand in candidates.items():
@@ -458,9 +467,10 @@ class Rollout:
         if self.lookahead is not None and "greedy" in candidates:
             until = (1.0 + self.lookahead) * candidates["greedy"].trajectory.duration
             context = dataclasses.replace(context, remaining_s=min(context.remaining_s, until))
-        sims = _fresh_sims(context, self.draws)
+        rng = acceptance_rng(context)
+        sims = _fresh_sims(context, self.draws, rng)
         # one continuation generator per draw, the same for every candidate (paired)
-        seeds = [g.bit_generator.seed_seq for g in context.rng.spawn(self.draws)]
+        seeds = [g.bit_generator.seed_seq for g in rng.spawn(self.draws)]
         roll = Rollouts(self, context, candidates, sims, seeds)
         return self.verdict.choose(roll, candidates, skip_behind)
 

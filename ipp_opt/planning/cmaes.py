@@ -86,7 +86,8 @@ class CMAES:
         optional map of a sampled (H, 3) candidate to the one scored and returned (e.g.
         snapped to the lattice); each distinct decoded candidate is scored once.  The
         returned point is never worse than ``x0``: if CMA-ES finds nothing better, ``x0``
-        is kept.  Randomness: ``problem.rng`` only.
+        is kept.  Randomness: ``problem.rng`` only (the replan's ``"optimiser"``
+        stream).
         """
         cost, x0, rng = problem.cost, problem.x0, problem.rng
         lower, upper, decode = problem.lower, problem.upper, problem.decode
@@ -129,7 +130,7 @@ class CMAES:
 
     def _options(self, x0, free, lo, hi, rng) -> dict:
         """pycma's options: the box, the step sizes, the budget, and ``randn`` bound to
-        the mission's generator ``rng``."""
+        the optimiser's generator ``rng`` (``problem.rng``)."""
         stds = np.broadcast_to(np.asarray(self.sigma), x0.shape)[free]
         return {
             "bounds": [lo.tolist(), hi.tolist()],

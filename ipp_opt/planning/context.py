@@ -59,10 +59,15 @@ class ReplanContext:
     state : BoundaryState — the UAV's position (m), velocity, acceleration now.
     t : s — mission time of the replan.
     first_image_s : s — time from now to the camera's next image.
-    rng : numpy.random.Generator — the mission's planning generator (CMA-ES samples,
-        sampled gains, the acceptance rule's fresh draws).
+    rng : numpy.random.Generator — the replan's generator (in a mission, this replan's
+        child of the plan stream).  The planner draws nothing from it directly: each part
+        draws from its own named stream of it,
+        ``ipp_opt.planning.streams.part_rng(rng, name)`` (``"gain"``, ``"optimiser"``,
+        ``"acceptance"``; a part of your own takes a name of its own).
     objective_rng : numpy.random.Generator or None — the objective's draws (which
-        objective a time-varying one picks); ``None``: ``rng`` (:attr:`draws`).
+        objective a time-varying one picks; :meth:`Formulation.plan` always sets it:
+        the mission's per-replan objective generator, else ``rng``'s ``"objective"``
+        stream); ``None``: ``rng`` (:attr:`draws`).
     constraints : tuple — the mission's constraint list (default: the scenario's own,
         :attr:`Scenario.constraints`).
     lattice : (M, 3) m — the candidate viewpoints the constraints admit, or None.

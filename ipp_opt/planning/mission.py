@@ -13,7 +13,10 @@ between formulations are paired by field (which cell gets which noise draw depen
 the path flown).  The objective's draws (the time-varying objective's choice, seed
 Alg. 1 line 3) are common random numbers too: replan ``k`` gets the ``k``-th child of
 the objective stream, whatever the optimiser consumed before, so two formulations at
-replan ``k`` at the same time face the same objective.
+replan ``k`` at the same time face the same objective.  Likewise replan ``k`` plans with
+the ``k``-th child of the plan stream, and inside it each part (sampled gains, optimiser,
+acceptance rule) draws from a named stream of its own (:mod:`ipp_opt.planning.streams`):
+a part or a replan that draws more leaves every other's draws unchanged.
 
 Execution: the camera fires every ``1 / frequency`` seconds of mission time
 (from t = 0); each image updates the belief with a noisy measurement drawn from

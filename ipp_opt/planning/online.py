@@ -15,7 +15,9 @@ and the planner's random streams.  A flight loop alternates two calls:
   replan's record.
 
 Randomness: ``SeedSequence(seed).spawn(4)`` gives the streams truth, noise, plan,
-objective (:func:`mission_streams`, in this order); the planner uses the last two exactly
+objective (:func:`mission_streams`, in this order; replan ``k`` gets the ``k``-th child of
+plan and of objective, and its parts draw from named streams of the plan child,
+:mod:`ipp_opt.planning.streams`); the planner uses the last two exactly
 as :func:`~ipp_opt.planning.mission.run_mission` does, so a simulated mission stepped by
 hand is the same mission, bit for bit (run_mission is this planner plus a simulated
 camera that uses the first two).
@@ -223,7 +225,7 @@ class OnlinePlanner:
             scenario,
             formulation,
             self.constraints,
-            np.random.default_rng(streams["plan"]),
+            streams["plan"],
             streams["objective"],
         )
         self._t = -math.inf  # the last replan's mission time
@@ -428,9 +430,9 @@ class _Replanner:
     mission's :class:`~ipp_opt.planning.context.Workspace` (its caches, made here once)
     goes into every replan of a formulation that takes one."""
 
-    def __init__(self, scenario, formulation, constraints, plan_rng, objective_seq) -> None:
+    def __init__(self, scenario, formulation, constraints, plan_seq, objective_seq) -> None:
         self.scenario, self.formulation = scenario, formulation
-        self.plan_rng, self.objective_seq = plan_rng, objective_seq
+        self.plan_seq, self.objective_seq = plan_seq, objective_seq
         self.kwargs = {"constraints": constraints} if takes_constraints(formulation.plan) else {}
         if takes_keyword(formulation.plan, "workspace"):
             self.kwargs["workspace"] = Workspace()
@@ -440,7 +442,10 @@ class _Replanner:
         wall = time.perf_counter()
         fallback = False
         try:
-            # replan k draws its objective from child k: common across formulations
+            # replan k draws from child k of the plan and of the objective streams: a
+            # replan that draws more leaves the later ones' draws unchanged, and the
+            # objective's draws are common across formulations
+            plan_rng = np.random.default_rng(self.plan_seq.spawn(1)[0])
             objective_rng = np.random.default_rng(self.objective_seq.spawn(1)[0])
             plan = self.formulation.plan(
                 self.scenario,
@@ -448,7 +453,7 @@ class _Replanner:
                 state,
                 t,
                 first_image_s,
-                self.plan_rng,
+                plan_rng,
                 objective_rng=objective_rng,
                 **self.kwargs,
             )

@@ -116,7 +116,9 @@ class OptimisationProblem:
     x0 : (H, 3) m, the greedy viewpoints (the start point; read as float).
     free : (H,) bool, the viewpoints that may move (from :meth:`Optimiser.free_mask`).
     lower, upper : (3,) m (or (H, 3)), the box of every viewpoint.
-    rng : numpy.random.Generator, the only source of randomness.
+    rng : numpy.random.Generator, the only source of randomness (the replan's
+        ``"optimiser"`` stream, :mod:`ipp_opt.planning.streams`: however much the
+        optimiser draws, the other parts' draws are the same).
     decode : optional map of a sampled (H, 3) candidate to the one scored (e.g. snapped
         to sequences of lattice points); ``None``: candidates are scored as sampled.
     """
@@ -200,7 +202,10 @@ class AcceptanceRule(Protocol):
     def choose(self, context: ReplanContext, candidates: dict) -> tuple[str, dict]:
         """``(label, info)``: the label of the chosen candidate (``candidates`` maps a
         label to a scored :class:`~ipp_opt.planning.evaluation.Candidate`) and a dict of
-        numbers for the replan record.  Fresh randomness only from ``context.rng``."""
+        numbers for the replan record.  Fresh randomness only from a named stream of the
+        replan's ``context.rng``: ``acceptance_rng(context)`` (its ``"acceptance"``
+        stream, :mod:`ipp_opt.planning.acceptance`) or
+        ``ipp_opt.planning.streams.part_rng(context.rng, name)``."""
         ...
 
     def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:

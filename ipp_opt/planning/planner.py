@@ -53,6 +53,7 @@ from ipp_opt.planning.parts import (
     TrajectoryGenerator,
 )
 from ipp_opt.planning.routing import admissible
+from ipp_opt.planning.streams import part_rng
 from ipp_opt.planning.viewpoints import select_viewpoints
 from ipp_opt.simulate import GAIN_MODELS, MLSimulation
 from ipp_opt.trajectory import (
@@ -232,10 +233,17 @@ class Formulation:
         """Plan from ``state`` at mission time ``t`` (s) with the belief ``grid``.
 
         ``first_image_s``: seconds until the camera's next image.  ``rng``: the
-        mission's planning generator (CMA-ES samples, sampled gains, fresh draws of
-        the acceptance rule).  ``objective_rng``: the objective's draws (which objective
+        replan's generator, made from a ``SeedSequence`` (the mission passes replan
+        ``k`` the ``k``-th child of its plan stream).  Nothing draws from it directly:
+        each part draws from its own named stream of it
+        (:func:`~ipp_opt.planning.streams.part_rng`) — ``"gain"`` (sampled gains),
+        ``"optimiser"`` (``problem.rng``), ``"acceptance"`` (the rule's fresh draws) —
+        so a part that draws more leaves the others' draws unchanged.  The streams
+        depend on ``rng``'s seed sequence, not on its state: pass a fresh generator per
+        replan.  ``objective_rng``: the objective's draws (which objective
         a time-varying one picks); the mission passes one per replan from its own
-        stream, so the draws are common to all formulations; ``None`` draws from ``rng``.
+        stream, so the draws are common to all formulations; ``None``: the
+        ``"objective"`` stream of ``rng``.
         ``constraints``: the mission's constraint list, handed to every step that
         plans, repairs or checks (the mission builds it once; ``None``: the scenario's
         own, :attr:`Scenario.constraints`).  ``workspace``: the mission's caches
@@ -253,7 +261,7 @@ class Formulation:
         status: dict = {}
         best = greedy
         if self.gate is None or self._gate_opens(context, greedy, status):
-            best = self._optimise(ev, vps, greedy, rng, status, context.lattice)
+            best = self._optimise(ev, vps, greedy, context, status)
         if self.refine is not None:  # gradient refinement on a smooth surrogate
             best = self._refine(context, ev, best, status)
         final, knot_of, before = self._flown(context, ev, greedy, best, status)
@@ -282,7 +290,7 @@ class Formulation:
         """The replan's :class:`ReplanContext` (built once: the admitted lattice, the
         scoring objective drawn for mission time ``t``) and the greedy viewpoints."""
         constraints = scenario.constraints if constraints is None else tuple(constraints)
-        draws = rng if objective_rng is None else objective_rng
+        draws = part_rng(rng, "objective") if objective_rng is None else objective_rng
         lattice = self._lattice(scenario, constraints)
         vps = select_viewpoints(
             scenario,
@@ -304,7 +312,7 @@ class Formulation:
             t,
             first_image_s,
             rng,
-            objective_rng,
+            draws,
             constraints,
             lattice,
             self.objective.at(t, scenario.budget_s, draws),
@@ -369,8 +377,9 @@ class Formulation:
                 limits=limits_of(context.constraints),
                 workspace=context.workspace,
             )
+        gain_rng = part_rng(context.rng, "gain") if self.gain == "sampled" else None
         sim = MLSimulation(
-            context.scenario.sensor, context.grid, context.cell_value, self.gain, context.rng
+            context.scenario.sensor, context.grid, context.cell_value, self.gain, gain_rng
         )
         terminal = self.terminal(context.lattice) if self.terminal is not None else None
         return PathEvaluator(context, sim, terminal=terminal, time_shape=shape)
@@ -383,21 +392,22 @@ class Formulation:
             status["optimiser"] = "gated"
         return bool(opens)
 
-    def _optimise(self, ev, vps, greedy, rng, status, lattice):
-        """The optimiser's candidate (``greedy`` if there is none or it found nothing)."""
+    def _optimise(self, ev, vps, greedy, context: ReplanContext, status):
+        """The optimiser's candidate (``greedy`` if there is none or it found nothing),
+        drawing from the replan's ``"optimiser"`` stream."""
         if self.optimiser is None:
             status["optimiser"] = "none"
             return greedy
         decode = None
         if self.optimiser.lattice:  # search sequences of lattice points
-            decode = LatticeDecoder(lattice, vps.is_global, ev.start.position, ev.geometric)
+            decode = LatticeDecoder(context.lattice, vps.is_global, ev.start.position, ev.geometric)
         problem = OptimisationProblem(
             ev.cost,
             vps.waypoints,
             self.optimiser.free_mask(vps.is_global),
             ev.lower,
             ev.upper,
-            rng,
+            part_rng(context.rng, "optimiser"),
             decode,
         )
         res = self.optimiser.minimise(problem)
