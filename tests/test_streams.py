@@ -71,9 +71,7 @@ def test_a_part_stream_ignores_the_draws_of_its_parent_and_siblings(seed, path, 
 def test_a_part_key_is_the_parents_then_the_tag_then_the_names_crc():
     seq = np.random.SeedSequence(7).spawn(3)[2]
     got = part_rng(np.random.default_rng(seq), "gain")
-    want = np.random.default_rng(
-        np.random.SeedSequence(7, spawn_key=(2, TAG, zlib.crc32(b"gain")))
-    )
+    want = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(2, TAG, zlib.crc32(b"gain"))))
     np.testing.assert_array_equal(got.random(8), want.random(8))
     assert got.bit_generator.seed_seq.spawn_key == (2, TAG, zlib.crc32(b"gain"))
     assert len({zlib.crc32(n.encode()) for n in PARTS}) == len(PARTS)
