@@ -61,8 +61,10 @@ log = logging.getLogger(REPLAN_LOGGER)
 
 def mission_streams(seed: int) -> dict[str, np.random.SeedSequence]:
     """The mission's four independent streams of ``seed``, by name (:data:`STREAMS`):
-    ``truth`` (the simulated field), ``noise`` (the simulated sensor), ``plan`` (the
-    planner's generator), ``objective`` (one child per replan for the objective's draws)."""
+    ``truth`` (the simulated field), ``noise`` (the simulated sensor), ``plan`` (one child
+    per replan: the replan's generator, whose parts draw from named streams of it,
+    :mod:`ipp_opt.planning.streams`), ``objective`` (one child per replan for the
+    objective's draws)."""
     seed = check_seed(seed)
     return dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS)), strict=True))
 
