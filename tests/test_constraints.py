@@ -45,7 +45,9 @@ from ipp_opt.trajectory import (
 # information-global/5/60 was re-recorded when the 1 m clearance (field.clearance_m) came:
 # its global CMA-ES may no longer place viewpoints within 1 m of the edges; so were the two
 # chaotic *-nlp goldens, whose missions moved within their coarse tolerance (the other
-# four, and both lawnmower missions, fly exactly as before).
+# four, and both lawnmower missions, fly exactly as before). When each part got its own
+# random stream (ipp_opt/planning/streams.py) the four that draw (CMA-ES, rollout) were
+# re-recorded; the greedy *-none and lawnmower missions did not change.
 RECTANGLE = [k for k in goldens.CASES if k != "lawnmower/0/300"]
 
 

@@ -125,7 +125,8 @@ def test_listings_are_one_short_line_each(flag, capsys):
 
 # Short missions recorded before the catalogue existed, flown again from the tables (the
 # golden levels of tests/goldens.py: smooth ones to 1e-6, chaotic ones at a coarser level;
-# information-global-rollout re-recorded with the 1 m field.clearance_m, see "rerecorded")
+# information-global-rollout re-recorded with the 1 m field.clearance_m and again with the
+# per-part random streams, see "rerecorded")
 SMOOTH = {"information-global-rollout"}
 
 
