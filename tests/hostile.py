@@ -25,7 +25,9 @@ from ipp_opt.cli import main
 
 WAYPOINTS = "x,y,z\n25,25,45\n10,10,20\n40,15,10\n30,40,15\n"
 EARLIER = b"t,x,y,z\nan earlier result that must survive\n"
-FAST_S = 1.0  # a refusal before the work: far below the seconds or minutes of the work
+FAST_S = 1.0  # CPU s: a refusal before the work, far below the seconds or minutes of the work
+# (process CPU time, not wall time: other processes on a loaded machine do not count;
+# work in child processes would not either, but it would write files, which is checked)
 
 
 def _png_header(width: int, height: int) -> bytes:
@@ -141,7 +143,7 @@ def run_case(
     monkeypatch.chdir(tmp_path)
     if case.patch is not None:
         case.patch(monkeypatch)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     if case.argv is not None:
         try:
             code = main(list(case.argv))
@@ -158,10 +160,10 @@ def run_case(
         with pytest.raises(case.expect) as info:
             case.call(tmp_path)
         message = str(info.value)
-    elapsed = time.perf_counter() - t0
+    elapsed = time.process_time() - t0
     assert len(message.splitlines()) == 1 and "Traceback" not in message, message
     for word in case.words:
         assert word in message, f"{word!r} not in {message!r}"
     if case.fast:
-        assert elapsed < FAST_S, f"took {elapsed:.2f} s: the work started before the check"
+        assert elapsed < FAST_S, f"took {elapsed:.2f} CPU s: the work started before the check"
     assert _snapshot(tmp_path) == before  # nothing changed, nothing added (no temp files)
