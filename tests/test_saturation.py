@@ -24,7 +24,7 @@ from ipp_opt.formulation_io import from_table, to_table
 from ipp_opt.planning.acceptance import ReplanDraws
 from ipp_opt.planning.context import ReplanContext
 from ipp_opt.planning.objectives import Classification, Information
-from ipp_opt.planning.saturation import PaceGate, Saturation, pace
+from ipp_opt.planning.saturation import PaceGate, Saturation, mission_pace, pace
 from ipp_opt.trajectory import BoundaryState
 
 SCEN = Scenario()
@@ -83,10 +83,28 @@ def test_the_gate_opens_strictly_below_its_threshold():
     n = grid.n_map_cells
     rate = n / SCEN.budget_s  # pace exactly 1 at t = 0
     ctx = context(grid)
-    assert PaceGate().opens(ctx, cand(rate)) == (False, {"saturation_pace": 1.0})
-    opens, info = PaceGate().opens(ctx, cand(rate * 0.999))
+    gate = PaceGate(mission_threshold=None)
+    assert gate.opens(ctx, cand(rate)) == (False, {"saturation_pace": 1.0})
+    opens, info = gate.opens(ctx, cand(rate * 0.999))
     assert opens and info["saturation_pace"] == pytest.approx(0.999)
-    assert PaceGate(threshold=2.0).opens(ctx, cand(rate * 1.5))[0]
+    assert PaceGate(threshold=2.0, mission_threshold=None).opens(ctx, cand(rate * 1.5))[0]
+
+
+def test_the_mission_pace_uses_the_whole_budget_and_closes_the_gate_at_its_threshold():
+    grid = OccupancyGrid(SCEN.field.shape)
+    n = grid.n_map_cells
+    ctx = context(grid, t=200.0)  # 100 s of 300 left: the mission pace is 3x the pace
+    rate = 0.5 * n / 100.0  # pace 0.5, mission pace 1.5
+    assert mission_pace(ctx, {"greedy": cand(rate)}) == pytest.approx(1.5)
+    opens, info = PaceGate().opens(ctx, cand(rate))
+    assert opens and info == {"saturation_pace": pytest.approx(0.5),
+                              "saturation_mission_pace": pytest.approx(1.5)}  # fmt: skip
+    exact = 2.0 / 3.0 * n / 100.0  # mission pace exactly 2, pace 2/3 < 1
+    assert not PaceGate().opens(ctx, cand(exact))[0]
+    assert PaceGate(mission_threshold=2.5).opens(ctx, cand(exact))[0]
+    assert PaceGate(mission_threshold=None).opens(ctx, cand(exact))[0]
+    at_t0 = context(grid)  # at the start both paces are one number
+    assert mission_pace(at_t0, {"greedy": cand(3.0)}) == pace(at_t0, {"greedy": cand(3.0)})
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), True, "1"])
@@ -95,6 +113,8 @@ def test_bad_thresholds_are_named(bad):
         PaceGate(threshold=bad)
     with pytest.raises(ValueError, match="threshold"):
         Saturation(threshold=bad)
+    with pytest.raises(ValueError, match="mission_threshold"):
+        PaceGate(mission_threshold=bad)
 
 
 def test_saturation_needs_acceptance_rules():
@@ -144,18 +164,29 @@ class CountingOptimiser:
         return self.inner.minimise(problem)
 
 
-@pytest.mark.parametrize("t, opens", [(0.0, False), (285.0, True)])
-def test_the_planner_skips_the_optimiser_when_the_gate_is_closed(t, opens):
+@pytest.mark.parametrize(
+    "t, gate, opens",
+    [
+        (0.0, PaceGate(), False),
+        (285.0, PaceGate(mission_threshold=None), True),
+        (285.0, PaceGate(mission_threshold=1.0), False),
+    ],
+)
+def test_the_planner_skips_the_optimiser_when_the_gate_is_closed(t, gate, opens):
     """At the start of the seed's mission the map is saturated (pace ≈ 1.9: the budget
-    clears it at greedy's pace); 15 s before the end it is not."""
+    clears it at greedy's pace); 15 s before the end the budget left cannot clear the
+    fresh map (pace ≈ 0.06), but the mission pace (the whole budget's, 20× the pace:
+    ≈ 1.2) closes a gate with a mission threshold of 1."""
     base = formulations.get("information-global-nlp")
     opt = CountingOptimiser(dataclasses.replace(base.optimiser, popsize=4, iterations=2))
-    f = dataclasses.replace(base, optimiser=opt, gate=PaceGate())
+    f = dataclasses.replace(base, optimiser=opt, gate=gate)
     grid = SCEN.belief()
     state = BoundaryState(SCEN.start.position)
     plan = f.plan(SCEN, grid, state, t, 1.0, np.random.default_rng(3))
     p = plan.status["saturation_pace"]
-    assert (p < 1.0) == opens and opt.calls == int(opens)
+    m = plan.status.get("saturation_mission_pace", 0.0)
+    assert (p < 1.0 and m < (gate.mission_threshold or np.inf)) == opens
+    assert opt.calls == int(opens)
     assert (plan.status["optimiser"] == "gated") == (not opens)
     if not opens:  # greedy's plan, flown as without a gate
         ungated = dataclasses.replace(f, gate=None, optimiser=None)
@@ -171,7 +202,7 @@ def test_gate_and_saturation_round_trip_through_toml():
         acceptance=Saturation(unsaturated=ReplanDraws(), threshold=1.5),
     )
     table = to_table(f)
-    assert table["gate"] == {"kind": "pace", "threshold": 0.8}
+    assert table["gate"] == {"kind": "pace", "threshold": 0.8, "mission_threshold": 2.0}
     assert table["acceptance"]["kind"] == "saturation"
     back = from_table(table)
     assert to_table(back) == table

@@ -65,26 +65,53 @@ def pace(context: ReplanContext, candidates: dict) -> float:
     return rate * float(context.remaining_s) / left
 
 
-def _check_threshold(t) -> None:
+def _check_threshold(t, name: str = "threshold") -> None:
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not (0.0 < t < np.inf):
-        raise ValueError(f"threshold must be a positive number, got {t!r}")
+        raise ValueError(f"{name} must be a positive number, got {t!r}")
+
+
+def mission_pace(context: ReplanContext, candidates: dict) -> float:
+    """:func:`pace` with the mission's whole budget in place of the budget left: how
+    often the whole mission would clear the map at today's relative pace (greedy's rate
+    over the value left), a property of the field, the UAV and the budget that stays
+    put while the budget runs out."""
+    left = float(context.remaining_s)
+    if left <= 0.0:
+        return float("inf")
+    return pace(context, candidates) * float(context.scenario.budget_s) / left
 
 
 @dataclass(frozen=True)
 class PaceGate:
-    """Run the optimiser only while :func:`pace` ``< threshold`` (default 1): while the
-    budget left cannot clear the map at greedy's pace, faster plans are worth their
-    compute; on a saturated map greedy's plan is flown without optimising (the cheap
-    twin of a dominance rule, which on such maps flies greedy's plan nearly always)."""
+    """Run the optimiser only while :func:`pace` ``< threshold`` (default 1: the budget
+    left cannot clear the map at greedy's pace, so faster plans are worth their compute)
+    and :func:`mission_pace` ``< mission_threshold`` (default 2; ``None``: not checked).
+
+    On a saturated map greedy's plan is flown without optimising (the cheap twin of a
+    dominance rule, which on such maps flies greedy's plan nearly always). The second
+    condition keeps a saturating mission from optimising at its end: a mission whose
+    whole budget would clear its map twice at today's relative pace spends its last
+    minutes on a fragmented map, where the budget left is short but myopic plans still
+    cost the plans after them (docs/suite.md has the pilot that set it)."""
 
     threshold: float = 1.0
+    mission_threshold: float | None = 2.0
 
     def __post_init__(self):
         _check_threshold(self.threshold)
+        if self.mission_threshold is not None:
+            _check_threshold(self.mission_threshold, "mission_threshold")
 
     def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
-        p = pace(context, {"greedy": greedy})
-        return p < self.threshold, {"saturation_pace": p}
+        cands = {"greedy": greedy}
+        p = pace(context, cands)
+        info = {"saturation_pace": p}
+        opens = p < self.threshold
+        if self.mission_threshold is not None:
+            m = mission_pace(context, cands)
+            info["saturation_mission_pace"] = m
+            opens = opens and m < self.mission_threshold
+        return opens, info
 
 
 @dataclass(frozen=True)
