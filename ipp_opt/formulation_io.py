@@ -238,6 +238,7 @@ register_slot(TimeVarying, "classification", "objective")
 register_slot(Rollout, "value", "objective", nullable=True)
 register_slot(Rollout, "candidates", "candidates", nullable=True)
 register_slot(Saturation, "saturated", "acceptance")
+register_slot(PaceGate, "saturated", "optimiser", nullable=True)
 register_slot(Saturation, "unsaturated", "acceptance")
 
 

@@ -183,6 +183,7 @@ def test_the_planner_skips_the_optimiser_when_the_gate_is_closed(t, gate, opens)
     grid = SCEN.belief()
     state = BoundaryState(SCEN.start.position)
     plan = f.plan(SCEN, grid, state, t, 1.0, np.random.default_rng(3))
+    assert plan.status["gate"] == ("open" if opens else "closed")
     p = plan.status["saturation_pace"]
     m = plan.status.get("saturation_mission_pace", 0.0)
     assert (p < 1.0 and m < (gate.mission_threshold or np.inf)) == opens
@@ -202,7 +203,46 @@ def test_gate_and_saturation_round_trip_through_toml():
         acceptance=Saturation(unsaturated=ReplanDraws(), threshold=1.5),
     )
     table = to_table(f)
-    assert table["gate"] == {"kind": "pace", "threshold": 0.8, "mission_threshold": 2.0}
+    assert table["gate"] == {"kind": "pace", "threshold": 0.8, "mission_threshold": 2.0,
+                             "saturated": {"kind": "none"}}  # fmt: skip
     assert table["acceptance"]["kind"] == "saturation"
     back = from_table(table)
     assert to_table(back) == table
+
+
+def test_a_closed_gate_runs_its_saturated_optimiser_instead():
+    """At the seed's start (saturated) the gate hands the replan to its ``saturated``
+    optimiser, drawing from the same ``"optimiser"`` stream; the formulation's is not
+    called."""
+    base = formulations.get("information-global-nlp")
+    main = CountingOptimiser(dataclasses.replace(base.optimiser, popsize=4, iterations=2))
+    trust = CountingOptimiser(
+        dataclasses.replace(
+            formulations.get("information-local-trust-nlp").optimiser, popsize=4, iterations=2
+        )  # fmt: skip
+    )
+    f = dataclasses.replace(base, optimiser=main, gate=PaceGate(saturated=trust))
+    grid = SCEN.belief()
+    state = BoundaryState(SCEN.start.position)
+    plan = f.plan(SCEN, grid, state, 0.0, 1.0, np.random.default_rng(3))
+    assert plan.status["gate"] == "closed" and (main.calls, trust.calls) == (0, 1)
+    assert plan.status["optimiser"] != "gated"  # the trust region ran
+    # the same replan with the trust-region optimiser as the formulation's own, no gate
+    alone = dataclasses.replace(base, optimiser=trust.inner, gate=None)
+    ref = alone.plan(SCEN, grid, state, 0.0, 1.0, np.random.default_rng(3))
+    assert np.array_equal(plan.waypoints, ref.waypoints)
+    assert plan.status["optimiser"] == ref.status["optimiser"]
+
+
+def test_select_returns_the_formulations_optimiser_when_open_and_saturated_when_closed():
+    grid = OccupancyGrid(SCEN.field.shape)
+    ctx = context(grid)
+    rate = grid.n_map_cells / SCEN.budget_s
+    own, other = object(), CountingOptimiser(None)
+    gate = PaceGate(saturated=other)
+    assert gate.select(ctx, cand(rate / 2), own)[0] is own
+    chosen, info = gate.select(ctx, cand(rate * 2), own)
+    assert chosen is other and info["gate"] == "closed"
+    assert PaceGate().select(ctx, cand(rate * 2), own)[0] is None
+    with pytest.raises(ValueError, match="gate.saturated"):
+        PaceGate(saturated="cmaes")

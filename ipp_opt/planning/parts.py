@@ -185,12 +185,13 @@ class Optimiser(Protocol):
 
 @runtime_checkable
 class OptimiserGate(Protocol):
-    """Decides, before the optimiser runs, whether this replan is worth optimising
-    (:mod:`ipp_opt.planning.saturation`); without one the optimiser always runs."""
+    """Decides, before the optimiser runs, which optimiser this replan gets
+    (:mod:`ipp_opt.planning.saturation`); without one the formulation's always runs."""
 
-    def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
-        """``(run the optimiser?, numbers for the replan record)`` from the replan's
-        context and greedy's scored :class:`~ipp_opt.planning.evaluation.Candidate`."""
+    def select(self, context: ReplanContext, greedy, optimiser) -> tuple[object, dict]:
+        """``(the optimiser to run or None, numbers for the replan record)`` from the
+        replan's context, greedy's scored :class:`~ipp_opt.planning.evaluation.Candidate`
+        and the formulation's ``optimiser`` (or None)."""
         ...
 
 

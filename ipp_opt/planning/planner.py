@@ -174,9 +174,10 @@ class Formulation:
     repairs : :class:`~ipp_opt.planning.flyable.Repairs`, the flyable-plan repairs
         and their order (default: scale, stretch, densify, qp).
     gate : optional :class:`~ipp_opt.planning.parts.OptimiserGate` asked before the
-        optimiser runs, e.g. :class:`~ipp_opt.planning.saturation.PaceGate` (optimise
-        only when the budget left cannot clear the map at greedy's pace); ``None``
-        (the default) always optimises.
+        optimiser runs which optimiser this replan gets (``optimiser``, another, or
+        none), e.g. :class:`~ipp_opt.planning.saturation.PaceGate` (``optimiser`` only
+        while the budget cannot clear the map at greedy's pace); ``None`` (the
+        default) always runs ``optimiser``.
     """
 
     name: str = "time-varying-global"
@@ -259,9 +260,10 @@ class Formulation:
         ev = self._evaluator(context, vps)
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}
-        best = greedy
-        if self.gate is None or self._gate_opens(context, greedy, status):
-            best = self._optimise(ev, vps, greedy, context, status)
+        optimiser = self.optimiser if self.gate is None else self._gated(context, greedy, status)
+        best = self._optimise(ev, vps, greedy, context, status, optimiser)
+        if optimiser is None and self.optimiser is not None:
+            status["optimiser"] = "gated"
         if self.refine is not None:  # gradient refinement on a smooth surrogate
             best = self._refine(context, ev, best, status)
         final, knot_of, before = self._flown(context, ev, greedy, best, status)
@@ -384,33 +386,32 @@ class Formulation:
         terminal = self.terminal(context.lattice) if self.terminal is not None else None
         return PathEvaluator(context, sim, terminal=terminal, time_shape=shape)
 
-    def _gate_opens(self, context: ReplanContext, greedy, status: dict) -> bool:
-        """Ask the gate; a closed gate records ``optimiser = "gated"``."""
-        opens, info = self.gate.opens(context, greedy)
+    def _gated(self, context: ReplanContext, greedy, status: dict):
+        """The optimiser the gate picks for this replan (the formulation's, another, or
+        ``None``: a closed gate records ``optimiser = "gated"``)."""
+        optimiser, info = self.gate.select(context, greedy, self.optimiser)
         status.update(info)
-        if not opens:
-            status["optimiser"] = "gated"
-        return bool(opens)
+        return optimiser
 
-    def _optimise(self, ev, vps, greedy, context: ReplanContext, status):
-        """The optimiser's candidate (``greedy`` if there is none or it found nothing),
+    def _optimise(self, ev, vps, greedy, context: ReplanContext, status, optimiser):
+        """``optimiser``'s candidate (``greedy`` if there is none or it found nothing),
         drawing from the replan's ``"optimiser"`` stream."""
-        if self.optimiser is None:
+        if optimiser is None:
             status["optimiser"] = "none"
             return greedy
         decode = None
-        if self.optimiser.lattice:  # search sequences of lattice points
+        if optimiser.lattice:  # search sequences of lattice points
             decode = LatticeDecoder(context.lattice, vps.is_global, ev.start.position, ev.geometric)
         problem = OptimisationProblem(
             ev.cost,
             vps.waypoints,
-            self.optimiser.free_mask(vps.is_global),
+            optimiser.free_mask(vps.is_global),
             ev.lower,
             ev.upper,
             part_rng(context.rng, "optimiser"),
             decode,
         )
-        res = self.optimiser.minimise(problem)
+        res = optimiser.minimise(problem)
         status["optimiser"] = res.status
         return ev.evaluate(res.x) if res.improved else greedy
 

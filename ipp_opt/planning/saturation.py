@@ -37,6 +37,7 @@ from ipp_opt.planning.acceptance import (
     Shrink,
 )
 from ipp_opt.planning.context import ReplanContext
+from ipp_opt.planning.parts import Optimiser
 
 
 def _dominance_every() -> Rollout:
@@ -56,8 +57,10 @@ def pace(context: ReplanContext, candidates: dict) -> float:
     grid = context.grid
     values = np.asarray(context.cell_value(grid.logodds), dtype=float)
     left = float(values[grid.inside].sum() if grid.inside is not None else values.sum())
-    ref = candidates["greedy"] if "greedy" in candidates else max(
-        candidates.values(), key=lambda c: c.utility
+    ref = (
+        candidates["greedy"]
+        if "greedy" in candidates
+        else max(candidates.values(), key=lambda c: c.utility)
     )
     rate = max(float(ref.utility), 0.0)
     if left <= 0.0:
@@ -83,12 +86,12 @@ def mission_pace(context: ReplanContext, candidates: dict) -> float:
 
 @dataclass(frozen=True)
 class PaceGate:
-    """Run the optimiser only while :func:`pace` ``< threshold`` (default 1: the budget
-    left cannot clear the map at greedy's pace, so faster plans are worth their compute)
-    and :func:`mission_pace` ``< mission_threshold`` (default 2; ``None``: not checked).
-
-    On a saturated map greedy's plan is flown without optimising (the cheap twin of a
-    dominance rule, which on such maps flies greedy's plan nearly always). The second
+    """Run the formulation's optimiser only while :func:`pace` ``< threshold`` (default 1:
+    the budget left cannot clear the map at greedy's pace, so faster plans are worth
+    their compute) and :func:`mission_pace` ``< mission_threshold`` (default 2; ``None``:
+    not checked); otherwise run ``saturated`` (an optimiser, e.g. CMA-ES in a trust
+    region round greedy's plan, whose small moves do not fragment the map; ``None``:
+    fly greedy's plan without optimising). The second
     condition keeps a saturating mission from optimising at its end: a mission whose
     whole budget would clear its map twice at today's relative pace spends its last
     minutes on a fragmented map, where the budget left is short but myopic plans still
@@ -96,13 +99,18 @@ class PaceGate:
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0
+    saturated: Optimiser | None = None
 
     def __post_init__(self):
         _check_threshold(self.threshold)
         if self.mission_threshold is not None:
             _check_threshold(self.mission_threshold, "mission_threshold")
+        if self.saturated is not None and not callable(getattr(self.saturated, "minimise", None)):
+            raise ValueError(f"gate.saturated must be an optimiser or none, got {self.saturated!r}")
 
     def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
+        """``(open?, info)``: open when both paces are below their thresholds; ``info``
+        has ``saturation_pace`` (and ``saturation_mission_pace``)."""
         cands = {"greedy": greedy}
         p = pace(context, cands)
         info = {"saturation_pace": p}
@@ -112,6 +120,15 @@ class PaceGate:
             info["saturation_mission_pace"] = m
             opens = opens and m < self.mission_threshold
         return opens, info
+
+    def select(self, context: ReplanContext, greedy, optimiser) -> tuple[object, dict]:
+        """``optimiser`` when :meth:`opens`, else ``saturated`` (``gate`` in the info:
+        ``"open"`` or ``"closed"``)."""
+        opens, info = self.opens(context, greedy)
+        return (optimiser if opens else self.saturated), {
+            **info,
+            "gate": "open" if opens else "closed",
+        }
 
 
 @dataclass(frozen=True)
