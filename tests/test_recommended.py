@@ -59,3 +59,20 @@ def test_the_default_missions_plans_are_within_1_3_of_toppras_minimum_time():
     assert float((gap * low).sum() / low.sum()) <= GAP  # in total
     assert float(gap.mean()) <= GAP  # per plan, on average
     assert float(gap.max()) <= 1.5  # and no plan far from it
+
+
+def test_the_docs_recipe_is_the_recommended_preset():
+    """docs/suite.md's TOML (information-global-nlp with the footprint lattice and the
+    gate) builds the preset's parts exactly."""
+    import re
+    from pathlib import Path
+
+    from ipp_opt import formulation_io
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "suite.md").read_text()
+    (text,) = [b for b in re.findall(r"```toml\n(.*?)```", doc, flags=re.S) if "my-paced" in b]
+    mine = formulation_io.to_table(formulation_io.loads(text, lookup=formulations.get))
+    preset = formulation_io.to_table(formulations.get(formulations.RECOMMENDED))
+    assert mine.pop("name") == "my-paced"
+    preset.pop("name")
+    assert mine == preset
