@@ -158,7 +158,7 @@ for _name, _doc, _factory in (
                acceptance=_dominant_every)),
     (RECOMMENDED, "default: footprint lattice; global CMA-ES when not saturated",
      _adaptive(RECOMMENDED, Information, CMAES, timing=NLPTiming, lattice=FootprintLattice,
-               gate=lambda: PaceGate(saturated=CMAES(scope="local", **TRUST)))),
+               gate=PaceGate)),
     ("lawnmower", "boustrophedon coverage at 8.66 m, lanes one footprint apart",
      Lawnmower),
 ):  # fmt: skip
