@@ -159,3 +159,31 @@ def test_the_planning_page_table_is_the_5_seed_figures_numbers():
             round(got["classification_rate"], 3),
             round(got["f1"], 3),
         )
+
+
+def test_the_suite_pages_check_table_is_the_studys():
+    """docs/suite.md's check table is the shipped study leaderboard's (figures/suite10:
+    leaderboard.md's check section, written from the same rows as check.csv), and its
+    percentages are check.csv's, rounded as printed."""
+    import csv
+    import re
+
+    page = (ROOT / "docs" / "suite.md").read_text()
+    board = (DOCS / "suite10" / "leaderboard.md").read_text().split("## Check:", 1)[1]
+    rows = [line for line in board.splitlines() if line.startswith("| ") and " vs " in line]
+    assert len(rows) == 9
+    for line in rows:
+        assert line in page, line
+    with open(DOCS / "suite10" / "check.csv", newline="") as fh:
+        checks = {c["scenario"]: c for c in csv.DictReader(fh)}
+    for line in rows:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        c = checks[cells[0]]
+        assert cells[1] == c["n"]
+        for cell, key in zip(cells[2:5], ("B3", "2B3", "B"), strict=True):
+            cell_re = r"([+-][\d.]+) % \[([+-][\d.]+)\] vs (\S+)"
+            mean, high, best = re.fullmatch(cell_re, cell).groups()
+            assert best == c[f"best_{key}"]
+            assert float(mean) == round(float(c[f"pct_{key}"]), 1)
+            assert float(high) == round(float(c[f"pct_{key}_high"]), 1)
+        assert (cells[-1] == "yes") == (c["within"] == "True")
