@@ -34,7 +34,7 @@ from pathlib import Path
 
 from ipp_opt import formulation_io
 from ipp_opt.formulation_io import register_part
-from ipp_opt.planning.acceptance import Dominance, EveryImage, PlanContinuation, Rollout, Shrink
+from ipp_opt.planning.acceptance import Rollout, dominance_every
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.coverage import Lawnmower
 from ipp_opt.planning.flyable import NLPTiming
@@ -120,12 +120,7 @@ def _adaptive(name: str, objective, optimiser, **parts) -> Callable[[], Formulat
 
 
 def _dominant_every() -> Rollout:
-    return Rollout(
-        continuation=PlanContinuation(),
-        verdict=Dominance(checks=EveryImage()),
-        candidates=Shrink(fractions=(0.5, 0.25)),
-        value=Information(),
-    )
+    return dominance_every(Information())
 
 
 # the seed paper's study: three objectives with local CMA-ES, three optimisers with the

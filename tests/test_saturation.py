@@ -238,7 +238,8 @@ def test_select_returns_the_formulations_optimiser_when_open_and_saturated_when_
     grid = OccupancyGrid(SCEN.field.shape)
     ctx = context(grid)
     rate = grid.n_map_cells / SCEN.budget_s
-    own, other = object(), CountingOptimiser(None)
+    own = object()
+    other = CountingOptimiser(formulations.get("information-local-trust-nlp").optimiser)
     gate = PaceGate(saturated=other)
     assert gate.select(ctx, cand(rate / 2), own)[0] is own
     chosen, info = gate.select(ctx, cand(rate * 2), own)

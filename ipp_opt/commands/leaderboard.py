@@ -34,19 +34,8 @@ def register(subparsers):
 def run(args) -> int:
     from ipp_opt.experiments import leaderboard
 
-    paths = leaderboard.write(args.dir, args.out, args.check, args.tolerance, args.greedy)
+    paths, checks = leaderboard.write(args.dir, args.out, args.check, args.tolerance, args.greedy)
     print("wrote " + ", ".join(str(p) for p in paths))
-    if args.check is not None:
-        import csv
-
-        with open(paths[-1], newline="") as fh:
-            checks = list(csv.DictReader(fh))
-        for c in checks:
-            verdict = "within" if c["within"] == "True" else "NOT within"
-            highs = ", ".join(
-                f"{t} {float(c[f'pct_{k}_high']):+.1f} %"
-                for t, k in (("B/3", "B3"), ("2B/3", "2B3"), ("B", "B"))
-            )
-            print(f"{c['scenario']}: {args.check} {verdict} {args.tolerance:g} % of the best "
-                  f"(upper ends {highs})")  # fmt: skip
+    for c in checks:
+        print(leaderboard.verdict(c, args.tolerance))
     return 0

@@ -28,7 +28,7 @@ from ipp_opt._files import atomic_write_text
 
 __all__ = [
     "CHECK_COLUMNS", "COLUMNS", "FRACTIONS", "check_rows", "mean_ranks", "scenario_rows",
-    "study_folders", "write",
+    "study_folders", "verdict", "write",
 ]  # fmt: skip
 
 REFERENCE = "lawnmower"
@@ -76,6 +76,23 @@ def study_folders(path) -> dict[str, Path]:
     )
 
 
+def _finished(folder) -> tuple[dict, list[str]]:
+    """The sweep folder's trial records and the formulations with a finished trial, in
+    the sweep's order."""
+    from ipp_opt.experiments.trials import read_settings, read_trials
+
+    spec = read_settings(folder)
+    trials = read_trials(folder, spec)
+    ok = {f for (f, _), r in trials.items() if r["status"] == "ok"}
+    return trials, [f for f in spec.formulations if f in ok]
+
+
+def _checked_times(pc) -> list[int]:
+    """Indices of B/3, 2B/3 and B on the paired curves' time grid (B its last time)."""
+    budget = float(pc.grid[-1])
+    return [int(np.argmin(np.abs(pc.grid - fr * budget))) for fr in FRACTIONS]
+
+
 def scenario_rows(folder, scenario: str = "") -> list[dict]:
     """The leaderboard rows (:data:`COLUMNS`) of the sweep folder ``folder``, in rank
     order."""
@@ -83,18 +100,13 @@ def scenario_rows(folder, scenario: str = "") -> list[dict]:
 
     from ipp_opt.experiments.compare import paired_curves
     from ipp_opt.experiments.stats import sup_t_band
-    from ipp_opt.experiments.trials import read_settings, read_trials
 
-    spec = read_settings(folder)
-    trials = read_trials(folder, spec)
-    ok = {f for (f, _), r in trials.items() if r["status"] == "ok"}
-    names = [f for f in spec.formulations if f in ok]
+    trials, names = _finished(folder)
     if not names:
         raise ValueError(f"{folder}: no finished trials")
     pc = paired_curves([folder], names, "entropy_bits")
     f1 = paired_curves([folder], names, "f1")
-    budget = float(pc.grid[-1])
-    idx = [int(np.argmin(np.abs(pc.grid - fr * budget))) for fr in FRACTIONS]
+    idx = _checked_times(pc)
     ent = {f: pc.values[f][:, idx] for f in names}  # (n, 3)
     mean_b = np.array([ent[f][:, -1].mean() for f in names])
     best = names[int(np.argmin(mean_b))]
@@ -152,12 +164,8 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
 
     from ipp_opt.experiments.compare import paired_curves
     from ipp_opt.experiments.stats import sup_t_band
-    from ipp_opt.experiments.trials import read_settings, read_trials
 
-    spec = read_settings(folder)
-    trials = read_trials(folder, spec)
-    ok = {f for (f, _), r in trials.items() if r["status"] == "ok"}
-    names = [f for f in spec.formulations if f in ok]
+    _, names = _finished(folder)
     if candidate not in names:
         raise ValueError(f"{folder}: no finished trials of the candidate {candidate!r}")
     others = [f for f in names if f != candidate]
@@ -166,8 +174,7 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
     pc = paired_curves([folder], names, "entropy_bits")
     if len(pc.seeds) < 2:
         raise ValueError(f"{folder}: the check needs at least 2 seeds every formulation finished")
-    budget = float(pc.grid[-1])
-    idx = [int(np.argmin(np.abs(pc.grid - fr * budget))) for fr in FRACTIONS]
+    idx = _checked_times(pc)
     cand = pc.values[candidate][:, idx]
     best = [min(others, key=lambda f, k=k: pc.values[f][:, i].mean()) for k, i in enumerate(idx)]
     ref = np.column_stack([pc.values[b][:, i] for b, i in zip(best, idx, strict=True)])
@@ -321,12 +328,22 @@ def plot(rows, folders, path) -> None:
     tmp.replace(path)
 
 
+def verdict(check: dict, tolerance: float = TOLERANCE_PCT) -> str:
+    """One line of a :func:`check_rows` row: within or not, and the three upper ends."""
+    highs = ", ".join(
+        f"{t} {check[f'pct_{k}_high']:+.1f} %" for t, k in zip(TAGS, _KEYS, strict=True)
+    )
+    word = "within" if check["within"] else "NOT within"
+    return (f"{check['scenario']}: {check['candidate']} {word} {tolerance:g} % of the best "
+            f"(upper ends {highs})")  # fmt: skip
+
+
 def write(study, out=None, check: str | None = None, tolerance: float = TOLERANCE_PCT,
-          greedy: str = GREEDY) -> tuple[Path, ...]:  # fmt: skip
+          greedy: str = GREEDY) -> tuple[tuple[Path, ...], list[dict]]:  # fmt: skip
     """Write ``leaderboard.md``, ``.csv`` and ``.png`` of the study folder ``study`` into
     ``out`` (default: ``study``); with ``check`` (a formulation's label) also
     ``check.csv`` and a check section in the Markdown (:func:`check_rows` per scenario).
-    Returns the paths written."""
+    Returns the paths written and the check rows (empty without ``check``)."""
     if not (isinstance(tolerance, (int, float)) and 0.0 <= tolerance < math.inf):
         raise ValueError(f"tolerance must be a finite percentage >= 0, got {tolerance!r}")
     folders = study_folders(study)
@@ -353,4 +370,4 @@ def write(study, out=None, check: str | None = None, tolerance: float = TOLERANC
         paths += (out / "check.csv",)
     atomic_write_text(md, text)
     plot(rows, folders, png)
-    return paths
+    return paths, checks

@@ -482,6 +482,19 @@ class Rollout:
         return self.candidates.extra_candidates(greedy, optimised)
 
 
+def dominance_every(value: Objective | None = None) -> Rollout:
+    """The rollout of the ``*-dominant-every-nlp`` formulations: greedy plans to the end
+    of the budget, shrunk candidates (0.5, 0.25 of the way), and the optimised (or a
+    shrunk) plan flown only if its value curve is never behind greedy's after any image;
+    ``value``: measured in this objective (``None``: the replan's)."""
+    return Rollout(
+        continuation=PlanContinuation(),
+        verdict=Dominance(checks=EveryImage()),
+        candidates=Shrink(fractions=(0.5, 0.25)),
+        value=value,
+    )
+
+
 CONTINUATION_KINDS = dict(zip(CONTINUATIONS, (HopsContinuation, PlanContinuation), strict=True))
 """The old ``Rollout(continuation=...)`` strings' parts (the strings are their TOML kinds)."""
 CHECK_KINDS = dict(zip(CHECKS, (PlanEnds, EveryImage), strict=True))

@@ -262,7 +262,7 @@ class Formulation:
         status: dict = {}
         optimiser = self.optimiser if self.gate is None else self._gated(context, greedy, status)
         best = self._optimise(ev, vps, greedy, context, status, optimiser)
-        if optimiser is None and self.optimiser is not None:
+        if optimiser is None and self.optimiser is not None:  # the gate held it back
             status["optimiser"] = "gated"
         if self.refine is not None:  # gradient refinement on a smooth surrogate
             best = self._refine(context, ev, best, status)
@@ -388,7 +388,7 @@ class Formulation:
 
     def _gated(self, context: ReplanContext, greedy, status: dict):
         """The optimiser the gate picks for this replan (the formulation's, another, or
-        ``None``: a closed gate records ``optimiser = "gated"``)."""
+        ``None``), its numbers recorded in ``status``."""
         optimiser, info = self.gate.select(context, greedy, self.optimiser)
         status.update(info)
         return optimiser

@@ -1,25 +1,30 @@
-"""An acceptance rule that asks first whether the mission is short of time or of work.
+"""Is the mission short of time or of work?  The saturation pace, and the parts that
+use it.
 
-Two regimes need opposite rules (docs/suite.md):
+Two regimes want opposite plans (docs/suite.md):
 
-- *saturated*: the budget left could remove all the value left on the map at the
-  pace greedy plans gain it now (a small field, a long budget). Plans that gain
-  faster now can leave the map fragmented and the rest of the mission poorer, so a
-  rule that looks at the whole rest of the mission (a :class:`Rollout` with a
-  dominance verdict) is needed to fly anything but greedy's plan;
-- *unsaturated*: the budget will run out with value still on the map (a large field,
-  a fast mission). The mission then gains what its plans gain per second until the
-  end, and the plan with the higher rate is the better one (the seed's rule).
+- *saturated*: the budget left could remove all the value left on the map at the pace
+  greedy plans gain it now (a small field, a long budget). Plans that gain faster now
+  can leave the map fragmented and the rest of the mission poorer, so greedy's plan
+  (or one a rule that looks at the whole rest of the mission accepts) is the safe one;
+- *unsaturated*: the budget will run out with value still on the map (a large field, a
+  fast mission). The mission then gains what its plans gain per second until the end,
+  and the plan with the higher rate is the better one.
 
-:class:`Saturation` measures the ratio
+:func:`pace` measures
 
     pace = (greedy's utility, value/s) × (budget left, s) / (value left on the map)
 
-where the value left is the scoring objective's cell value summed over the map (bits
-of entropy for the information objective, unclassified cells for classification),
-and hands the choice to ``saturated`` when ``pace >= threshold`` and to ``unsaturated``
-otherwise. ``threshold = 1`` is the ratio's natural unit: the budget left, at today's
-pace, exactly clears the map.
+where the value left is the scoring objective's cell value summed over the map (bits of
+entropy for the information objective, unclassified cells for classification);
+``pace = 1``, its natural unit, is the budget left clearing the map at today's pace.
+:func:`mission_pace` is the same ratio with the mission's whole budget.
+
+- :class:`PaceGate` (``[formulation.gate] kind = "pace"``) picks the replan's optimiser
+  before it runs: the formulation's while both paces are low, else its ``saturated``
+  one (default none: greedy's plan);
+- :class:`Saturation` (``[formulation.acceptance] kind = "saturation"``) picks the
+  acceptance rule by the pace instead.
 """
 
 from __future__ import annotations
@@ -28,26 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ipp_opt.planning.acceptance import (
-    Dominance,
-    EveryImage,
-    PlanContinuation,
-    ReplanDraws,
-    Rollout,
-    Shrink,
-)
+from ipp_opt.planning.acceptance import ReplanDraws, dominance_every
 from ipp_opt.planning.context import ReplanContext
-from ipp_opt.planning.parts import Optimiser
-
-
-def _dominance_every() -> Rollout:
-    """The rollout of ``information-global-dominant-every-nlp``: greedy plans to the
-    budget, the optimised (or a shrunk) plan only if never behind after any image."""
-    return Rollout(
-        continuation=PlanContinuation(),
-        verdict=Dominance(checks=EveryImage()),
-        candidates=Shrink(),
-    )
+from ipp_opt.planning.parts import AcceptanceRule, Optimiser
 
 
 def pace(context: ReplanContext, candidates: dict) -> float:
@@ -78,10 +66,13 @@ def mission_pace(context: ReplanContext, candidates: dict) -> float:
     often the whole mission would clear the map at today's relative pace (greedy's rate
     over the value left), a property of the field, the UAV and the budget that stays
     put while the budget runs out."""
+    return _to_mission(pace(context, candidates), context)
+
+
+def _to_mission(p: float, context: ReplanContext) -> float:
+    """The mission pace from the pace ``p`` of the same replan."""
     left = float(context.remaining_s)
-    if left <= 0.0:
-        return float("inf")
-    return pace(context, candidates) * float(context.scenario.budget_s) / left
+    return float("inf") if left <= 0.0 else p * float(context.scenario.budget_s) / left
 
 
 @dataclass(frozen=True)
@@ -105,18 +96,17 @@ class PaceGate:
         _check_threshold(self.threshold)
         if self.mission_threshold is not None:
             _check_threshold(self.mission_threshold, "mission_threshold")
-        if self.saturated is not None and not callable(getattr(self.saturated, "minimise", None)):
+        if self.saturated is not None and not isinstance(self.saturated, Optimiser):
             raise ValueError(f"gate.saturated must be an optimiser or none, got {self.saturated!r}")
 
     def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
         """``(open?, info)``: open when both paces are below their thresholds; ``info``
         has ``saturation_pace`` (and ``saturation_mission_pace``)."""
-        cands = {"greedy": greedy}
-        p = pace(context, cands)
+        p = pace(context, {"greedy": greedy})
         info = {"saturation_pace": p}
         opens = p < self.threshold
         if self.mission_threshold is not None:
-            m = mission_pace(context, cands)
+            m = _to_mission(p, context)
             info["saturation_mission_pace"] = m
             opens = opens and m < self.mission_threshold
         return opens, info
@@ -142,15 +132,15 @@ class Saturation:
     The replan record gets ``saturation_pace`` and the chosen rule's numbers.
     """
 
-    saturated: object = field(default_factory=_dominance_every)
-    unsaturated: object = field(default_factory=ReplanDraws)
+    saturated: AcceptanceRule = field(default_factory=dominance_every)
+    unsaturated: AcceptanceRule = field(default_factory=ReplanDraws)
     threshold: float = 1.0
 
     def __post_init__(self):
         _check_threshold(self.threshold)
         for name in ("saturated", "unsaturated"):
             rule = getattr(self, name)
-            if not callable(getattr(rule, "choose", None)):
+            if not isinstance(rule, AcceptanceRule):
                 raise ValueError(
                     f"acceptance.{name} must be an acceptance rule (with choose), got {rule!r}"
                 )
