@@ -31,9 +31,8 @@ from ipp_opt.planning.acceptance import (
     Shrink,
     _dominance_margin,
     _step_margin,
-    greedy_continuation,
-    plan_continuation,
 )
+from ipp_opt.planning.continuations import greedy_continuation, plan_continuation
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.lattice import Lattice
 from ipp_opt.planning.objectives import Information, TimeVarying

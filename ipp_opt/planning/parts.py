@@ -219,8 +219,8 @@ class AcceptanceRule(Protocol):
 @runtime_checkable
 class Continuation(Protocol):
     """What a :class:`~ipp_opt.planning.acceptance.Rollout` values the rest of the budget
-    with (:class:`~ipp_opt.planning.acceptance.HopsContinuation`,
-    :class:`~ipp_opt.planning.acceptance.PlanContinuation`)."""
+    with (:class:`~ipp_opt.planning.continuations.HopsContinuation`,
+    :class:`~ipp_opt.planning.continuations.PlanContinuation`)."""
 
     def value(self, context: ReplanContext, logodds, position, time_s, rng) -> float:
         """The value (the objective's units) it collects in ``time_s`` seconds from
