@@ -37,7 +37,7 @@ def test_the_recommended_formulation_is_a_preset_with_its_parts():
     f = formulations.get(formulations.RECOMMENDED)
     assert formulations.RECOMMENDED in formulations.presets()
     assert isinstance(f.gate, PaceGate) and f.gate.threshold == 1.0
-    assert f.gate.mission_threshold == 2.0
+    assert f.gate.mission_threshold == 2.0 and f.gate.start_threshold == 1.0
     assert f.gate.saturated is None  # greedy's plan on saturated maps
     assert type(f.lattice).__name__ == "FootprintLattice"
     assert f.optimiser.scope == "global" and f.timing is not None

@@ -18,13 +18,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import formulations
-from ipp_opt import OccupancyGrid, Scenario
+from ipp_opt import OccupancyGrid, Scenario, suite
 from ipp_opt.belief import entropy_bits
 from ipp_opt.formulation_io import from_table, to_table
 from ipp_opt.planning.acceptance import ReplanDraws
-from ipp_opt.planning.context import ReplanContext
+from ipp_opt.planning.context import ReplanContext, Workspace
 from ipp_opt.planning.objectives import Classification, Information
-from ipp_opt.planning.saturation import PaceGate, Saturation, mission_pace, pace
+from ipp_opt.planning.saturation import (
+    PaceGate,
+    Saturation,
+    mission_pace,
+    pace,
+    start_pace,
+)
 from ipp_opt.trajectory import BoundaryState
 
 SCEN = Scenario()
@@ -83,11 +89,13 @@ def test_the_gate_opens_strictly_below_its_threshold():
     n = grid.n_map_cells
     rate = n / SCEN.budget_s  # pace exactly 1 at t = 0
     ctx = context(grid)
-    gate = PaceGate(mission_threshold=None)
+    gate = PaceGate(start_threshold=None, mission_threshold=None)
     assert gate.opens(ctx, cand(rate)) == (False, {"saturation_pace": 1.0})
     opens, info = gate.opens(ctx, cand(rate * 0.999))
     assert opens and info["saturation_pace"] == pytest.approx(0.999)
-    assert PaceGate(threshold=2.0, mission_threshold=None).opens(ctx, cand(rate * 1.5))[0]
+    assert PaceGate(start_threshold=None, threshold=2.0, mission_threshold=None).opens(
+        ctx, cand(rate * 1.5)
+    )[0]
 
 
 def test_the_mission_pace_uses_the_whole_budget_and_closes_the_gate_at_its_threshold():
@@ -96,13 +104,13 @@ def test_the_mission_pace_uses_the_whole_budget_and_closes_the_gate_at_its_thres
     ctx = context(grid, t=200.0)  # 100 s of 300 left: the mission pace is 3x the pace
     rate = 0.5 * n / 100.0  # pace 0.5, mission pace 1.5
     assert mission_pace(ctx, {"greedy": cand(rate)}) == pytest.approx(1.5)
-    opens, info = PaceGate().opens(ctx, cand(rate))
+    opens, info = PaceGate(start_threshold=None).opens(ctx, cand(rate))
     assert opens and info == {"saturation_pace": pytest.approx(0.5),
                               "saturation_mission_pace": pytest.approx(1.5)}  # fmt: skip
     exact = 2.0 / 3.0 * n / 100.0  # mission pace exactly 2, pace 2/3 < 1
-    assert not PaceGate().opens(ctx, cand(exact))[0]
-    assert PaceGate(mission_threshold=2.5).opens(ctx, cand(exact))[0]
-    assert PaceGate(mission_threshold=None).opens(ctx, cand(exact))[0]
+    assert not PaceGate(start_threshold=None).opens(ctx, cand(exact))[0]
+    assert PaceGate(start_threshold=None, mission_threshold=2.5).opens(ctx, cand(exact))[0]
+    assert PaceGate(start_threshold=None, mission_threshold=None).opens(ctx, cand(exact))[0]
     at_t0 = context(grid)  # at the start both paces are one number
     assert mission_pace(at_t0, {"greedy": cand(3.0)}) == pace(at_t0, {"greedy": cand(3.0)})
 
@@ -115,6 +123,8 @@ def test_bad_thresholds_are_named(bad):
         Saturation(threshold=bad)
     with pytest.raises(ValueError, match="mission_threshold"):
         PaceGate(mission_threshold=bad)
+    with pytest.raises(ValueError, match="start_threshold"):
+        PaceGate(start_threshold=bad)
 
 
 def test_saturation_needs_acceptance_rules():
@@ -204,7 +214,7 @@ def test_gate_and_saturation_round_trip_through_toml():
     )
     table = to_table(f)
     assert table["gate"] == {"kind": "pace", "threshold": 0.8, "mission_threshold": 2.0,
-                             "saturated": {"kind": "none"}}  # fmt: skip
+                             "saturated": {"kind": "none"}, "start_threshold": 1.0}  # fmt: skip
     assert table["acceptance"]["kind"] == "saturation"
     back = from_table(table)
     assert to_table(back) == table
@@ -247,3 +257,111 @@ def test_select_returns_the_formulations_optimiser_when_open_and_saturated_when_
     assert PaceGate().select(ctx, cand(rate * 2), own)[0] is None
     with pytest.raises(ValueError, match="gate.saturated"):
         PaceGate(saturated="cmaes")
+
+
+# ------------------------------------------------------------------ the start pace
+
+
+class StartProbe:
+    """A gate that records the start pace and the pace of the replan it is asked at, and
+    never opens."""
+
+    def select(self, context, greedy, optimiser):
+        self.start = start_pace(context)
+        self.pace = pace(context, {"greedy": greedy})
+        self.greedy_rate = greedy.utility
+        return None, {}
+
+
+def _probe(f, scenario, grid, state, t, seed=1, workspace=None):
+    probe = StartProbe()
+    plan = dataclasses.replace(f, gate=probe).plan(
+        scenario, grid, state, t, 0.0, np.random.default_rng(seed), workspace=workspace
+    )
+    return probe, plan
+
+
+def test_the_start_pace_is_the_planners_expected_greedy_rate_on_the_fresh_map():
+    """Independent of the gate's code path: the planner itself, with expected gains (no
+    optimiser), plans from the scenario's start on its prior belief; its greedy
+    candidate's utility (bits/s, scored by the planner's own evaluator) × the budget ÷
+    the prior's bits is the start pace."""
+    f = dataclasses.replace(formulations.get("information-global"), gain="expected", optimiser=None)
+    grid = SCEN.belief()
+    probe, _ = _probe(f, SCEN, grid, BoundaryState(SCEN.start.position), 0.0)
+    bits = float(entropy_bits(grid.logodds).sum())
+    assert probe.start == pytest.approx(probe.greedy_rate * SCEN.budget_s / bits, rel=1e-9)
+    assert probe.pace == pytest.approx(probe.start, rel=1e-9)  # one number at the start
+
+
+@settings(max_examples=5, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(10.0, 280.0))
+def test_the_start_pace_is_the_same_at_every_replan_and_kept_once(seed, t):
+    """Whatever the belief, the time and the UAV's state, a replan sees its mission's
+    start pace; a mission's workspace computes it once (a pure cache: the same value
+    without one)."""
+    f = formulations.get("information-paced-nlp")
+    fresh, _ = _probe(f, SCEN, SCEN.belief(), BoundaryState(SCEN.start.position), 0.0)
+    rng = np.random.default_rng(seed)
+    grid = OccupancyGrid(SCEN.field.shape, logodds=rng.normal(0.0, 3.0, SCEN.field.shape))
+    where = BoundaryState(np.array([rng.uniform(5, 45), rng.uniform(5, 45), 20.0]))
+    ws = Workspace()
+    later, _ = _probe(f, SCEN, grid, where, t, seed=seed, workspace=ws)
+    assert later.start == fresh.start
+    assert later.pace != fresh.pace
+    n = len(ws)
+    again, _ = _probe(f, SCEN, grid, where, t, seed=seed + 1, workspace=ws)
+    assert again.start == fresh.start and len(ws) == n
+
+
+def test_the_start_pace_is_linear_in_the_budget():
+    """The start pace is the fresh map's clearing rate × the whole budget: twice the
+    budget, twice the pace (the first greedy plan does not depend on the budget)."""
+    f = formulations.get("information-paced-nlp")
+    twice = dataclasses.replace(SCEN, budget_s=2 * SCEN.budget_s)
+    state = BoundaryState(SCEN.start.position)
+    one, _ = _probe(f, SCEN, SCEN.belief(), state, 0.0)
+    two, _ = _probe(f, twice, twice.belief(), state, 0.0)
+    assert two.start == pytest.approx(2.0 * one.start, rel=1e-9)
+
+
+def test_a_mission_short_of_time_from_the_start_optimises_at_every_replan():
+    """On 1 ha at 600 s (start pace ≈ 0.5) the gate is open even on a nearly cleared map
+    late in the mission, where the replan's own pace (≫ 1) would close it; without the
+    start condition it is closed."""
+    sc = suite.load("ha1-poisson-sparse")
+    base = formulations.get("information-paced-nlp")
+    rng = np.random.default_rng(5)
+    logodds = rng.choice([-6.0, 6.0], sc.field.shape)
+    logodds[:20, :20] = 0.0  # a little value left, under the UAV
+    grid = OccupancyGrid(sc.field.shape, logodds=logodds)
+    state = BoundaryState(np.array([10.0, 10.0, 15.0]))
+    for gate, opens in ((PaceGate(), True), (PaceGate(start_threshold=None), False)):
+        opt = CountingOptimiser(dataclasses.replace(base.optimiser, popsize=4, iterations=2))
+        f = dataclasses.replace(base, optimiser=opt, gate=gate)
+        plan = f.plan(sc, grid, state, 400.0, 0.0, np.random.default_rng(2))
+        assert plan.status["saturation_pace"] > 1.0
+        assert plan.status["gate"] == ("open" if opens else "closed")
+        assert opt.calls == int(opens)
+        if opens:
+            assert plan.status["saturation_start_pace"] < 1.0
+
+
+def test_the_suites_missions_short_of_time_from_the_start():
+    """The start pace splits the suite as its study does (docs/suite.md): the fields the
+    budget cannot clear optimise throughout; the seed-like ones, and crop rows (1.4),
+    keep the per-replan rule."""
+    f = formulations.get("information-paced-nlp")
+    below = set()
+    for name in suite.names():
+        sc = suite.load(name)
+        probe, _ = _probe(f, sc, sc.belief(), BoundaryState(sc.start.position), 0.0)
+        if probe.start < 1.0:
+            below.add(name)
+    assert below == {
+        "ha1-poisson-sparse",
+        "ha1-thomas-dense",
+        "ha4-fast-long",
+        "camera-narrow-fast",
+        "camera-wide-slow",
+    }

@@ -35,7 +35,12 @@ import numpy as np
 
 from ipp_opt.planning.acceptance import ReplanDraws, dominance_every
 from ipp_opt.planning.context import ReplanContext
+from ipp_opt.planning.continuations import _FixedValue
+from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.parts import AcceptanceRule, Optimiser
+from ipp_opt.planning.viewpoints import select_viewpoints
+from ipp_opt.simulate import MLSimulation
+from ipp_opt.trajectory import BoundaryState
 
 
 def pace(context: ReplanContext, candidates: dict) -> float:
@@ -54,6 +59,57 @@ def pace(context: ReplanContext, candidates: dict) -> float:
     if left <= 0.0:
         return float("inf")
     return rate * float(context.remaining_s) / left
+
+
+def start_pace(context: ReplanContext) -> float:
+    """The pace of the mission's start (dimensionless, ≥ 0; ``inf`` when the prior holds
+    no value): the expected rate (value/s) of the greedy plan from the scenario's start
+    state on its prior belief (:meth:`~ipp_opt.scenario.Scenario.belief`), times the
+    whole budget, over the value on that belief.  A property of the field, the UAV, the
+    camera and the budget, the same at every replan of a mission: computed once per
+    mission (kept in ``context.workspace``) with expected gains, so it draws nothing.
+    Measured in the replan's scoring objective (``context.cell_value``)."""
+    key = ("start_pace", getattr(context.objective, "name", None))
+    return context.workspace.get(key, lambda: _start_pace(context))
+
+
+def _start_pace(context: ReplanContext) -> float:
+    sc = context.scenario
+    if context.lattice is None:  # nothing to plan greedily on: no start regime
+        return float("inf")
+    grid = sc.belief()
+    values = np.asarray(context.cell_value(grid.logodds), dtype=float)
+    total = float(values[grid.inside].sum() if grid.inside is not None else values.sum())
+    if total <= 0.0:
+        return float("inf")
+    start = sc.start
+    vps = select_viewpoints(
+        sc,
+        grid,
+        context.lattice,
+        _FixedValue(context.cell_value),
+        start.position,
+        0.0,
+        np.random.default_rng(0),  # not drawn from: expected gains, a fixed objective
+        context.horizon,
+        context.n_intermediate,
+        "expected",
+        constraints=context.constraints,
+    )
+    sim = MLSimulation(sc.sensor, grid, context.cell_value, "expected")
+    state = BoundaryState(start.position, start.velocity, start.acceleration)
+    ev = PathEvaluator.from_state(
+        sc,
+        sim,
+        context.generator,
+        state,
+        0.0,
+        context.limit_fraction,
+        sc.budget_s,
+        constraints=context.constraints,
+    )
+    rate = max(float(ev.evaluate(vps.waypoints).utility), 0.0)
+    return rate * float(sc.budget_s) / total
 
 
 def _check_threshold(t, name: str = "threshold") -> None:
@@ -77,31 +133,38 @@ def _to_mission(p: float, context: ReplanContext) -> float:
 
 @dataclass(frozen=True)
 class PaceGate:
-    """Run the formulation's optimiser only while :func:`pace` ``< threshold`` (default 1:
-    the budget left cannot clear the map at greedy's pace, so faster plans are worth
-    their compute) and :func:`mission_pace` ``< mission_threshold`` (default 2; ``None``:
-    not checked); otherwise run ``saturated`` (an optimiser, e.g. CMA-ES in a trust
-    region round greedy's plan, whose small moves do not fragment the map; ``None``:
-    fly greedy's plan without optimising). The second
-    condition keeps a saturating mission from optimising at its end: a mission whose
-    whole budget would clear its map twice at today's relative pace spends its last
-    minutes on a fragmented map, where the budget left is short but myopic plans still
-    cost the plans after them (docs/suite.md has the pilot that set it)."""
+    """Run the formulation's optimiser at every replan of a mission whose
+    :func:`start_pace` is below ``start_threshold`` (default 1: the whole budget, at
+    greedy's pace on the fresh map, cannot clear it, so the mission is short of time
+    from the start and faster plans are worth their compute to the end; ``None``: not
+    checked); in other missions, only while :func:`pace` ``< threshold`` (default 1: the
+    budget left cannot clear the map at greedy's pace now) and :func:`mission_pace`
+    ``< mission_threshold`` (default 2; ``None``: not checked). Otherwise run
+    ``saturated`` (an optimiser, e.g. CMA-ES in a trust region round greedy's plan,
+    whose small moves do not fragment the map; ``None``: fly greedy's plan without
+    optimising). The mission pace keeps a saturating mission from optimising at its end:
+    a mission whose whole budget would clear its map twice at today's relative pace
+    spends its last minutes on a fragmented map, where the budget left is short but
+    myopic plans still cost the plans after them (docs/suite.md has the pilots that set
+    it and the start threshold's evidence)."""
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0
     saturated: Optimiser | None = None
+    start_threshold: float | None = 1.0
 
     def __post_init__(self):
         _check_threshold(self.threshold)
-        if self.mission_threshold is not None:
-            _check_threshold(self.mission_threshold, "mission_threshold")
+        for name in ("mission_threshold", "start_threshold"):
+            if getattr(self, name) is not None:
+                _check_threshold(getattr(self, name), name)
         if self.saturated is not None and not isinstance(self.saturated, Optimiser):
             raise ValueError(f"gate.saturated must be an optimiser or none, got {self.saturated!r}")
 
     def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
-        """``(open?, info)``: open when both paces are below their thresholds; ``info``
-        has ``saturation_pace`` (and ``saturation_mission_pace``)."""
+        """``(open?, info)``: open when the start pace is below its threshold, or both
+        paces are below theirs; ``info`` has ``saturation_pace`` (and
+        ``saturation_mission_pace``, ``saturation_start_pace``: those checked)."""
         p = pace(context, {"greedy": greedy})
         info = {"saturation_pace": p}
         opens = p < self.threshold
@@ -109,6 +172,10 @@ class PaceGate:
             m = _to_mission(p, context)
             info["saturation_mission_pace"] = m
             opens = opens and m < self.mission_threshold
+        if self.start_threshold is not None:
+            s = start_pace(context)
+            info["saturation_start_pace"] = s
+            opens = opens or s < self.start_threshold
         return opens, info
 
     def select(self, context: ReplanContext, greedy, optimiser) -> tuple[object, dict]:
