@@ -74,6 +74,17 @@ def test_pace_counts_unclassified_cells_for_the_classification_objective():
     assert pace(ctx, {"greedy": cand(3.0)}) == pytest.approx(3.0 * SCEN.budget_s / 60.0)
 
 
+def test_pace_counts_a_penalised_greedy_plan_at_its_rate_of_gain():
+    """A greedy plan that must be routed round a no-fly zone carries a penalty (its
+    utility may be negative); what it gains per second is its utility plus the penalty,
+    and the pace uses that (it is not a cleared, nor an empty, map)."""
+    grid = OccupancyGrid(SCEN.field.shape)
+    ctx = context(grid)
+    clean = SimpleNamespace(utility=5.0, penalty=0.0)
+    routed = SimpleNamespace(utility=-95.0, penalty=100.0)
+    assert pace(ctx, {"greedy": routed}) == pace(ctx, {"greedy": clean}) > 0.0
+
+
 def test_pace_without_greedy_uses_the_best_candidate_and_a_cleared_map_is_saturated():
     grid = OccupancyGrid(SCEN.field.shape)
     ctx = context(grid)

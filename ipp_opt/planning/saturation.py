@@ -13,7 +13,7 @@ Two regimes want opposite plans (docs/suite.md):
 
 :func:`pace` measures
 
-    pace = (greedy's utility, value/s) × (budget left, s) / (value left on the map)
+    pace = (greedy's rate of gain, value/s) × (budget left, s) / (value left on the map)
 
 where the value left is the scoring objective's cell value summed over the map (bits of
 entropy for the information objective, unclassified cells for classification);
@@ -45,8 +45,9 @@ from ipp_opt.trajectory import BoundaryState
 
 def pace(context: ReplanContext, candidates: dict) -> float:
     """The saturation ratio (dimensionless, ≥ 0; ``inf`` when no value is left): the
-    value greedy's plan gains per second (its utility; the best candidate's if greedy's
-    could not be flown) times the budget left, over the value left on the map."""
+    value greedy's plan gains per second (its utility plus its penalties, i.e. its
+    simulated gain's rate; the best candidate's if greedy's could not be flown) times
+    the budget left, over the value left on the map."""
     grid = context.grid
     values = np.asarray(context.cell_value(grid.logodds), dtype=float)
     left = float(values[grid.inside].sum() if grid.inside is not None else values.sum())
@@ -55,7 +56,9 @@ def pace(context: ReplanContext, candidates: dict) -> float:
         if "greedy" in candidates
         else max(candidates.values(), key=lambda c: c.utility)
     )
-    rate = max(float(ref.utility), 0.0)
+    # the value it gains per second: its utility before the penalties (a greedy plan
+    # that must be routed round a no-fly zone gains as much as its rate says)
+    rate = max(float(ref.utility) + float(getattr(ref, "penalty", 0.0)), 0.0)
     if left <= 0.0:
         return float("inf")
     return rate * float(context.remaining_s) / left
@@ -108,7 +111,8 @@ def _start_pace(context: ReplanContext) -> float:
         sc.budget_s,
         constraints=context.constraints,
     )
-    rate = max(float(ev.evaluate(vps.waypoints).utility), 0.0)
+    first = ev.evaluate(vps.waypoints)
+    rate = max(float(first.utility) + float(first.penalty), 0.0)
     return rate * float(sc.budget_s) / total
 
 
