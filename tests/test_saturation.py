@@ -320,9 +320,8 @@ def test_the_start_pace_is_the_same_at_every_replan_and_kept_once(seed, t):
     later, _ = _probe(f, SCEN, grid, where, t, seed=seed, workspace=ws)
     assert later.start == fresh.start
     assert later.pace != fresh.pace
-    n = len(ws)
-    again, _ = _probe(f, SCEN, grid, where, t, seed=seed + 1, workspace=ws)
-    assert again.start == fresh.start and len(ws) == n
+    kept = ws.get(("start_pace", "information"), lambda: pytest.fail("not kept"))
+    assert kept == fresh.start
 
 
 def test_the_start_pace_is_linear_in_the_budget():

@@ -111,7 +111,7 @@ def greedy_continuation(
 
 
 @dataclass(frozen=True)
-class _FixedValue:
+class FixedValue:
     """An objective whose cell value never changes (the continuation's)."""
 
     value: object
@@ -148,7 +148,7 @@ def plan_continuation(
     left, even if the camera would still fire before the budget ends."""
     sc = context.scenario
     period = sc.camera.period_s
-    objective = _FixedValue(context.cell_value)
+    objective = FixedValue(context.cell_value)
     pos = np.asarray(position, float)
     logodds = np.asarray(logodds)
     total, clock = 0.0, 0.0

@@ -21,8 +21,9 @@ entropy for the information objective, unclassified cells for classification);
 :func:`mission_pace` is the same ratio with the mission's whole budget.
 
 - :class:`PaceGate` (``[formulation.gate] kind = "pace"``) picks the replan's optimiser
-  before it runs: the formulation's while both paces are low, else its ``saturated``
-  one (default none: greedy's plan);
+  before it runs: the formulation's at every replan of a mission whose
+  :func:`start_pace` is below 1, and in other missions while both paces are low; else
+  its ``saturated`` one (default none: greedy's plan);
 - :class:`Saturation` (``[formulation.acceptance] kind = "saturation"``) picks the
   acceptance rule by the pace instead.
 """
@@ -35,7 +36,7 @@ import numpy as np
 
 from ipp_opt.planning.acceptance import ReplanDraws, dominance_every
 from ipp_opt.planning.context import ReplanContext
-from ipp_opt.planning.continuations import _FixedValue
+from ipp_opt.planning.continuations import FixedValue
 from ipp_opt.planning.evaluation import PathEvaluator
 from ipp_opt.planning.parts import AcceptanceRule, Optimiser
 from ipp_opt.planning.viewpoints import select_viewpoints
@@ -48,20 +49,28 @@ def pace(context: ReplanContext, candidates: dict) -> float:
     value greedy's plan gains per second (its utility plus its penalties, i.e. its
     simulated gain's rate; the best candidate's if greedy's could not be flown) times
     the budget left, over the value left on the map."""
-    grid = context.grid
-    values = np.asarray(context.cell_value(grid.logodds), dtype=float)
-    left = float(values[grid.inside].sum() if grid.inside is not None else values.sum())
+    left = _value_on(context.grid, context.cell_value)
     ref = (
         candidates["greedy"]
         if "greedy" in candidates
         else max(candidates.values(), key=lambda c: c.utility)
     )
-    # the value it gains per second: its utility before the penalties (a greedy plan
-    # that must be routed round a no-fly zone gains as much as its rate says)
-    rate = max(float(ref.utility) + float(getattr(ref, "penalty", 0.0)), 0.0)
     if left <= 0.0:
         return float("inf")
-    return rate * float(context.remaining_s) / left
+    return _gain_rate(ref) * float(context.remaining_s) / left
+
+
+def _value_on(grid, cell_value) -> float:
+    """The scoring objective's value summed over the map cells of ``grid``."""
+    values = np.asarray(cell_value(grid.logodds), dtype=float)
+    return float(values[grid.inside].sum() if grid.inside is not None else values.sum())
+
+
+def _gain_rate(candidate) -> float:
+    """What a scored candidate gains per second (≥ 0): its utility before the penalties
+    (a greedy plan that must be routed round a no-fly zone gains as much as its rate
+    says)."""
+    return max(float(candidate.utility) + float(getattr(candidate, "penalty", 0.0)), 0.0)
 
 
 def start_pace(context: ReplanContext) -> float:
@@ -81,8 +90,7 @@ def _start_pace(context: ReplanContext) -> float:
     if context.lattice is None:  # nothing to plan greedily on: no start regime
         return float("inf")
     grid = sc.belief()
-    values = np.asarray(context.cell_value(grid.logodds), dtype=float)
-    total = float(values[grid.inside].sum() if grid.inside is not None else values.sum())
+    total = _value_on(grid, context.cell_value)
     if total <= 0.0:
         return float("inf")
     start = sc.start
@@ -90,7 +98,7 @@ def _start_pace(context: ReplanContext) -> float:
         sc,
         grid,
         context.lattice,
-        _FixedValue(context.cell_value),
+        FixedValue(context.cell_value),
         start.position,
         0.0,
         np.random.default_rng(0),  # not drawn from: expected gains, a fixed objective
@@ -111,9 +119,7 @@ def _start_pace(context: ReplanContext) -> float:
         sc.budget_s,
         constraints=context.constraints,
     )
-    first = ev.evaluate(vps.waypoints)
-    rate = max(float(first.utility) + float(first.penalty), 0.0)
-    return rate * float(sc.budget_s) / total
+    return _gain_rate(ev.evaluate(vps.waypoints)) * float(sc.budget_s) / total
 
 
 def _check_threshold(t, name: str = "threshold") -> None:
