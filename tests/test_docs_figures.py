@@ -162,19 +162,19 @@ def test_the_planning_page_table_is_the_5_seed_figures_numbers():
 
 
 def test_the_suite_pages_check_table_is_the_studys():
-    """docs/suite.md's check table is the shipped study leaderboard's (figures/suite30:
+    """docs/suite.md's check table is the shipped study leaderboard's (figures/suite50:
     leaderboard.md's check section, written from the same rows as check.csv), and its
     percentages are check.csv's, rounded as printed."""
     import csv
     import re
 
     page = (ROOT / "docs" / "suite.md").read_text()
-    board = (DOCS / "suite30" / "leaderboard.md").read_text().split("## Check:", 1)[1]
+    board = (DOCS / "suite50" / "leaderboard.md").read_text().split("## Check:", 1)[1]
     rows = [line for line in board.splitlines() if line.startswith("| ") and " vs " in line]
     assert len(rows) == 9
     for line in rows:
         assert line in page, line
-    with open(DOCS / "suite30" / "check.csv", newline="") as fh:
+    with open(DOCS / "suite50" / "check.csv", newline="") as fh:
         checks = {c["scenario"]: c for c in csv.DictReader(fh)}
     for line in rows:
         cells = [c.strip() for c in line.strip("|").split("|")]
