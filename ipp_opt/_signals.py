@@ -1,10 +1,11 @@
-"""The ending signals of one command-line run: the exception their handler raises, and
-the record a long computation checks between its steps.
+"""The ending signals of one command-line run (SIGINT, SIGTERM, SIGHUP): the exception
+their handler raises, and the record a long computation checks between its steps.
 
 A handler that raises can lose its exception: raised inside an extension module's import,
 say, which a library then retries or falls back from. :class:`Received` keeps the signals
 a run received, and :meth:`Received.check` (the mission loop calls it after every flown
-piece) raises :class:`Terminated` again, so a run that was told to end does end.
+piece) raises the signal's exception again (``KeyboardInterrupt`` for SIGINT,
+:class:`Terminated` for the others), so a run that was told to end does end.
 """
 
 from __future__ import annotations
@@ -35,7 +36,15 @@ class Received:
     def record(self, signum: int) -> None:
         self.signals.append(signum)
 
+    def exception(self) -> BaseException | None:
+        """The exception of the first signal received (``KeyboardInterrupt`` for SIGINT,
+        :class:`Terminated` for the others), or ``None``."""
+        if not self.signals:
+            return None
+        first = self.signals[0]
+        return KeyboardInterrupt() if first == signal.SIGINT else Terminated(first)
+
     def check(self) -> None:
-        """Raise :class:`Terminated` for the first signal received, if any."""
+        """Raise :meth:`exception` for the first signal received, if any."""
         if self.signals:
-            raise Terminated(self.signals[0])
+            raise self.exception()

@@ -176,15 +176,22 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_signal(signum, frame):
         if os.getpid() != main_pid:  # a forked worker: die as it would have
+            if signum == signal.SIGINT:
+                signal.default_int_handler(signum, frame)  # KeyboardInterrupt, as before
             signal.signal(signum, signal.SIG_DFL)
             os.kill(os.getpid(), signum)
             return
         received.record(signum)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
         raise Terminated(signum)
 
     previous = {}
-    for signum in ENDING_SIGNALS:
+    for signum in (signal.SIGINT, *ENDING_SIGNALS):
         try:
+            own = signal.getsignal(signum) is not signal.default_int_handler
+            if signum == signal.SIGINT and own:
+                continue  # SIGINT ignored (a background job) or the embedding program's own
             if signum == signal.SIGHUP and signal.getsignal(signum) == signal.SIG_IGN:
                 continue  # started under nohup: keep running when the terminal closes
             previous[signum] = signal.signal(signum, on_signal)
@@ -215,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
         if signalled is None and received:
             # the signal's exception was lost on the way up: raised inside an extension
             # module's import, say, which a library then retried and failed differently
-            signalled = Terminated(received.signals[0])
+            signalled = received.exception()
         if signalled is not None:  # e.g. Ctrl-C inside a class body, wrapped by Python
             return (
                 _fail(prog, "interrupted (SIGINT)", EXIT_SIGINT, debug)

@@ -264,8 +264,17 @@ def test_after_kill_9_the_next_run_cleans_up_and_succeeds(tmp_path, capsys):
     assert _staging(tmp_path, "run") == []  # its temporary folder removed, no lock file
 
 
-def test_a_signal_a_library_swallows_still_ends_the_mission(tmp_path, capsys, monkeypatch):
-    """SIGTERM's exception raised where a library catches it (an extension's import, say):
+SIGNAL_LINES = [
+    (signal.SIGTERM, 143, "ipp-opt mission: terminated (SIGTERM)"),
+    (signal.SIGINT, 130, "ipp-opt mission: interrupted (SIGINT)"),
+]
+
+
+@pytest.mark.parametrize("sig, code, line", SIGNAL_LINES)
+def test_a_signal_a_library_swallows_still_ends_the_mission(
+    tmp_path, capsys, monkeypatch, sig, code, line
+):
+    """A signal's exception raised where a library catches it (an extension's import, say):
     the mission loop's next checkpoint ends the run as that signal, and --out is as it was."""
     import os
 
@@ -278,15 +287,42 @@ def test_a_signal_a_library_swallows_still_ends_the_mission(tmp_path, capsys, mo
         calls.append(1)
         if len(calls) == 1:
             try:
-                os.kill(os.getpid(), signal.SIGTERM)
-                time.sleep(1.0)  # the handler runs here and raises Terminated
+                os.kill(os.getpid(), sig)
+                time.sleep(1.0)  # the handler runs here and raises
             except BaseException:  # noqa: BLE001 - the swallowing library
                 pass
         return real(self, *args, **kwargs)
 
     monkeypatch.setattr(Formulation, "plan", plan)
     out = tmp_path / "run"
-    assert _fly(out) == 143
-    assert capsys.readouterr().err.strip() == "ipp-opt mission: terminated (SIGTERM)"
+    assert _fly(out) == code
+    assert capsys.readouterr().err.strip() == line
     assert len(calls) == 1  # ended after the first flown piece, not at the end
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig, code, line", SIGNAL_LINES)
+def test_a_signal_that_surfaces_as_another_error_still_exits_as_the_signal(
+    tmp_path, capsys, monkeypatch, sig, code, line
+):
+    """Ctrl-C (or SIGTERM) inside a pybind11 extension's import leaves it half-registered,
+    and the library's retry raises ``ImportError: generic_type: type ... is already
+    registered!`` with no trace of the signal: the run still ends as the signal it
+    received, not as an internal error."""
+    import os
+
+    from ipp_opt.planning.planner import Formulation
+
+    def plan(self, *args, **kwargs):
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(1.0)  # the handler runs here and raises
+        except BaseException:  # noqa: BLE001 - the import that swallows it
+            pass
+        raise ImportError('generic_type: type "ObjSense" is already registered!')
+
+    monkeypatch.setattr(Formulation, "plan", plan)
+    out = tmp_path / "run"
+    assert _fly(out) == code
+    assert capsys.readouterr().err.strip() == line
     assert not out.exists() and list(tmp_path.iterdir()) == []
