@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import signal
 
-__all__ = ["Received", "Terminated"]
+__all__ = ["Received", "Terminated", "exception_of"]
 
 
 class Terminated(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an error
@@ -22,6 +22,12 @@ class Terminated(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an 
     def __init__(self, signum: int = signal.SIGTERM):
         super().__init__(signum)
         self.signum = signum
+
+
+def exception_of(signum: int) -> BaseException:
+    """The exception that ends a run on ``signum``: ``KeyboardInterrupt`` for SIGINT,
+    :class:`Terminated` for the others."""
+    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
 
 
 class Received:
@@ -37,12 +43,8 @@ class Received:
         self.signals.append(signum)
 
     def exception(self) -> BaseException | None:
-        """The exception of the first signal received (``KeyboardInterrupt`` for SIGINT,
-        :class:`Terminated` for the others), or ``None``."""
-        if not self.signals:
-            return None
-        first = self.signals[0]
-        return KeyboardInterrupt() if first == signal.SIGINT else Terminated(first)
+        """:func:`exception_of` the first signal received, or ``None``."""
+        return exception_of(self.signals[0]) if self.signals else None
 
     def check(self) -> None:
         """Raise :meth:`exception` for the first signal received, if any."""

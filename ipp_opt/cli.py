@@ -42,7 +42,7 @@ import sys
 import traceback
 import warnings
 
-from ipp_opt._signals import Received, Terminated
+from ipp_opt._signals import Received, Terminated, exception_of
 from ipp_opt._version import version
 from ipp_opt.commands import SUBCOMMANDS
 
@@ -182,17 +182,15 @@ def main(argv: list[str] | None = None) -> int:
             os.kill(os.getpid(), signum)
             return
         received.record(signum)
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        raise Terminated(signum)
+        raise exception_of(signum)
 
     previous = {}
     for signum in (signal.SIGINT, *ENDING_SIGNALS):
         try:
-            own = signal.getsignal(signum) is not signal.default_int_handler
-            if signum == signal.SIGINT and own:
+            current = signal.getsignal(signum)
+            if signum == signal.SIGINT and current is not signal.default_int_handler:
                 continue  # SIGINT ignored (a background job) or the embedding program's own
-            if signum == signal.SIGHUP and signal.getsignal(signum) == signal.SIG_IGN:
+            if signum == signal.SIGHUP and current == signal.SIG_IGN:
                 continue  # started under nohup: keep running when the terminal closes
             previous[signum] = signal.signal(signum, on_signal)
         except ValueError:  # not the main thread (main() called from a thread): leave it
