@@ -1,6 +1,7 @@
 """Segment timing as an NLP (ipp_opt.trajectory.time_allocation)."""
 
 import logging
+import threading
 
 import numpy as np
 import pytest
@@ -197,3 +198,83 @@ def test_bad_inputs(allocator, gen):
     w = canonical_waypoints()
     with pytest.raises(ValueError, match="start"):
         allocator.allocate(gen, w, BoundaryState(w[1]))
+
+
+def _fields(res):
+    """An allocation's decisions and numbers, without its wall times."""
+    t = res.solution.trajectory
+    return (res.status, res.ipopt_status, res.iterations, res.times.tobytes(), t.coeffs.tobytes())
+
+
+def test_compiled_models_are_shared_and_answer_as_new_ones(gen, monkeypatch):
+    """Every allocator of a thread shares the compiled NLP of a structure, whatever its
+    limits (they are NLP parameters), and a used solver answers bit for bit as a fresh
+    one: the cache cannot change a mission's flight."""
+    from ipp_opt.trajectory import time_allocation as ta
+
+    monkeypatch.setattr(ta, "_COMPILED", threading.local())  # an empty cache
+    w = canonical_waypoints()
+    other = np.random.default_rng(1).uniform([0, 0, 1], [50, 50, 45], (8, 3))
+    moving = BoundaryState(other[0], [1.0, -0.5, 0.3], [0.2, 0.1, -0.1])
+    fresh = _fields(TimeAllocator(LIMITS).allocate(gen, w))
+    slow, fast = TimeAllocator(DynamicLimits(2.0, 1.0)), TimeAllocator(LIMITS)
+    assert slow.model(gen, 7) is fast.model(gen, 7)
+    slow.allocate(gen, other)  # the solver sees other problems first
+    fast.allocate(gen, other, moving)
+    assert _fields(fast.allocate(gen, w)) == fresh
+    assert TimeAllocator(LIMITS, tol=1e-5).model(gen, 7) is not fast.model(gen, 7)
+
+
+def test_compiled_model_cache_is_bounded_and_per_thread(gen, monkeypatch):
+    from ipp_opt.trajectory import time_allocation as ta
+
+    monkeypatch.setattr(ta, "_COMPILED", threading.local())
+    monkeypatch.setattr(ta, "MODEL_CACHE_SIZE", 2)
+    alloc = TimeAllocator(LIMITS)
+    one, two = alloc.model(gen, 1), alloc.model(gen, 2)
+    assert alloc.model(gen, 1) is one  # a hit moves 1 to the back: 2 goes first
+    alloc.model(gen, 3)
+    assert alloc.model(gen, 1) is one
+    assert alloc.model(gen, 2) is not two  # dropped and built again
+    seen = []
+    thread = threading.Thread(target=lambda: seen.append(alloc.model(gen, 1)))
+    thread.start()
+    thread.join()
+    assert seen[0] is not one  # another thread builds its own
+
+
+@pytest.mark.parametrize(
+    "n_segments, derivative, end", [(1, 4, "rest"), (9, 4, "rest"), (6, 3, "free")]
+)
+def test_envelope_cholesky_builds_the_same_expressions(n_segments, derivative, end):
+    """The symbolic solve restricted to the assembled pattern's envelope gives the same
+    expressions as the one that visits every entry of the (dense, SX.zeros) matrix: the
+    same instruction count and bit-identical values, and the pattern is exact (every
+    entry outside it is an exact zero)."""
+    import casadi as ca
+
+    from ipp_opt.trajectory import time_allocation as ta
+    from ipp_opt.trajectory.problem import Structure, hermite_hessian
+
+    n_coeffs = 10 if derivative == 4 else 8
+    st = Structure(n_segments, derivative, n_coeffs, end)
+    times = ca.SX.sym("t", n_segments)
+    h = [times[0]] + [0.5 * (times[j - 1] + times[j]) for j in range(1, n_segments)]
+    h.append(times[n_segments - 1])
+    big, _, nonzero = ta._reduced_hessian(
+        st, times, h, hermite_hessian(n_coeffs, derivative), derivative
+    )
+    outside = np.argwhere(~nonzero)
+    assert all(big[int(i), int(j)].is_zero() for i, j in outside)
+    nf = st.n_free
+    rhs = ca.SX.sym("b", nf, 3)
+    args = [times, ca.vec(rhs)]
+    dense = ca.Function("d", args, [ta._banded_cholesky_solve(big[:nf, :nf], rhs)])
+    banded = ca.Function(
+        "b", args, [ta._banded_cholesky_solve(big[:nf, :nf], rhs, nonzero[:nf, :nf])]
+    )
+    assert banded.n_instructions() == dense.n_instructions()
+    rng = np.random.default_rng(n_segments)
+    for _ in range(3):
+        x = [rng.uniform(0.5, 3.0, n_segments), rng.normal(size=3 * nf)]
+        assert np.array(banded(*x)).tobytes() == np.array(dense(*x)).tobytes()

@@ -7,10 +7,12 @@ step that needs the replan's values: the evaluator
 copies), the acceptance rule and the refinement.  It is frozen: a step that needs other
 values (a rollout's shorter budget) makes its own with ``dataclasses.replace``.
 
-:class:`Workspace` holds one mission's mutable caches (the segment-timing NLP's CasADi
-models, its last answer).  The mission (:class:`~ipp_opt.planning.online.OnlinePlanner`)
-makes one and passes it into every replan; formulation parts hold none, so one
-formulation object can fly two missions at once.
+:class:`Workspace` holds one mission's mutable caches (the segment-timing NLP's
+allocators, its last answer; the compiled NLPs themselves are the same for every mission
+and kept per thread, :func:`ipp_opt.trajectory.time_allocation.compiled_model`).  The
+mission (:class:`~ipp_opt.planning.online.OnlinePlanner`) makes one and passes it into
+every replan; formulation parts hold none, so one formulation object can fly two
+missions at once.
 """
 
 from __future__ import annotations

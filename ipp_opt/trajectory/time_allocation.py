@@ -26,7 +26,9 @@ either. It is never slower than the uniform scaling it starts from (velocity-ram
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +60,16 @@ IMPROVEMENT_TOL = 1e-9
 fraction (below it the two are the same up to round-off of the final scaling)."""
 
 _STATUSES = ("nlp", "nlp-not-converged", "baseline-nlp-failed", "baseline-not-faster")
+
+MODEL_CACHE_SIZE = 32
+"""Compiled NLPs (:class:`MinSnapModel` and its IPOPT solver) kept per thread, least
+recently used dropped first.  A model depends only on its structure and the solver's
+settings (limits, waypoints and start are NLP parameters), so every allocator of a
+process shares them: a sweep worker builds each segment count once, not once per
+mission (a 20-segment model takes seconds to build, more than its solves in a mission
+around no-fly zones)."""
+
+_COMPILED = threading.local()  # .models: OrderedDict key -> (MinSnapModel, solver)
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,32 +125,45 @@ class AllocationResult:
         return self.status in ("nlp", "nlp-not-converged")
 
 
-def _banded_cholesky_solve(a, b):
+def _banded_cholesky_solve(a, b, nonzero=None):
     """Symbolic ``a⁻¹ b`` for a symmetric positive definite SX ``a`` ((n, n)) and
     ``b`` ((n, 3)) by Cholesky without pivoting, skipping structural zeros.
+
+    ``nonzero``: (n, n) bool, where ``a`` may be non-zero (every other entry must be
+    exactly zero); default ``a``'s sparsity (an ``SX.zeros`` matrix is dense, so pass
+    the pattern it was assembled with).
 
     The free knot variables are in knot order, so ``a`` is banded and the factor stays
     in the band: a few thousand operations instead of a dense symbolic QR's ≈10×
     more (CasADi's ``solve`` on SX), which is what the exact Hessian costs scale with.
+    The loops visit the envelope only (row ``i`` of the factor is zero left of row
+    ``i``'s first non-zero in ``a``, ``first[i]``), so building costs ``O(n b²)`` in
+    Python rather than ``O(n³)``; the factor's expressions are the same, term for term.
     """
     import casadi as ca
 
     n = a.shape[0]
-    nz = np.zeros((n, n), dtype=bool)
-    rows, cols = a.sparsity().get_triplet()
-    nz[rows, cols] = True
+    if nonzero is None:
+        nz = np.zeros((n, n), dtype=bool)
+        rows, cols = a.sparsity().get_triplet()
+        nz[rows, cols] = True
+    else:
+        nz = np.asarray(nonzero, dtype=bool)
+    first = [int(np.argmax(nz[i, : i + 1])) if nz[i, : i + 1].any() else i for i in range(n)]
     lower = [[None] * n for _ in range(n)]
     for j in range(n):
         acc = a[j, j]
-        for k in range(j):
+        for k in range(first[j], j):
             if lower[j][k] is not None:
                 acc = acc - lower[j][k] ** 2
         piv = ca.sqrt(acc)
         lower[j][j] = piv
         for i in range(j + 1, n):
+            if first[i] > j:  # left of row i's envelope: zero
+                continue
             terms = [
                 lower[i][k] * lower[j][k]
-                for k in range(j)
+                for k in range(max(first[i], first[j]), j)
                 if lower[i][k] is not None and lower[j][k] is not None
             ]
             if not nz[i, j] and not terms:
@@ -150,7 +175,7 @@ def _banded_cholesky_solve(a, b):
     z = [None] * n  # forward: L z = b
     for i in range(n):
         acc = b[i, :]
-        for k in range(i):
+        for k in range(first[i], i):
             if lower[i][k] is not None:
                 acc = acc - lower[i][k] * z[k]
         z[i] = acc / lower[i][i]
@@ -193,12 +218,14 @@ def _fixed_values(st: Structure, wp, st_d, h):
 
 def _reduced_hessian(st: Structure, times, h, hess: np.ndarray, r: int):
     """The cost matrix over all (permuted) knot values, assembled from the segment
-    Hessians, and each segment's derivative scales."""
+    Hessians, each segment's derivative scales, and where the matrix is non-zero
+    ((n, n) bool; elsewhere its entries are exact zeros)."""
     import casadi as ca
 
     k = st.k
     n = st.n_vars
     big = ca.SX.zeros(n, n)
+    nonzero = np.zeros((n, n), dtype=bool)
     scales = []
     for s in range(st.n_segments):
         perm = st.position[st.segment_vars[s]]  # (2k,) permuted indices
@@ -211,19 +238,20 @@ def _reduced_hessian(st: Structure, times, h, hess: np.ndarray, r: int):
             for b_i, j in enumerate(perm):
                 if hess[a_i, b_i] != 0.0:
                     big[int(i), int(j)] += weight * scale[a_i] * hess[a_i, b_i] * scale[b_i]
-    return big, scales
+                    nonzero[int(i), int(j)] = True
+    return big, scales, nonzero
 
 
-def _knot_values(st: Structure, big, y_fixed):
+def _knot_values(st: Structure, big, y_fixed, nonzero):
     """All knot values (permuted order): the reduced system ``K_PP y_P = -K_PF y_F``
-    solved for the free ones, then the fixed ones."""
+    solved for the free ones, then the fixed ones.  ``nonzero``: ``big``'s pattern."""
     import casadi as ca
 
     nf = st.n_free
     if not nf:
         return y_fixed
     kpp, kpf = big[:nf, :nf], big[:nf, nf:]
-    y_free = _banded_cholesky_solve(kpp, -ca.mtimes(kpf, y_fixed))
+    y_free = _banded_cholesky_solve(kpp, -ca.mtimes(kpf, y_fixed), nonzero[:nf, :nf])
     return ca.vertcat(y_free, y_fixed)
 
 
@@ -247,7 +275,7 @@ class MinSnapModel:
     """Symbolic (CasADi SX) model of the closed-form minimum-derivative trajectory.
 
     Built once per (segment count, derivative, coefficient count, end, samples) and
-    cached by :class:`TimeAllocator`. Symbols: ``u`` ((S,) factors on the reference
+    cached by :func:`compiled_model`. Symbols: ``u`` ((S,) factors on the reference
     times, ``T = T0 · u``) and the parameter vector ``p = [T0 (S), waypoints
     ((S+1)·3, row-major), start derivatives 1..m (m·3, row-major), v_max, a_max]``.
 
@@ -286,8 +314,8 @@ class MinSnapModel:
         h = [times[0]] + [0.5 * (times[j - 1] + times[j]) for j in range(1, s_count)]
         h.append(times[s_count - 1])
         y_fixed = _fixed_values(st, wp, st_d, h)
-        big, scales = _reduced_hessian(st, times, h, hess, r)
-        y_perm = _knot_values(st, big, y_fixed)
+        big, scales, nonzero = _reduced_hessian(st, times, h, hess, r)
+        y_perm = _knot_values(st, big, y_fixed, nonzero)
         coeffs, vel, acc = _segment_polynomials(st, y_perm, scales, times, a_inv, rows1, rows2)
         self.coefficients = ca.Function("coefficients", [u, p], [coeffs])
         self.samples = ca.Function("samples", [u, p], [vel, acc])
@@ -364,8 +392,9 @@ class TimeAllocator:
 
     Notes
     -----
-    One NLP solver is built per (segment count, generator settings) and cached on the
-    instance (≈0.1–0.5 s the first time; waypoints, start state and limits are NLP
+    One NLP solver is built per (segment count, generator settings, solver settings)
+    and shared by every allocator of the thread (:func:`compiled_model`; ≈0.1 s at 7
+    segments, seconds at 20, the first time; limits, waypoints and start state are NLP
     parameters). Moving starts (non-zero velocity, acceleration, jerk) are part of the
     model; only the final scaling then needs re-solves instead of one exact step.
     """
@@ -403,7 +432,6 @@ class TimeAllocator:
         if not isinstance(exact_hessian, bool):
             raise ValueError(f"exact_hessian must be a bool, got {exact_hessian!r}")
         self.exact_hessian = exact_hessian
-        self._models: dict[tuple, tuple[MinSnapModel, object]] = {}
 
     def __repr__(self) -> str:
         return (
@@ -423,19 +451,16 @@ class TimeAllocator:
                 "generator must be a minimum-derivative generator with derivative, n_coeffs "
                 f"and end (e.g. ClosedFormMinSnap), got {type(generator).__name__}"
             ) from None
-        key = (int(n_segments), *settings)
-        hit = self._models.get(key)
-        if hit is None:
-            mdl = MinSnapModel(n_segments, *settings, self.samples_per_segment)
-            opts = ipopt_options(
-                self.max_iter,
-                self.tol,
-                "exact" if self.exact_hessian else "limited-memory",
-                error_on_fail=False,
-            )
-            hit = (mdl, mdl.solver(opts))
-            self._models[key] = hit
-        return hit
+        hessian = "exact" if self.exact_hessian else "limited-memory"
+        key = (
+            int(n_segments),
+            *settings,
+            self.samples_per_segment,
+            self.max_iter,
+            self.tol,
+            hessian,
+        )
+        return compiled_model(key)
 
     def allocate(self, generator, waypoints, start: BoundaryState | None = None):
         """Segment times minimising the duration of ``generator``'s trajectory.
@@ -503,6 +528,31 @@ class TimeAllocator:
         if sol.trajectory.duration >= baseline_duration * (1 - IMPROVEMENT_TOL):
             return result(base, "baseline-not-faster", scale)
         return result(sol, "nlp" if success else "nlp-not-converged", scale)
+
+
+def compiled_model(key: tuple) -> tuple[MinSnapModel, object]:
+    """``(MinSnapModel, IPOPT solver)`` for ``key = (n_segments, derivative, n_coeffs,
+    end, samples_per_segment, max_iter, tol, hessian)``, built on first use and kept in
+    this thread's cache (:data:`MODEL_CACHE_SIZE` entries, least recently used dropped).
+
+    Per thread, because a CasADi solver is not shared between threads here.  A solver
+    keeps nothing between calls that changes a result (each IPOPT solve starts from its
+    own ``x0``, its L-BFGS memory empty), so a cached one answers as a new one would.
+    """
+    models = getattr(_COMPILED, "models", None)
+    if models is None:
+        models = _COMPILED.models = OrderedDict()
+    hit = models.get(key)
+    if hit is not None:
+        models.move_to_end(key)
+        return hit
+    n_segments, derivative, n_coeffs, end, samples, max_iter, tol, hessian = key
+    mdl = MinSnapModel(n_segments, derivative, n_coeffs, end, samples)
+    hit = (mdl, mdl.solver(ipopt_options(max_iter, tol, hessian, error_on_fail=False)))
+    models[key] = hit
+    while len(models) > MODEL_CACHE_SIZE:
+        models.popitem(last=False)
+    return hit
 
 
 def _run_nlp(solver, mdl: MinSnapModel, t0, w, start, limits, bounds):
