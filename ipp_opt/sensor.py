@@ -152,8 +152,13 @@ class Classifier:
     def ml_model(self, h):
         """``(l_hit, l_miss, l_star)`` of :meth:`increments` and
         :meth:`ml_threshold` from one evaluation of the curves."""
+        return self.model(h)[2:]
+
+    def model(self, h):
+        """``(tp, fp, l_hit, l_miss, l_star)``: :meth:`likelihoods` and :meth:`ml_model`
+        from one evaluation of the curves, arrays shaped like ``h`` (m)."""
         tp, fp = self.likelihoods(h)
-        return (np.log(tp / fp), np.log((1.0 - tp) / (1.0 - fp)), _ml_threshold(tp, fp))
+        return tp, fp, np.log(tp / fp), np.log((1.0 - tp) / (1.0 - fp)), _ml_threshold(tp, fp)
 
     def ml_threshold(self, h):
         """Log-odds ``l*(h)`` above which the most likely observation is "weed".
@@ -251,16 +256,16 @@ class Camera:
         ny, nx = field.shape
         # centre (i + 1/2) c in [x - hx, x + hx]  <=>  i in [(x-hx)/c - 1/2, (x+hx)/c - 1/2]
         eps = 1e-9  # metres of slack so a centre exactly on the edge counts as covered
-        ix0 = np.ceil((poses[:, 0] - hx - eps) / c - 0.5)
-        ix1 = np.floor((poses[:, 0] + hx + eps) / c - 0.5) + 1
-        iy0 = np.ceil((poses[:, 1] - hy - eps) / c - 0.5)
-        iy1 = np.floor((poses[:, 1] + hy + eps) / c - 0.5) + 1
-        out = np.stack(
-            [np.clip(iy0, 0, ny), np.clip(iy1, 0, ny), np.clip(ix0, 0, nx), np.clip(ix1, 0, nx)],
-            axis=1,
-        ).astype(np.intp)
-        out[:, 1] = np.maximum(out[:, 1], out[:, 0])
-        out[:, 3] = np.maximum(out[:, 3], out[:, 2])
+        # both axes at once, columns (y, x): the same operations, element by element
+        centre = poses[:, 1::-1]
+        half = np.stack([hy, hx], axis=1)
+        low = np.ceil((centre - half - eps) / c - 0.5)
+        high = np.floor((centre + half + eps) / c - 0.5) + 1
+        size = np.array([ny, nx], dtype=float)
+        out = np.empty((len(poses), 4), dtype=np.intp)
+        out[:, 0::2] = np.minimum(np.maximum(low, 0.0), size)  # iy0, ix0
+        out[:, 1::2] = np.minimum(np.maximum(high, 0.0), size)  # iy1, ix1
+        np.maximum(out[:, 1::2], out[:, 0::2], out=out[:, 1::2])
         return out
 
 

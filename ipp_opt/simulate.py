@@ -102,17 +102,18 @@ class MLSimulation:
         return self.run(poses)[0]
 
     def _images(self, poses: np.ndarray):
-        """``(windows, hit, miss, threshold, keep)`` of images from ``poses`` ((K, 3), m):
-        their footprint windows (K, 4), the classifier's log-odds steps and ML thresholds
-        (K,), and which images can change the map at all (K,) bool."""
+        """``(windows, hit, miss, threshold, keep, tp, fp)`` of images from ``poses``
+        ((K, 3), m): their footprint windows (K, 4), the classifier's log-odds steps and ML
+        thresholds (K,), which images can change the map at all (K,) bool, and the
+        classifier's likelihoods (K,)."""
         windows = self.sensor.camera.windows(self.sensor.field, poses)
-        hit, miss, thr = self.sensor.classifier.ml_model(poses[:, 2])
+        tp, fp, hit, miss, thr = self.sensor.classifier.model(poses[:, 2])
         keep = (
             ((hit != 0.0) | (miss != 0.0))
             & (windows[:, 1] > windows[:, 0])
             & (windows[:, 3] > windows[:, 2])
         )
-        return windows, hit, miss, thr, keep
+        return windows, hit, miss, thr, keep, tp, fp
 
     def gains_each(self, poses) -> np.ndarray:
         """(M,) gain of one image from each of ``poses`` ((M, 3), m), every one from the
@@ -121,8 +122,7 @@ class MLSimulation:
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         if self.gain_model == "sampled" or len(poses) == 0:
             return np.array([self.gain(p[None]) for p in poses], dtype=float)
-        windows, hit, miss, thr, keep = self._images(poses)
-        tp, fp = self.sensor.classifier.likelihoods(poses[:, 2])
+        windows, hit, miss, thr, keep, tp, fp = self._images(poses)
         out = np.zeros(len(poses))
         clamp, value, inside = self.clamp, self.cell_value, self.inside
         for i in np.flatnonzero(keep):
@@ -178,8 +178,7 @@ class MLSimulation:
     def _run(self, poses, each: list | None) -> tuple[float, np.ndarray]:
         """:meth:`run`; with a list ``each``, appends every kept image's gain to it."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        windows, hit, miss, thr, keep = self._images(poses)
-        clf = self.sensor.classifier
+        windows, hit, miss, thr, keep, tp, fp = self._images(poses)
         L = self.logodds.copy()
         if not keep.any():
             return 0.0, L
@@ -190,7 +189,7 @@ class MLSimulation:
         rows = zip(windows[keep].tolist(), hit.tolist(), miss.tolist(), thr.tolist(), strict=True)
         if self.gain_model == "ml":
             return self._ml(L, rows, must_clip, each), L
-        tp, fp = clf.likelihoods(poses[keep, 2])
+        tp, fp = tp[keep], fp[keep]
         if self.gain_model == "expected":
             return self._expected(L, rows, tp.tolist(), fp.tolist(), must_clip, each), L
         return self._sampled(L, rows, tp.tolist(), fp.tolist(), index, must_clip, each), L

@@ -123,6 +123,13 @@ def test_increments_are_the_log_likelihood_ratios():
     np.testing.assert_array_equal(l_hit, clf.increments(h)[0])
     np.testing.assert_array_equal(l_miss, clf.increments(h)[1])
     np.testing.assert_array_equal(l_star, clf.ml_threshold(h))
+    tp, fp, *ml = clf.model(h)  # the simulation's one call: likelihoods and ML model
+    np.testing.assert_array_equal(tp, clf.likelihoods(h)[0])
+    np.testing.assert_array_equal(fp, clf.likelihoods(h)[1])
+    for got, want in zip(ml, (l_hit, l_miss, l_star), strict=True):
+        np.testing.assert_array_equal(got, want)
+    # elementwise: a subset of altitudes gets the values the whole array got
+    np.testing.assert_array_equal(clf.model(h[::7])[0], tp[::7])
 
 
 def ml_weed_direct(p, tp, fp):

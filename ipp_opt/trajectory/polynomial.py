@@ -89,9 +89,9 @@ class Trajectory:
             raise ValueError(
                 f"segment_times must have shape ({c.shape[0]},) to match coeffs, got {t.shape}"
             )
-        if not np.all(np.isfinite(c)):
+        if not np.isfinite(c).all():
             raise ValueError("coeffs must be finite")
-        if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+        if not (np.isfinite(t).all() and (t > 0).all()):
             bad = int(np.argmax(~(np.isfinite(t) & (t > 0))))
             raise ValueError(f"segment_times[{bad}] = {t[bad]!r} must be positive and finite")
         c.setflags(write=False)
@@ -132,7 +132,7 @@ class Trajectory:
 
     def _locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Segment index and normalised time of clamped times ``t`` (1-D)."""
-        if not np.all(np.isfinite(t)):
+        if not np.isfinite(t).all():
             raise ValueError("t must be finite")
         t = np.clip(t, 0.0, self.duration)
         knots = self.knot_times

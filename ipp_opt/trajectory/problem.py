@@ -139,7 +139,7 @@ def validate_waypoints(waypoints) -> np.ndarray:
     w = np.asarray(waypoints, dtype=float)
     if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2:
         raise ValueError(f"waypoints must have shape (N, 3) with N >= 2, got {np.shape(waypoints)}")
-    if not np.all(np.isfinite(w)):
+    if not np.isfinite(w).all():
         row = int(np.argmax(~np.all(np.isfinite(w), axis=1)))
         raise ValueError(f"waypoints[{row}] = {w[row].tolist()} is not finite")
     return w
@@ -156,14 +156,14 @@ def validate_inputs(
             f"segment_times must have shape ({w.shape[0] - 1},) for {w.shape[0]} waypoints, "
             f"got {np.shape(segment_times)}"
         )
-    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+    if not (np.isfinite(t).all() and (t > 0).all()):
         bad = int(np.argmax(~(np.isfinite(t) & (t > 0))))
         raise ValueError(f"segment_times[{bad}] = {t[bad]!r} must be positive and finite")
     if start is None:
         start = BoundaryState(w[0])
     elif not isinstance(start, BoundaryState):
         raise ValueError(f"start must be a BoundaryState or None, got {type(start).__name__}")
-    else:
+    elif not (start.position == w[0]).all():  # the planner's starts are exact: no norm
         gap = float(np.linalg.norm(start.position - w[0]))
         if gap > START_POSITION_TOL:
             raise ValueError(
@@ -269,6 +269,11 @@ class Structure:
         seg_perm = self.position[self.segment_vars]  # (S, 2k)
         self.flat_perm = (seg_perm[:, :, None] * self.n_vars + seg_perm[:, None, :]).ravel()
         self.orders = np.tile(np.arange(k), 2)  # derivative order of each local endpoint var
+        # fixed_values' index tables: rows fixed to waypoints, rows fixed by the start
+        pos = self.fixed_order == 0
+        self._waypoint_rows, self._waypoint_knots = np.flatnonzero(pos), self.fixed_knot[pos]
+        first = np.flatnonzero((self.fixed_knot == 0) & (self.fixed_order > 0))
+        self._start_rows = [(int(r), int(self.fixed_order[r])) for r in first]
 
     def knot_scales(self, times: np.ndarray) -> np.ndarray:
         """(S + 1,) knot time scales ``h_j``, s."""
@@ -280,10 +285,9 @@ class Structure:
     def segment_scaling(self, times: np.ndarray, h: np.ndarray) -> np.ndarray:
         """(S, 2k) factors mapping scaled knot variables to τ-derivatives."""
         k = self.k
-        ratio = np.concatenate(
-            [np.repeat((times / h[:-1])[:, None], k, 1), np.repeat((times / h[1:])[:, None], k, 1)],
-            axis=1,
-        )
+        ratio = np.empty((self.n_segments, 2 * k))
+        ratio[:, :k] = (times / h[:-1])[:, None]
+        ratio[:, k:] = (times / h[1:])[:, None]
         return ratio ** self.orders[None, :]
 
     def fixed_values(
@@ -291,11 +295,8 @@ class Structure:
     ) -> np.ndarray:
         """(n_fixed, 3) values of the fixed scaled variables, in permuted order."""
         vals = np.zeros((self.fixed_knot.size, 3))
-        pos = self.fixed_order == 0
-        vals[pos] = waypoints[self.fixed_knot[pos]]
-        first = (self.fixed_knot == 0) & (self.fixed_order > 0)
-        for row in np.nonzero(first)[0]:
-            i = int(self.fixed_order[row])
+        vals[self._waypoint_rows] = waypoints[self._waypoint_knots]
+        for row, i in self._start_rows:
             vals[row] = start.derivative(i) * h[0] ** i
         return vals
 

@@ -77,7 +77,7 @@ def _minimise_ratio(measure, lo: float, hi: float):
 def _distances(waypoints) -> np.ndarray:
     w = validate_waypoints(waypoints)
     d = np.linalg.norm(np.diff(w, axis=0), axis=1)
-    if np.any(d < MIN_WAYPOINT_DISTANCE):
+    if (d < MIN_WAYPOINT_DISTANCE).any():
         i = int(np.argmax(d < MIN_WAYPOINT_DISTANCE))
         raise ValueError(
             f"waypoints[{i}] and waypoints[{i + 1}] coincide ({w[i].tolist()}); "
