@@ -140,6 +140,64 @@ def test_suite_study_runs_and_resumes(tmp_path):
         sweep.run_suite(out, other, sweep.Backend("local", 1), progress=False)
 
 
+class _Recording:
+    """A backend that runs its tasks in this process and remembers each batch."""
+
+    def __init__(self):
+        self.batches = []
+        self.inner = sweep.Backend("local", 1)
+
+    def run(self, tasks):
+        self.batches.append(list(tasks))
+        yield from self.inner.run(tasks)
+
+
+def test_suite_study_runs_every_scenario_in_one_batch(tmp_path):
+    """All scenarios' unfinished trials reach the backend as one batch (workers start
+    once and no core idles at a scenario's end), each record lands in its own
+    scenario's folder, and the records equal those of one sweep per scenario."""
+    specs = _tiny_specs(seeds=(0,))
+    rec = _Recording()
+    reports = sweep.run_suite(tmp_path / "one", specs, rec, progress=False)
+    assert [len(b) for b in rec.batches] == [4]
+    assert {n: r.computed for n, r in reports.items()} == {"seed": 2, "l-shaped-nofly": 2}
+    for name, spec in specs.items():
+        alone = sweep.run_sweep(tmp_path / name, spec, sweep.Backend("local", 1), progress=False)
+        assert alone.computed == 2
+        got = sweep.read_trials(tmp_path / "one" / name, spec)
+        ref = sweep.read_trials(tmp_path / name, spec)
+        assert got.keys() == ref.keys()
+        for key in ref:  # the same missions, up to their wall times
+            assert got[key]["metrics"] == ref[key]["metrics"], (name, key)
+            assert got[key]["images"] == ref[key]["images"], (name, key)
+    rec.batches.clear()
+    again = sweep.run_suite(tmp_path / "one", specs, rec, progress=False)
+    assert sum(len(b) for b in rec.batches) == 0
+    assert all(r.computed == 0 and r.skipped == 2 for r in again.values())
+
+
+def test_suite_study_interrupted_keeps_what_finished_and_frees_every_folder(tmp_path):
+    """An interrupt in the middle of the batch leaves the finished records valid, every
+    scenario's lock released (a rerun resumes at once) and no summary written."""
+    specs = _tiny_specs(seeds=(0,))
+
+    class Interrupting(_Recording):
+        def run(self, tasks):
+            for i, r in enumerate(self.inner.run(tasks)):
+                if i == 2:
+                    raise KeyboardInterrupt
+                yield r
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_suite(tmp_path / "s", specs, Interrupting(), progress=False)
+    kept = sum(len(sweep.read_trials(tmp_path / "s" / n, spec)) for n, spec in specs.items())
+    assert kept == 2
+    assert not (tmp_path / "s" / "seed" / "summary.csv").exists()
+    reports = sweep.run_suite(tmp_path / "s", specs, sweep.Backend("local", 1), progress=False)
+    assert sum(r.computed for r in reports.values()) == 2
+    assert sum(r.skipped for r in reports.values()) == 2
+
+
 def test_suite_study_refuses_a_sweep_folder_and_a_busy_folder(tmp_path):
     (tmp_path / "busy").mkdir()
     (tmp_path / "busy" / "notes.txt").write_text("x")

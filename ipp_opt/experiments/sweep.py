@@ -514,6 +514,97 @@ class SweepReport:
     failed: tuple[tuple[str, int, str], ...]
 
 
+class _Session:
+    """One sweep folder while its trials run: checked, its lock held (from
+    :meth:`open` to :meth:`close`, summary included), its unfinished trials in ``todo``
+    (:func:`run_trial`'s arguments), each finished record written by :meth:`record`."""
+
+    def __init__(self, out, spec, retry_failed, allow_version_change, plugins, on_record):
+        self.out, self.spec, self.on_record = check_out(out), spec, on_record
+        self.retry_failed, self.allow_version_change = retry_failed, allow_version_change
+        self.plugins = plugins
+        self._lock = None
+
+    def open(self, on_start=None) -> _Session:
+        out, spec = self.out, self.spec
+        check_resume(out, spec, self.allow_version_change)  # before the folder or its lock
+        out.mkdir(parents=True, exist_ok=True)
+        self._lock = exclusive_lock(out / LOCK_NAME, f"--out {str(out)!r}")
+        self._lock.__enter__()
+        try:
+            changes = check_resume(out, spec, self.allow_version_change)  # under the lock
+            self.spec = spec = prepare(out, spec, self.allow_version_change)
+            done = read_trials(out, spec)
+            if self.retry_failed:
+                done = {k: r for k, r in done.items() if r["status"] == "ok"}
+            plugins = self.plugins
+            if plugins is None:
+                import formulations
+
+                plugins = formulations.plugins()
+            plugins = tuple(plugins)
+            self.todo = [
+                (spec.scenario_toml, spec.shipped(f), s, plugins)
+                for f, s in spec.trials()
+                if (f, s) not in done
+            ]
+            self.failed = [
+                (f, s, r["error"]) for (f, s), r in done.items() if r["status"] == "failed"
+            ]
+            if on_start is not None:
+                on_start()
+            if changes and self.todo:
+                _record_versions(out, changes, len(done), len(spec.trials()))
+                for pkg, was, now in changes:
+                    logging.getLogger(__name__).warning(
+                        "%s mixes versions: %s %s recorded, %s runs the %d remaining trials "
+                        "(recorded in sweep.json and summary.md)",
+                        out, pkg, was, now, len(self.todo),
+                    )  # fmt: skip
+        except BaseException:
+            self._release()
+            raise
+        return self
+
+    def record(self, rec: dict) -> None:
+        write_trial(self.out, rec)
+        if rec["status"] == "failed":
+            self.failed.append((rec["formulation"], rec["seed"], rec["error"]))
+        if self.on_record is not None:
+            self.on_record(rec)
+
+    def close(self) -> SweepReport:
+        """Summarise the folder, release its lock, and say what was done."""
+        from ipp_opt.experiments.stats import summarise
+
+        try:
+            summarise(self.out)
+        finally:
+            self._release()
+        order = {k: i for i, k in enumerate(self.spec.trials())}
+        self.failed.sort(key=lambda x: order[(x[0], x[1])])
+        n = len(order)
+        return SweepReport(n, n - len(self.todo), len(self.todo), tuple(self.failed))
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            lock, self._lock = self._lock, None
+            lock.__exit__(None, None, None)
+
+
+def _progress_bar(total: int, progress: bool | None):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        desc="trials",
+        unit="trial",
+        file=sys.stderr,
+        disable=not (sys.stderr.isatty() if progress is None else progress),
+        dynamic_ncols=True,
+    )
+
+
 def run_sweep(
     out,
     spec: SweepSpec,
@@ -539,63 +630,20 @@ def run_sweep(
     folder's ``sweep.lock`` is held to the end, summary included, so a second run into
     ``out`` is refused (``ValueError``) rather than mixed in.
     """
-    from ipp_opt.experiments.stats import summarise
-
     backend = Backend() if backend is None else backend
-    out = check_out(out)
-    check_resume(out, spec, allow_version_change)  # before the folder or its lock exist
-    out.mkdir(parents=True, exist_ok=True)
-    with exclusive_lock(out / LOCK_NAME, f"--out {str(out)!r}"):
-        changes = check_resume(out, spec, allow_version_change)  # again, under the lock
-        spec = prepare(out, spec, allow_version_change)
-        done = read_trials(out, spec)
-        if retry_failed:
-            done = {k: r for k, r in done.items() if r["status"] == "ok"}
-        if plugins is None:
-            import formulations
-
-            plugins = formulations.plugins()
-        plugins = tuple(plugins)
-        todo = [
-            (spec.scenario_toml, spec.shipped(f), s, plugins)
-            for f, s in spec.trials()
-            if (f, s) not in done
-        ]
-        failed = [(f, s, r["error"]) for (f, s), r in done.items() if r["status"] == "failed"]
-        if on_start is not None:
-            on_start()
-        if changes and todo:
-            _record_versions(out, changes, len(done), len(spec.trials()))
-            for pkg, was, now in changes:
-                logging.getLogger(__name__).warning(
-                    "%s mixes versions: %s %s recorded, %s runs the %d remaining trials "
-                    "(recorded in sweep.json and summary.md)",
-                    out, pkg, was, now, len(todo),
-                )  # fmt: skip
-        if progress is None:
-            progress = sys.stderr.isatty()
-        from tqdm import tqdm
-
-        with tqdm(
-            total=len(todo),
-            desc="trials",
-            unit="trial",
-            file=sys.stderr,
-            disable=not progress,
-            dynamic_ncols=True,
-        ) as bar:
-            for rec in backend.run(todo):
-                write_trial(out, rec)
+    session = _Session(out, spec, retry_failed, allow_version_change, plugins, on_record)
+    session.open(on_start)
+    try:
+        with _progress_bar(len(session.todo), progress) as bar:
+            for rec in backend.run(session.todo):
+                session.record(rec)
                 if rec["status"] == "failed":
-                    failed.append((rec["formulation"], rec["seed"], rec["error"]))
-                    bar.set_postfix(failed=len(failed))
-                if on_record is not None:
-                    on_record(rec)
+                    bar.set_postfix(failed=len(session.failed))
                 bar.update(1)
-        summarise(out)
-    order = {k: i for i, k in enumerate(spec.trials())}
-    failed.sort(key=lambda x: order[(x[0], x[1])])
-    return SweepReport(len(order), len(order) - len(todo), len(todo), tuple(failed))
+    except BaseException:
+        session._release()
+        raise
+    return session.close()
 
 
 # ------------------------------------------------------------------------ suite studies
@@ -673,9 +721,17 @@ def run_suite(
     plugins=None,
 ) -> dict[str, SweepReport]:
     """Run a suite study into ``out``: one sweep folder ``out/<name>/`` per scenario
-    (:func:`run_sweep`, so resume, ``--summarise`` and ``ipp-opt compare`` work on each
-    unchanged), and ``out/suite.json`` listing the scenarios and their SHA-256s.  Every
-    scenario's folder is checked before anything is written; rerunning resumes."""
+    (as :func:`run_sweep` writes it, so resume, ``--summarise`` and ``ipp-opt compare``
+    work on each unchanged), and ``out/suite.json`` listing the scenarios and their
+    SHA-256s.  Every scenario's folder is checked before anything is written;
+    rerunning resumes.
+
+    All scenarios' unfinished trials go to ``backend`` as one batch, so the workers
+    start once, keep their caches (the compiled timing NLPs) across scenarios, and no
+    core waits for a scenario's last trial before the next scenario starts.  Each
+    record goes to its scenario's folder as it finishes; each folder's lock is held
+    from its check to its summary.  ``on_scenario(name, spec)`` is called for each
+    scenario once its folder is ready, before any trial runs."""
     backend = Backend() if backend is None else backend
     out = _check_suite_out(out, specs, allow_version_change)
     out.mkdir(parents=True, exist_ok=True)
@@ -685,17 +741,38 @@ def run_suite(
             "scenarios": [{"name": n, "sha256": s.scenario_sha256} for n, s in specs.items()],
         }
         atomic_write_text(out / SUITE_FILE, json.dumps(record, indent=2) + "\n")
+    sessions: dict[str, _Session] = {}
+    try:
+        for name, spec in specs.items():
+            session = _Session(out / name, spec, retry_failed, allow_version_change, plugins, None)
+            sessions[name] = session.open()
+            if on_scenario is not None:
+                on_scenario(name, session.spec)
+        by_digest: dict[str, list[_Session]] = {}
+        for session in sessions.values():
+            by_digest.setdefault(session.spec.scenario_sha256, []).append(session)
+        todo = [task for s in sessions.values() for task in s.todo]
+        # a scenario listed under two names flies each trial once, recorded in both
+        todo = list(dict.fromkeys(todo))
+        with _progress_bar(len(todo), progress) as bar:
+            n_failed = 0
+            for rec in backend.run(todo):
+                for session in by_digest[rec["scenario_sha256"]]:
+                    session.record(rec)
+                if rec["status"] == "failed":
+                    n_failed += 1
+                    bar.set_postfix(failed=n_failed)
+                bar.update(1)
+    except BaseException:
+        for session in sessions.values():
+            session._release()
+        raise
     reports = {}
-    for name, spec in specs.items():
-        if on_scenario is not None:
-            on_scenario(name, spec)
-        reports[name] = run_sweep(
-            out / name,
-            spec,
-            backend,
-            progress=progress,
-            retry_failed=retry_failed,
-            allow_version_change=allow_version_change,
-            plugins=plugins,
-        )
+    for name, session in sessions.items():
+        try:
+            reports[name] = session.close()
+        except BaseException:
+            for rest in sessions.values():
+                rest._release()
+            raise
     return reports
