@@ -270,6 +270,19 @@ SIGNAL_LINES = [
 ]
 
 
+@pytest.fixture
+def deliverable_sigint():
+    """SIGINT as an interactive Python process has it, for the tests that signal their own
+    process: a shell without job control (a CI runner, a background job) starts the tests
+    with SIGINT ignored, and the CLI rightly leaves an ignored SIGINT alone."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@pytest.mark.usefixtures("deliverable_sigint")
 @pytest.mark.parametrize("sig, code, line", SIGNAL_LINES)
 def test_a_signal_a_library_swallows_still_ends_the_mission(
     tmp_path, capsys, monkeypatch, sig, code, line
@@ -301,6 +314,7 @@ def test_a_signal_a_library_swallows_still_ends_the_mission(
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.usefixtures("deliverable_sigint")
 @pytest.mark.parametrize("sig, code, line", SIGNAL_LINES)
 def test_a_signal_that_surfaces_as_another_error_still_exits_as_the_signal(
     tmp_path, capsys, monkeypatch, sig, code, line
