@@ -515,55 +515,49 @@ class SweepReport:
 
 
 class _Session:
-    """One sweep folder while its trials run: checked, its lock held (from
-    :meth:`open` to :meth:`close`, summary included), its unfinished trials in ``todo``
-    (:func:`run_trial`'s arguments), each finished record written by :meth:`record`."""
+    """One sweep folder while its trials run: checked, its lock held (from :meth:`open`
+    to the end of the caller's ``ExitStack``, summary included), its unfinished trials in
+    ``todo`` (:func:`run_trial`'s arguments), each finished record written by
+    :meth:`record`, the folder summarised by :meth:`close`."""
 
     def __init__(self, out, spec, retry_failed, allow_version_change, plugins, on_record):
         self.out, self.spec, self.on_record = check_out(out), spec, on_record
         self.retry_failed, self.allow_version_change = retry_failed, allow_version_change
         self.plugins = plugins
-        self._lock = None
 
-    def open(self, on_start=None) -> _Session:
+    def open(self, stack: contextlib.ExitStack, on_start=None) -> _Session:
+        """Check the folder, take its lock into ``stack``, and list what is left to do."""
         out, spec = self.out, self.spec
         check_resume(out, spec, self.allow_version_change)  # before the folder or its lock
         out.mkdir(parents=True, exist_ok=True)
-        self._lock = exclusive_lock(out / LOCK_NAME, f"--out {str(out)!r}")
-        self._lock.__enter__()
-        try:
-            changes = check_resume(out, spec, self.allow_version_change)  # under the lock
-            self.spec = spec = prepare(out, spec, self.allow_version_change)
-            done = read_trials(out, spec)
-            if self.retry_failed:
-                done = {k: r for k, r in done.items() if r["status"] == "ok"}
-            plugins = self.plugins
-            if plugins is None:
-                import formulations
+        stack.enter_context(exclusive_lock(out / LOCK_NAME, f"--out {str(out)!r}"))
+        changes = check_resume(out, spec, self.allow_version_change)  # under the lock
+        self.spec = spec = prepare(out, spec, self.allow_version_change)
+        done = read_trials(out, spec)
+        if self.retry_failed:
+            done = {k: r for k, r in done.items() if r["status"] == "ok"}
+        plugins = self.plugins
+        if plugins is None:
+            import formulations
 
-                plugins = formulations.plugins()
-            plugins = tuple(plugins)
-            self.todo = [
-                (spec.scenario_toml, spec.shipped(f), s, plugins)
-                for f, s in spec.trials()
-                if (f, s) not in done
-            ]
-            self.failed = [
-                (f, s, r["error"]) for (f, s), r in done.items() if r["status"] == "failed"
-            ]
-            if on_start is not None:
-                on_start()
-            if changes and self.todo:
-                _record_versions(out, changes, len(done), len(spec.trials()))
-                for pkg, was, now in changes:
-                    logging.getLogger(__name__).warning(
-                        "%s mixes versions: %s %s recorded, %s runs the %d remaining trials "
-                        "(recorded in sweep.json and summary.md)",
-                        out, pkg, was, now, len(self.todo),
-                    )  # fmt: skip
-        except BaseException:
-            self._release()
-            raise
+            plugins = formulations.plugins()
+        plugins = tuple(plugins)
+        self.todo = [
+            (spec.scenario_toml, spec.shipped(f), s, plugins)
+            for f, s in spec.trials()
+            if (f, s) not in done
+        ]
+        self.failed = [(f, s, r["error"]) for (f, s), r in done.items() if r["status"] == "failed"]
+        if on_start is not None:
+            on_start()
+        if changes and self.todo:
+            _record_versions(out, changes, len(done), len(spec.trials()))
+            for pkg, was, now in changes:
+                logging.getLogger(__name__).warning(
+                    "%s mixes versions: %s %s recorded, %s runs the %d remaining trials "
+                    "(recorded in sweep.json and summary.md)",
+                    out, pkg, was, now, len(self.todo),
+                )  # fmt: skip
         return self
 
     def record(self, rec: dict) -> None:
@@ -574,22 +568,14 @@ class _Session:
             self.on_record(rec)
 
     def close(self) -> SweepReport:
-        """Summarise the folder, release its lock, and say what was done."""
+        """Summarise the folder (its lock still held) and say what was done."""
         from ipp_opt.experiments.stats import summarise
 
-        try:
-            summarise(self.out)
-        finally:
-            self._release()
+        summarise(self.out)
         order = {k: i for i, k in enumerate(self.spec.trials())}
         self.failed.sort(key=lambda x: order[(x[0], x[1])])
         n = len(order)
         return SweepReport(n, n - len(self.todo), len(self.todo), tuple(self.failed))
-
-    def _release(self) -> None:
-        if self._lock is not None:
-            lock, self._lock = self._lock, None
-            lock.__exit__(None, None, None)
 
 
 def _progress_bar(total: int, progress: bool | None):
@@ -632,18 +618,15 @@ def run_sweep(
     """
     backend = Backend() if backend is None else backend
     session = _Session(out, spec, retry_failed, allow_version_change, plugins, on_record)
-    session.open(on_start)
-    try:
+    with contextlib.ExitStack() as stack:
+        session.open(stack, on_start)
         with _progress_bar(len(session.todo), progress) as bar:
             for rec in backend.run(session.todo):
                 session.record(rec)
                 if rec["status"] == "failed":
                     bar.set_postfix(failed=len(session.failed))
                 bar.update(1)
-    except BaseException:
-        session._release()
-        raise
-    return session.close()
+        return session.close()
 
 
 # ------------------------------------------------------------------------ suite studies
@@ -742,10 +725,10 @@ def run_suite(
         }
         atomic_write_text(out / SUITE_FILE, json.dumps(record, indent=2) + "\n")
     sessions: dict[str, _Session] = {}
-    try:
+    with contextlib.ExitStack() as stack:  # every folder's lock, to the last summary
         for name, spec in specs.items():
             session = _Session(out / name, spec, retry_failed, allow_version_change, plugins, None)
-            sessions[name] = session.open()
+            sessions[name] = session.open(stack)
             if on_scenario is not None:
                 on_scenario(name, session.spec)
         by_digest: dict[str, list[_Session]] = {}
@@ -763,16 +746,4 @@ def run_suite(
                     n_failed += 1
                     bar.set_postfix(failed=n_failed)
                 bar.update(1)
-    except BaseException:
-        for session in sessions.values():
-            session._release()
-        raise
-    reports = {}
-    for name, session in sessions.items():
-        try:
-            reports[name] = session.close()
-        except BaseException:
-            for rest in sessions.values():
-                rest._release()
-            raise
-    return reports
+        return {name: session.close() for name, session in sessions.items()}
