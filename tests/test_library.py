@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import os
 import subprocess
 import sys
 
@@ -14,6 +15,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 import formulations
 from ipp_opt import Scenario
+from ipp_opt._threads import casadi_blas
 from ipp_opt.cli import main, version
 from ipp_opt.planning.mission import run_mission
 
@@ -150,8 +152,70 @@ def test_run_mission_uses_one_thread_and_gives_the_limits_back():
             seed=0,
             progress=lambda t: inside.append(_blas_threads()),
         )
-        assert _blas_threads() == before
+        after = _blas_threads()  # a BLAS the mission loaded (scipy's) was not there to limit
+        assert {lib: after.get(lib) for lib in before} == before
     assert inside and all(set(d.values()) == {1} for d in inside)
+
+
+def test_casadis_own_blas_runs_one_thread_in_a_mission_and_is_given_back():
+    # CasADi's wheels link IPOPT and MUMPS to an OpenBLAS of their own that threadpoolctl
+    # does not see; a mission sets it to one thread as well, and restores it
+    lib = casadi_blas()
+    if lib is None:
+        pytest.skip("this CasADi bundles no OpenBLAS of its own")
+    original = lib.openblas_get_num_threads()
+    lib.openblas_set_num_threads(2)
+    before = lib.openblas_get_num_threads()  # 2, or what this machine allows
+    inside = []
+    try:
+        run_mission(
+            dataclasses.replace(Scenario(), budget_s=SHORT_BUDGET_S),
+            formulations.get("information-none-nlp"),
+            seed=0,
+            progress=lambda t: inside.append(lib.openblas_get_num_threads()),
+        )
+        assert lib.openblas_get_num_threads() == before
+    finally:
+        lib.openblas_set_num_threads(original)
+    assert inside and set(inside) == {1}
+
+
+_MISSION_DIGEST = """
+import hashlib, sys
+import formulations
+from ipp_opt import suite
+from ipp_opt.planning.mission import run_mission
+import dataclasses
+scenario = dataclasses.replace(suite.load("l-shaped-nofly"), budget_s=130.0)
+r = run_mission(scenario, formulations.get("information-none-nlp"), seed=0)
+print(hashlib.sha256(r.images.tobytes() + r.logodds.tobytes()).hexdigest())
+"""
+
+
+@pytest.mark.slow
+def test_a_mission_is_bit_for_bit_the_same_whatever_blas_threads_the_process_starts_with():
+    # a process started without OPENBLAS_NUM_THREADS=1 (ipp-opt mission, sweep --jobs 1,
+    # a script) flew this mission with MUMPS on every core, and its timing NLP differed
+    # in the last bits from a sweep worker's from the fifth replan on
+    digests = set()
+    for threads in (None, "1"):
+        env = {
+            k: v
+            for k, v in os.environ.items()
+            if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+        }
+        if threads is not None:
+            env.update(OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads)
+        done = subprocess.run(
+            [sys.executable, "-c", _MISSION_DIGEST],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=600,
+        )
+        digests.add(done.stdout.strip().splitlines()[-1])
+    assert len(digests) == 1
 
 
 @pytest.mark.parametrize("terminal", [False, True])

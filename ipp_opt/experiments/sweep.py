@@ -28,7 +28,8 @@ worker imported the sweep's plugins.  Its record depends
 only on (scenario, formulation, seed), never on the backend, the worker count or the
 order (the timing fields ``wall_s`` vary, and stay out of ``summary.csv``).  A
 mission that raises is recorded as a failed trial with its error, and the sweep goes
-on.  Each trial runs with one BLAS thread (threadpoolctl), whatever the environment.
+on.  Each trial runs with one BLAS thread in every BLAS it uses (:mod:`ipp_opt._threads`),
+whatever the environment.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ipp_opt._files import atomic_write_text, exclusive_lock
+from ipp_opt._threads import BLAS_THREADS, limited
 from ipp_opt.experiments.trials import (  # noqa: F401 - re-exported: the sweep API
     DEFAULT_FORMULATIONS,
     DEFAULT_TRIALS,
@@ -74,7 +76,6 @@ from ipp_opt.experiments.trials import (  # noqa: F401 - re-exported: the sweep 
     write_trial,
 )
 
-_BLAS_THREADS = 1  # missions are many small solves: extra BLAS threads only fight for cores
 MAX_JOBS = 1024  # worker processes or Dask workers started by one sweep
 LOCK_NAME = "sweep.lock"
 # the files a sweep folder's owner writes (trials/ as a whole, figures/ by ipp-opt figures)
@@ -284,10 +285,9 @@ def run_trial(scenario_toml: str, formulation: str, seed: int, plugins=()) -> di
     ``plugins``: what :func:`formulations.plugins` lists, imported first (once per
     process), so the parts and names they register are known here too.  Top-level and
     taking plain values, so process pools and Dask can ship it."""
-    from threadpoolctl import threadpool_limits
 
     label = task_label(formulation)
-    with threadpool_limits(limits=_BLAS_THREADS):
+    with limited(BLAS_THREADS):
         try:
             import formulations
             from ipp_opt.experiments.trials import build_formulation
@@ -328,8 +328,8 @@ def default_jobs() -> int:
 
 
 def _pool_init(parent_pid: int) -> None:
-    os.environ["OPENBLAS_NUM_THREADS"] = str(_BLAS_THREADS)
-    os.environ["OMP_NUM_THREADS"] = str(_BLAS_THREADS)
+    os.environ["OPENBLAS_NUM_THREADS"] = str(BLAS_THREADS)
+    os.environ["OMP_NUM_THREADS"] = str(BLAS_THREADS)
     _exit_with_parent(parent_pid)
 
 

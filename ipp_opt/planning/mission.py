@@ -37,8 +37,10 @@ its timing and repair; the record's ``replan`` attribute holds the :class:`Repla
 The start and the end of a mission are DEBUG records.  The library only adds a
 ``NullHandler``: where the records go is the application's choice.
 
-Threads: a mission runs with one BLAS/OpenMP thread (threadpoolctl), restored on return:
-the planner's linear algebra is on small matrices, where more threads only cost time.
+Threads: a mission runs with one BLAS/OpenMP thread (:func:`ipp_opt._threads.limited`:
+numpy's and scipy's through threadpoolctl, and CasADi's own OpenBLAS under IPOPT), restored
+on return: the planner's linear algebra is on small matrices, where more threads only cost
+time, and the bits do not depend on how the process started.
 """
 
 from __future__ import annotations
@@ -51,9 +53,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ipp_opt._threads import BLAS_THREADS, limited
 from ipp_opt.metrics import MapMetrics, map_metrics
 from ipp_opt.planning.online import (
-    BLAS_THREADS,
     TIME_EPS,
     OnlinePlanner,
     ReplanRecord,
@@ -142,9 +144,7 @@ def run_mission(
     """
     seed = check_seed(seed)
     planner = OnlinePlanner(scenario, formulation, seed, constraints)
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=BLAS_THREADS):
+    with limited(BLAS_THREADS):
         return _fly(scenario, planner, truth, progress, replay)
 
 

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ipp_opt._threads import BLAS_THREADS, limited
 from ipp_opt.constraints import Constraint, check
 from ipp_opt.planning.context import Workspace
 from ipp_opt.planning.flyable import PlanningError
@@ -52,7 +53,6 @@ from ipp_opt.sensor import Measurement
 from ipp_opt.trajectory import BoundaryState, Trajectory
 
 TIME_EPS = 1e-9  # seconds: two times closer than this are the same instant
-BLAS_THREADS = 1  # the planner's matrices are small: more threads only add overhead
 STREAMS = ("truth", "noise", "plan", "objective")  # SeedSequence(seed).spawn(4), in order
 REPLAN_LOGGER = "ipp_opt.planning.mission"  # where replan records have always gone
 
@@ -277,9 +277,7 @@ class OnlinePlanner:
         first_image_s = float(first_image_s)
         if not math.isfinite(first_image_s) or first_image_s < -TIME_EPS:
             raise ValueError(f"first_image_s must be a finite number >= 0, got {first_image_s!r}")
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(limits=BLAS_THREADS):
+        with limited(BLAS_THREADS):
             plan, piece, fallback = self._replan(self._grid, state, t, first_image_s)
         report = check(piece, self.constraints)
         if not report.ok:  # cannot happen: every plan was checked; say so loudly if it does
