@@ -340,3 +340,49 @@ def test_a_signal_that_surfaces_as_another_error_still_exits_as_the_signal(
     assert _fly(out) == code
     assert capsys.readouterr().err.strip() == line
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_sweep_ends_its_running_trials_at_once(tmp_path, sig, code):
+    # missions far longer than EXIT_TIMEOUT_S: leaving the process pool's with-block used
+    # to wait for every trial already handed to a worker, minutes after the signal
+    out = tmp_path / "study"
+    proc = subprocess.Popen(
+        [EXE, "sweep", "--formulations", "information-global", "--seeds", "0-3",
+         "--jobs", "2", "--budget", "20000", "--out", str(out), "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+        preexec_fn=_default_sigint,
+        start_new_session=True,  # the sweep and its workers: one process group
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not (out / "sweep.json").exists():
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "sweep did not start"
+            time.sleep(0.05)
+        time.sleep(3.0)  # the workers have started their first, long missions
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=EXIT_TIMEOUT_S)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == code, stderr
+    word = signal.Signals(sig).name
+    assert (
+        stderr.strip().splitlines()[-1]
+        == f"ipp-opt sweep: {'interrupted' if code == 130 else 'terminated'} ({word})"
+    ), stderr
+    assert "Traceback" not in stderr
+    deadline = time.monotonic() + EXIT_TIMEOUT_S
+    while True:  # no worker outlives the sweep
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        assert time.monotonic() < deadline, "a sweep worker is still running"
+        time.sleep(0.1)
+    assert not list((out / "trials").rglob("*.json"))  # nothing finished, nothing written

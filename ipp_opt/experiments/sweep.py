@@ -76,6 +76,7 @@ from ipp_opt.experiments.trials import (  # noqa: F401 - re-exported: the sweep 
     write_trial,
 )
 
+_ABANDON_JOIN_S = 5.0  # s: how long an interrupted sweep waits for each ended worker
 MAX_JOBS = 1024  # worker processes or Dask workers started by one sweep
 LOCK_NAME = "sweep.lock"
 # the files a sweep folder's owner writes (trials/ as a whole, figures/ by ipp-opt figures)
@@ -370,16 +371,32 @@ def _local(tasks, jobs: int):
     # spawn: the workers are this process's children (a forkserver would be their
     # parent), so they can tell when it dies; see _exit_with_parent
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(
+    pool = ProcessPoolExecutor(
         max_workers=jobs, mp_context=ctx, initializer=_pool_init, initargs=(os.getpid(),)
-    ) as pool:
+    )
+    try:
         futures = [pool.submit(run_trial, *task) for task in tasks]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        finally:
-            for fut in futures:
-                fut.cancel()
+        for fut in as_completed(futures):
+            yield fut.result()
+    except BaseException:  # an interrupt, an error, or the caller stopped reading
+        _abandon(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _abandon(pool) -> None:
+    """Stop ``pool`` now: drop the trials not started and end the running ones (their
+    records were never written, so nothing is lost; a resume flies them again).  Leaving
+    the ``with`` block instead waits for every trial already handed to a worker, which
+    kept an interrupted sweep of long missions running for minutes."""
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in workers:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in workers:
+        with contextlib.suppress(Exception):
+            proc.join(_ABANDON_JOIN_S)
 
 
 def _dask(tasks, client):
