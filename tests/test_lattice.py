@@ -59,7 +59,7 @@ def test_it_is_a_candidate_lattice_and_both_kinds_read_from_a_file(tmp_path):
 def test_points_keep_the_stated_spacing_in_footprints(sx, sy, fov_x, fov_y, spacing):
     field = FieldSpec(size_x=sx, size_y=sy, cell_size=1.0, clearance_m=0.0)
     camera = Camera(fov_x_deg=fov_x, fov_y_deg=fov_y)
-    lat = FootprintLattice(spacing=spacing, max_points=10**6)
+    lat = FootprintLattice(spacing=spacing, max_points=10**6, top="grid")
     pts = lat.points(field, camera)
     counts = lat.counts(field, camera)
     assert len(pts) == sum(kx * ky for kx, ky in counts)
@@ -80,6 +80,30 @@ def test_points_keep_the_stated_spacing_in_footprints(sx, sy, fov_x, fov_y, spac
                 assert np.allclose(gaps, gaps[0], atol=1e-9)
                 assert 0.5 * spacing * w - 1e-9 <= gaps[0] < 1.5 * spacing * w + 1e-9
                 assert math.isclose(values[0], w / 2, abs_tol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    sx=st.integers(10, 400).map(float),
+    sy=st.integers(10, 400).map(float),
+    fov=st.floats(20.0, 100.0),
+    levels=st.integers(1, 4),
+)
+def test_the_top_level_is_one_overview_point_and_the_others_are_the_grids(sx, sy, fov, levels):
+    field = FieldSpec(size_x=sx, size_y=sy, cell_size=1.0, clearance_m=0.0)
+    camera = Camera(fov_x_deg=fov, fov_y_deg=fov)
+    altitudes = (8.0, 14.0, 20.0, 26.0)[:levels]
+    centre = FootprintLattice(altitudes, max_points=10**6)
+    grid = FootprintLattice(altitudes, max_points=10**6, top="grid")
+    a, b = centre.points(field, camera), grid.points(field, camera)
+    if levels == 1:  # nothing above the only level: top changes nothing
+        assert np.array_equal(a, b)
+        return
+    top = altitudes[-1]
+    assert np.array_equal(a[a[:, 2] < top], b[b[:, 2] < top])  # the lower levels: the grid's
+    assert np.array_equal(a[a[:, 2] == top], [[sx / 2, sy / 2, top]])  # one point, the middle
+    assert centre.counts(field, camera)[-1] == (1, 1)
+    assert centre.counts(field, camera)[:-1] == grid.counts(field, camera)[:-1]
 
 
 @settings(max_examples=30, deadline=None)
@@ -105,6 +129,7 @@ def test_a_larger_field_never_gets_fewer_points_and_the_cap_holds(small, grow, n
         ({"max_points": 10.5}, "lattice.max_points must be an integer"),
         ({"altitudes": (8.0, 4.0)}, "lattice.altitudes must increase"),
         ({"altitudes": ()}, "lattice.altitudes and lattice.counts must be non-empty"),
+        ({"top": "edge"}, "lattice.top must be one of ('centre', 'grid'), got 'edge'"),
     ],
 )
 def test_bad_settings_name_the_key(kwargs, message):

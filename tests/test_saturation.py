@@ -359,8 +359,9 @@ def test_a_mission_short_of_time_from_the_start_optimises_at_every_replan():
 
 def test_the_suites_missions_short_of_time_from_the_start():
     """The start pace splits the suite as its study does (docs/suite.md): the fields the
-    budget cannot clear optimise throughout; the seed-like ones, and crop rows (1.4),
-    keep the per-replan rule."""
+    budget cannot clear optimise throughout (crop rows among them, 0.80, since the
+    footprint lattice's top level is one point); the seed-like ones, and the wide camera
+    (1.15), keep the per-replan rule."""
     f = formulations.get("information-paced-nlp")
     below = set()
     for name in suite.names():
@@ -373,5 +374,5 @@ def test_the_suites_missions_short_of_time_from_the_start():
         "ha1-thomas-dense",
         "ha4-fast-long",
         "camera-narrow-fast",
-        "camera-wide-slow",
+        "crop-rows-mask",
     }

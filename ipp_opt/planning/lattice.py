@@ -85,6 +85,9 @@ class Lattice:
         )  # fmt: skip
 
 
+TOP_LEVELS = ("centre", "grid")  # FootprintLattice.top: one overview point, or a grid
+
+
 @dataclass(frozen=True)
 class FootprintLattice:
     """Levels of viewpoint grids spaced in camera footprints, so a larger field gets more.
@@ -102,6 +105,17 @@ class FootprintLattice:
     field unreachable to greedy selection.  The window of ``spacing`` that gives the
     paper's counts on its field is (1.333, 1.394].
 
+    ``top``: the highest level's points. ``"centre"`` (the default) keeps the paper's one
+    overview point there, the middle of the field, whatever its size; ``"grid"`` spreads
+    that level like the others. Images from the top level are the weakest the lattice
+    offers (at 26 m the default classifier's true-positive rate is 0.66 and its
+    false-positive rate 0.30), and on a fresh map a grid of them looks best to a
+    per-second score: it covers the field in a few images, which then count for little
+    once sharper ones come, and the camera's images are what the budget runs out of.
+    Flown by ``information-paced-nlp``, the grid ended 2.6–4.1 % above the centre point
+    in entropy at the budget on 1 ha fields (docs/suite.md). With one level, ``top``
+    changes nothing.
+
     ``max_points`` bounds the lattice (the planner's cost grows with it): a field that
     would need more gets its spacing widened evenly until it fits.  Points that do not
     keep the field's clearance (plus :data:`~ipp_opt.constraints.ROUTE_SLACK_M`) from
@@ -111,6 +125,7 @@ class FootprintLattice:
     altitudes: tuple[float, ...] = (8.0, 14.0, 20.0, 26.0)
     spacing: float = 1.35
     max_points: int = 1500
+    top: str = "centre"
 
     def __post_init__(self):
         Lattice(self.altitudes, (1,) * max(len(tuple(self.altitudes)), 1))  # same checks
@@ -126,6 +141,8 @@ class FootprintLattice:
             )
         object.__setattr__(self, "spacing", float(s))
         object.__setattr__(self, "max_points", int(n))
+        if self.top not in TOP_LEVELS:
+            raise ValueError(f"lattice.top must be one of {TOP_LEVELS}, got {self.top!r}")
 
     def counts(self, field: FieldSpec, camera: Camera) -> list[tuple[int, int]]:
         """``(kx, ky)`` per level on ``field`` (after any widening for ``max_points``)."""
@@ -140,6 +157,8 @@ class FootprintLattice:
             for h in self.altitudes:
                 wx, wy = (2.0 * float(v) for v in camera.half_extent(h))
                 out.append((_count(ex - wx, spacing * wx), _count(ey - wy, spacing * wy)))
+            if self.top == "centre" and len(out) > 1:
+                out[-1] = (1, 1)
             if sum(kx * ky for kx, ky in out) <= self.max_points:
                 return out
             spacing *= 1.05
