@@ -112,9 +112,10 @@ class FootprintLattice:
     false-positive rate 0.30), and on a fresh map a grid of them looks best to a
     per-second score: it covers the field in a few images, which then count for little
     once sharper ones come, and the camera's images are what the budget runs out of.
-    Flown by ``information-paced-nlp``, the grid ended 2.6–4.1 % above the centre point
-    in entropy at the budget on 1 ha fields (docs/suite.md). With one level, ``top``
-    changes nothing.
+    Flown by ``information-paced-nlp`` over 50 fields each, the one point ended 2.1–3.5 %
+    lower in entropy at the budget than the grid on the suite's 1 ha fields and its wide
+    camera, and level on the others (docs/suite.md, "The top level"). With one level,
+    ``top`` changes nothing.
 
     ``max_points`` bounds the lattice (the planner's cost grows with it): a field that
     would need more gets its spacing widened evenly until it fits.  Points that do not
