@@ -166,6 +166,9 @@ def test_casadis_own_blas_runs_one_thread_in_a_mission_and_is_given_back():
     original = lib.openblas_get_num_threads()
     lib.openblas_set_num_threads(2)
     before = lib.openblas_get_num_threads()  # 2, or what this machine allows
+    if before == 1:
+        lib.openblas_set_num_threads(original)
+        pytest.skip("this machine's CasADi BLAS runs one thread whatever it is told")
     inside = []
     try:
         run_mission(
@@ -181,11 +184,10 @@ def test_casadis_own_blas_runs_one_thread_in_a_mission_and_is_given_back():
 
 
 _MISSION_DIGEST = """
-import hashlib, sys
+import dataclasses, hashlib
 import formulations
 from ipp_opt import suite
 from ipp_opt.planning.mission import run_mission
-import dataclasses
 scenario = dataclasses.replace(suite.load("l-shaped-nofly"), budget_s=130.0)
 r = run_mission(scenario, formulations.get("information-none-nlp"), seed=0)
 print(hashlib.sha256(r.images.tobytes() + r.logodds.tobytes()).hexdigest())

@@ -286,7 +286,6 @@ def run_trial(scenario_toml: str, formulation: str, seed: int, plugins=()) -> di
     ``plugins``: what :func:`formulations.plugins` lists, imported first (once per
     process), so the parts and names they register are known here too.  Top-level and
     taking plain values, so process pools and Dask can ship it."""
-
     label = task_label(formulation)
     with limited(BLAS_THREADS):
         try:

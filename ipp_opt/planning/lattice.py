@@ -146,7 +146,8 @@ class FootprintLattice:
             raise ValueError(f"lattice.top must be one of {TOP_LEVELS}, got {self.top!r}")
 
     def counts(self, field: FieldSpec, camera: Camera) -> list[tuple[int, int]]:
-        """``(kx, ky)`` per level on ``field`` (after any widening for ``max_points``)."""
+        """``(kx, ky)`` per level on ``field`` (after any widening for ``max_points``; the
+        top level's is ``(1, 1)`` with ``top = "centre"`` and more than one level)."""
         if field.boundary is None:
             ex, ey = float(field.size_x), float(field.size_y)
         else:
