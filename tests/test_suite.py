@@ -111,8 +111,8 @@ def test_sweep_suite_refuses_budget_and_scenario(tmp_path, capsys):
     assert "nope" in capsys.readouterr().err
 
 
-def _tiny_specs(names=("seed", "l-shaped-nofly"), seeds=(0, 1)):
-    scenarios = {n: dataclasses.replace(suite.load(n), budget_s=SHORT_S) for n in names}
+def _tiny_specs(names=("seed", "l-shaped-nofly"), seeds=(0, 1), budget=SHORT_S):
+    scenarios = {n: dataclasses.replace(suite.load(n), budget_s=budget) for n in names}
     return sweep.suite_specs(scenarios, ("information-none", "lawnmower"), seeds)
 
 
@@ -134,10 +134,25 @@ def test_suite_study_runs_and_resumes(tmp_path):
     again = sweep.run_suite(out, specs, sweep.Backend("local", 1), progress=False)
     assert (again["seed"].computed, again["seed"].skipped) == (1, 3)
     assert (again["l-shaped-nofly"].computed, again["l-shaped-nofly"].skipped) == (0, 4)
-    # another set of scenarios into the same folder is refused, nothing written
-    other = _tiny_specs(names=("seed",))
-    with pytest.raises(ValueError, match="other scenarios"):
+    # some of its scenarios resume alone, here with more seeds; suite.json is unchanged
+    before = (out / sweep.SUITE_FILE).read_text()
+    more = _tiny_specs(names=("seed",), seeds=(0, 1, 2))
+    grown = sweep.run_suite(out, more, sweep.Backend("local", 1), progress=False)
+    assert (grown["seed"].total, grown["seed"].computed, grown["seed"].skipped) == (6, 2, 4)
+    assert set(grown) == {"seed"} and (out / sweep.SUITE_FILE).read_text() == before
+    assert sweep.read_settings(out / "seed").seeds == (0, 1, 2)
+    assert sweep.read_settings(out / "l-shaped-nofly").seeds == (0, 1)
+    # a scenario not in the study, or one changed since, is refused, nothing written
+    files = sorted(p for p in out.rglob("*") if p.is_file())
+    stamps = [p.stat().st_mtime_ns for p in files]
+    other = _tiny_specs(names=("seed", "fast-uav-dense"))
+    with pytest.raises(ValueError, match=r"other scenarios .*fast-uav-dense not among them"):
         sweep.run_suite(out, other, sweep.Backend("local", 1), progress=False)
+    changed = _tiny_specs(names=("seed",), budget=SHORT_S + 1.0)
+    with pytest.raises(ValueError, match=r"seed changed since"):
+        sweep.run_suite(out, changed, sweep.Backend("local", 1), progress=False)
+    assert sorted(p for p in out.rglob("*") if p.is_file()) == files
+    assert [p.stat().st_mtime_ns for p in files] == stamps
 
 
 class _Recording:

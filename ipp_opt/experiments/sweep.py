@@ -676,10 +676,15 @@ def _check_suite_out(out, specs: dict[str, SweepSpec], allow_version_change: boo
     listed = {n: spec.scenario_sha256 for n, spec in specs.items()}
     if (out / SUITE_FILE).exists():
         recorded = {e["name"]: e["sha256"] for e in read_suite(out)["scenarios"]}
-        if recorded != listed:
+        unknown = [n for n in listed if n not in recorded]
+        changed = [n for n in listed if n in recorded and recorded[n] != listed[n]]
+        if unknown or changed:  # a subset of the study's scenarios may run (more seeds)
+            what = (f"{', '.join(unknown)} not among them" if unknown else
+                    f"{', '.join(changed)} changed since (another SHA-256)")  # fmt: skip
             raise ValueError(
-                f"{out} is a suite study of other scenarios ({', '.join(recorded)}); "
-                "resume it with the same --suite names and scenarios, or choose a new folder"
+                f"{out} is a suite study of other scenarios ({', '.join(recorded)}; "
+                f"{what}); resume it with some or all of its --suite names and scenarios, or "
+                "choose a new folder"
             )
     for name, spec in specs.items():
         check_resume(out / name, spec, allow_version_change)
