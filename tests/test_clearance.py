@@ -406,3 +406,33 @@ def test_export_acceptance_radius_is_validated(tmp_path, capsys, monkeypatch):
         words=("--acceptance-radius", "-1"),
     )
     run_case(case, tmp_path, capsys, monkeypatch, files=files)
+
+
+def test_a_narrow_cameras_lawnmower_keeps_a_clearance_wider_than_half_its_footprint():
+    """A 30° camera at the lawnmower's 8.66 m sees 2.32 m either side, less than a 2.5 m
+    clearance: the lanes start at the clearance, not half a footprint in (which lay
+    outside the flight box, and the mission could not be planned: found by the slow
+    tier's random scenarios), are at most a footprint apart, and the flight keeps the
+    clearance on dense sampling."""
+    from ipp_opt import Camera
+    from ipp_opt.planning.flyable import flight_box
+
+    f = FieldSpec(size_x=15.0, size_y=15.0, clearance_m=2.5)
+    scen = Scenario(field=f, camera=Camera(fov_x_deg=30.0, fov_y_deg=30.0), budget_s=60.0,
+                    start=StartState(np.array([2.5, 2.5, 5.0])))  # fmt: skip
+    mower = formulations.get("lawnmower")
+    corners = mower.corners(scen)
+    half = float(scen.camera.half_extent(mower.altitude)[1])
+    assert half < 2.5
+    assert corners[:, :2].min() == pytest.approx(2.5)
+    assert corners[:, :2].max() == pytest.approx(12.5)
+    ys = np.unique(np.round(corners[:, 1], 9))
+    assert np.all(np.diff(ys) <= 2 * half + 1e-9)
+    result = run_mission(scen, mower, seed=0)
+    lo, hi = flight_box(scen)
+    p = result.trajectory(np.linspace(0, result.trajectory.duration, DENSE))
+    assert np.all(p >= lo - SAMPLE_TOL_M) and np.all(p <= hi + SAMPLE_TOL_M)
+    # the default clearance, less than half a footprint, leaves the seed's lanes as they were
+    seed = Scenario()
+    h = float(seed.camera.half_extent(mower.altitude)[0])
+    assert mower.corners(seed)[0, :2] == pytest.approx([h, h])

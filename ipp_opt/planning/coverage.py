@@ -31,7 +31,8 @@ exactly, and when it would leave the boundary or enter a zone the UAV first brak
 to rest along its velocity.  The whole plan is then checked exactly
 (:func:`ipp_opt.geometry.path_excursion`, with the clearances).  The plain rectangle
 flies the plan it always did (its lanes sit half a footprint inside the edges, more than
-the default clearance; the first leg is checked against the rectangle shrunk by it).
+the default clearance, or at the clearance where a narrow camera's half footprint is
+less; the first leg is checked against the rectangle shrunk by it).
 """
 
 from __future__ import annotations
@@ -80,14 +81,20 @@ class Lawnmower:
         f = scenario.field
         h = self._altitude(scenario)
         hx, hy = (float(v) for v in scenario.camera.half_extent(h))
-        # footprints must cover the cell *centres* c/2 .. size - c/2, not the edges
-        span = f.size_y - f.cell_size - 2 * hy
+        # lane ends half a footprint inside the edges, or at the clearance where that is
+        # more (a narrow camera's footprint): never outside the flight box
+        c = float(getattr(f, "clearance_m", 0.0))
+        iy, ix = max(hy, c), max(hx, c)
+        if iy == hy:  # footprints must cover the cell *centres* c/2 .. size - c/2
+            span = f.size_y - f.cell_size - 2 * hy
+        else:  # lanes from the clearance to the clearance, one footprint apart at most
+            span = f.size_y - 2 * iy
         n_lanes = 1 + max(0, math.ceil(span / (2 * hy) - 1e-12))
-        if n_lanes == 1:
+        if n_lanes == 1 or f.size_y <= 2 * iy:
             ys = np.array([f.size_y / 2])
         else:
-            ys = np.linspace(hy, f.size_y - hy, n_lanes)
-        x0, x1 = (hx, f.size_x - hx) if f.size_x > 2 * hx else (f.size_x / 2, f.size_x / 2)
+            ys = np.linspace(iy, f.size_y - iy, n_lanes)
+        x0, x1 = (ix, f.size_x - ix) if f.size_x > 2 * ix else (f.size_x / 2, f.size_x / 2)
         pts = []
         for j, y in enumerate(ys):
             a, b = (x0, x1) if j % 2 == 0 else (x1, x0)
