@@ -123,12 +123,6 @@ def _dominant_every() -> Rollout:
     return dominance_every(Information())
 
 
-def _trust_when_saturated() -> PaceGate:
-    """The recommended formulation's gate: on saturated maps, CMA-ES within 2 m of
-    greedy's plan (``information-local-trust-nlp``'s optimiser) instead of greedy's plan."""
-    return PaceGate(saturated=CMAES(scope="local", **TRUST))
-
-
 # the seed paper's study: three objectives with local CMA-ES, three optimisers with the
 # time-varying objective; the two other information ones; the evidence-recommended ones
 # (docs/planning.md); the lawnmower
@@ -157,9 +151,9 @@ for _name, _doc, _factory in (
      _adaptive("information-global-dominant-every-nlp", Information,
                lambda: CMAES(scope="global", **TRUST), timing=NLPTiming,
                acceptance=_dominant_every)),
-    (RECOMMENDED, "default: global CMA-ES, or a 2 m trust region when saturated",
+    (RECOMMENDED, "default: footprint lattice; global CMA-ES when not saturated",
      _adaptive(RECOMMENDED, Information, CMAES, timing=NLPTiming, lattice=FootprintLattice,
-               gate=_trust_when_saturated)),
+               gate=PaceGate)),
     ("lawnmower", "boustrophedon coverage at 8.66 m, lanes one footprint apart",
      Lawnmower),
 ):  # fmt: skip

@@ -38,9 +38,7 @@ def test_the_recommended_formulation_is_a_preset_with_its_parts():
     assert formulations.RECOMMENDED in formulations.presets()
     assert isinstance(f.gate, PaceGate) and f.gate.threshold == 1.0
     assert f.gate.mission_threshold == 2.0 and f.gate.start_threshold == 1.0
-    # on saturated maps: CMA-ES within 2 m of greedy's plan, the trust-region preset's
-    assert f.gate.saturated == formulations.get("information-local-trust-nlp").optimiser
-    assert f.gate.saturated.radius == 2.0 and f.gate.saturated.scope == "local"
+    assert f.gate.saturated is None  # greedy's plan on saturated maps
     assert type(f.lattice).__name__ == "FootprintLattice"
     assert f.optimiser.scope == "global" and f.timing is not None
 
@@ -78,29 +76,3 @@ def test_the_docs_recipe_is_the_recommended_preset():
     assert mine.pop("name") == "my-paced"
     preset.pop("name")
     assert mine == preset
-
-
-def test_on_a_saturated_map_the_recommended_replan_is_the_trust_region_presets():
-    """At the seed's start the map is saturated (the gate is closed): the recommended
-    formulation's replan is, waypoint for waypoint, the one ``information-local-trust-nlp``
-    plans with the same lattice (a second formulation of the same replan), and it stays
-    within the 2 m trust region round greedy's plan (each coordinate within 2 m)."""
-    import dataclasses
-
-    from ipp_opt.trajectory import BoundaryState
-
-    scen = Scenario()
-    rec = formulations.get(formulations.RECOMMENDED)
-    trust = dataclasses.replace(
-        formulations.get("information-local-trust-nlp"), lattice=rec.lattice
-    )  # fmt: skip
-    greedy = dataclasses.replace(rec, optimiser=None, gate=None)
-    grid, state = scen.belief(), BoundaryState(scen.start.position)
-    plans = [
-        f.plan(scen, grid, state, 0.0, 1.0, np.random.default_rng(7)) for f in (rec, trust, greedy)
-    ]
-    assert plans[0].status["gate"] == "closed"
-    assert plans[0].status["optimiser"] == plans[1].status["optimiser"] != "gated"
-    assert np.array_equal(plans[0].waypoints, plans[1].waypoints)
-    moved = np.abs(plans[0].waypoints - plans[2].waypoints)
-    assert 0.0 < moved.max() <= 2.0 + 1e-9  # moved, and inside the region
