@@ -7,9 +7,12 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats as sps
 
 from ipp_opt.cli import main
@@ -201,3 +204,43 @@ def test_the_check_from_the_command_line(close, tmp_path, capsys):
     assert "no finished trials of the candidate 'nope'" in capsys.readouterr().err
     assert main([*args, "--tolerance", "-1"]) == 2
     assert "tolerance" in capsys.readouterr().err
+
+
+def test_fields_needed_is_the_least_n_whose_band_would_pass():
+    # by hand: (crit · sd / (tol − mean))² = (2 · 2 / 0.5)² = 64 at the last time
+    assert leaderboard.fields_needed([0.5, 1.0, 1.5], [2.0, 2.0, 2.0], 2.0, 10, 2.0) == 64
+    assert leaderboard.fields_needed([0.5, 1.0, 1.5], [0.1, 0.1, 0.1], 2.0, 10, 2.0) == 10
+    assert math.isinf(leaderboard.fields_needed([0.5, 2.0, 1.5], [2.0, 2.0, 2.0], 2.0, 10))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    mean=st.lists(st.floats(-5.0, 1.99), min_size=3, max_size=3),
+    sd=st.lists(st.floats(0.0, 20.0), min_size=3, max_size=3),
+    crit=st.floats(1.9, 3.0),
+    n=st.integers(2, 400),
+)
+def test_at_the_fields_needed_the_band_passes_and_one_fewer_it_does_not(mean, sd, crit, n):
+    mean, sd = np.array(mean), np.array(sd)
+    need = leaderboard.fields_needed(mean, sd, crit, n)
+    upper = lambda m: np.max(mean + crit * sd / math.sqrt(m))  # noqa: E731
+    assert need >= n and upper(need) <= 2.0 + 1e-9
+    if need > n:
+        assert upper(need - 1) > 2.0 - 1e-9
+
+
+def test_the_check_says_how_many_fields_a_missing_band_would_need(close, tmp_path, capsys):
+    within = leaderboard.check_rows(close, C, greedy=B)
+    assert within["within"] and within["fields_needed"] == len(SEEDS)
+    # C is 1 % behind A: no number of fields puts it within 0.5 %
+    never = leaderboard.check_rows(close, C, tolerance=0.5, greedy=B)
+    assert math.isinf(never["fields_needed"])
+    # within 1.3 %: every mean is inside (about 1 %), the bands of 8 fields reach past it
+    near = leaderboard.check_rows(close, C, tolerance=1.3, greedy=B)
+    assert all(near[f"pct_{k}"] < 1.3 for k in ("B3", "2B3", "B")) and not near["within"]
+    assert len(SEEDS) < near["fields_needed"] < math.inf
+    args = ["leaderboard", str(close), "--out", str(tmp_path), "--check", C, "--greedy", B]
+    assert main([*args, "--tolerance", "0.5"]) == 0
+    assert "a mean is above 0.5 %, so more fields would not pass" in capsys.readouterr().out
+    board = (tmp_path / "leaderboard.md").read_text()
+    assert "| fields to pass |" in board and "| never | **no** |" in board

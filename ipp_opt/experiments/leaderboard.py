@@ -27,8 +27,8 @@ import numpy as np
 from ipp_opt._files import atomic_write_text
 
 __all__ = [
-    "CHECK_COLUMNS", "COLUMNS", "FRACTIONS", "check_rows", "mean_ranks", "scenario_rows",
-    "study_folders", "verdict", "write",
+    "CHECK_COLUMNS", "COLUMNS", "FRACTIONS", "check_rows", "fields_needed", "mean_ranks",
+    "scenario_rows", "study_folders", "verdict", "write",
 ]  # fmt: skip
 
 REFERENCE = "lawnmower"
@@ -51,7 +51,7 @@ CHECK_COLUMNS = (
     "best_B3", "pct_B3", "pct_B3_high",
     "best_2B3", "pct_2B3", "pct_2B3_high",
     "best_B", "pct_B", "pct_B_high",
-    "greedy", "f1_diff", "f1_diff_high", "within",
+    "greedy", "f1_diff", "f1_diff_high", "within", "fields_needed",
 )  # fmt: skip
 
 
@@ -159,7 +159,10 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
     times (:func:`~ipp_opt.experiments.stats.sup_t_band`, fixed seed). ``f1_diff``: the
     mean paired difference of F1 at B to ``greedy``'s, ``f1_diff_high`` the upper end of
     its 95 % t-interval (NaN without ``greedy``). ``within``: every ``pct_*_high <=
-    tolerance`` and ``f1_diff_high >= 0`` (F1 not shown worse). Needs n >= 2 seeds."""
+    tolerance`` and ``f1_diff_high >= 0`` (F1 not shown worse). ``fields_needed``: about
+    how many fields the entropy bands would need to pass at the means and spreads
+    measured (:func:`fields_needed`; ``n`` when they pass, ``inf`` when a mean is above
+    ``tolerance``). Needs n >= 2 seeds."""
     from scipy import stats as sps
 
     from ipp_opt.experiments.compare import paired_curves
@@ -181,7 +184,7 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
     with np.errstate(invalid="ignore", divide="ignore"):
         pct = 100.0 * (cand - ref) / ref.mean(axis=0)
     pct = np.where(np.isfinite(pct), pct, 0.0)
-    mean, _, high, _ = sup_t_band(pct, np.random.default_rng(BAND_SEED))
+    mean, _, high, crit = sup_t_band(pct, np.random.default_rng(BAND_SEED))
     row = {"scenario": scenario or Path(folder).resolve().name, "candidate": candidate,
            "n": len(pc.seeds), "greedy": greedy if greedy in names else ""}  # fmt: skip
     for k, key in enumerate(_KEYS):
@@ -195,7 +198,25 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
         row["f1_diff"], row["f1_diff_high"] = float(d.mean()), float(d.mean() + half)
     f1_ok = math.isnan(row["f1_diff_high"]) or row["f1_diff_high"] >= 0.0
     row["within"] = bool(all(row[f"pct_{k}_high"] <= tolerance for k in _KEYS) and f1_ok)
+    row["fields_needed"] = fields_needed(mean, pct.std(axis=0, ddof=1), crit, len(pc.seeds),
+                                         tolerance)  # fmt: skip
     return row
+
+
+def fields_needed(mean, sd, crit: float, n: int, tolerance: float = TOLERANCE_PCT) -> float:
+    """How many fields the entropy part of the check needs at these means and spreads:
+    the least n' with ``mean + crit · sd / sqrt(n') <= tolerance`` at every time (``n``
+    when the band already passes; ``inf`` when a mean itself is above ``tolerance``, so
+    no number of fields would pass). ``mean``, ``sd``: (K,) paired % differences' means and
+    standard deviations; ``crit``: the band's critical value at ``n`` (it shrinks a little
+    with more fields, so the figure errs high). An estimate, as good as the mean and the
+    spread measured at ``n``."""
+    mean, sd = np.asarray(mean, float), np.asarray(sd, float)
+    if np.all(mean + crit * sd / math.sqrt(n) <= tolerance):
+        return float(n)
+    if np.any(mean >= tolerance):
+        return math.inf
+    return float(max(n, math.ceil(np.max((crit * sd / (tolerance - mean)) ** 2))))
 
 
 def mean_ranks(rows: list[dict]) -> list[tuple[str, float, int]]:
@@ -274,11 +295,13 @@ def _check_markdown(checks, tolerance) -> list[str]:
         f"Within on {held} of {len(checks)} scenario(s). Per time, the best other formulation "
         f"and {name}'s mean paired difference to it in % of its mean entropy [upper end of a "
         "95 % band simultaneous over the three times]; F1 at B minus the greedy "
-        "reference's [upper end of its 95 % interval]; *within*: every upper end at most "
+        "reference's [upper end of its 95 % interval]; *fields to pass*: where the entropy "
+        "bands miss, about how many fields they would need at these means and spreads "
+        f"(*never*: a mean is above {tolerance:g} %); *within*: every upper end at most "
         f"{tolerance:g} % and F1 not shown worse.",
         "",
-        "| scenario | n | B/3 | 2B/3 | B | F1 − greedy's | within |",
-        "|---|---:|---|---|---|---|---|",
+        "| scenario | n | B/3 | 2B/3 | B | F1 − greedy's | fields to pass | within |",
+        "|---|---:|---|---|---|---|---:|---|",
     ]
     for c in checks:
         cells = [
@@ -292,7 +315,7 @@ def _check_markdown(checks, tolerance) -> list[str]:
         text.append(
             f"| {c['scenario']} | {c['n']} | "
             + " | ".join(cells)
-            + f" | {f1} | {'yes' if c['within'] else '**no**'} |"
+            + f" | {f1} | {_needed_text(c)} | {'yes' if c['within'] else '**no**'} |"
         )
     return text
 
@@ -328,14 +351,30 @@ def plot(rows, folders, path) -> None:
     tmp.replace(path)
 
 
+def _needed_text(check: dict) -> str:
+    """The check row's ``fields_needed`` as printed: ``–`` (the bands pass), ``never``
+    or ``≈ N``."""
+    need = check["fields_needed"]
+    if need <= check["n"]:
+        return "–"
+    return "never" if math.isinf(need) else f"≈ {int(need)}"
+
+
 def verdict(check: dict, tolerance: float = TOLERANCE_PCT) -> str:
-    """One line of a :func:`check_rows` row: within or not, and the three upper ends."""
+    """One line of a :func:`check_rows` row: within or not, the three upper ends, and
+    where the bands miss, the fields they would need."""
     highs = ", ".join(
         f"{t} {check[f'pct_{k}_high']:+.1f} %" for t, k in zip(TAGS, _KEYS, strict=True)
     )
     word = "within" if check["within"] else "NOT within"
-    return (f"{check['scenario']}: {check['candidate']} {word} {tolerance:g} % of the best "
+    line = (f"{check['scenario']}: {check['candidate']} {word} {tolerance:g} % of the best "
             f"(upper ends {highs})")  # fmt: skip
+    need = check["fields_needed"]
+    if need > check["n"]:
+        line += (f"; a mean is above {tolerance:g} %, so more fields would not pass"
+                 if math.isinf(need) else
+                 f"; at these means and spreads about {int(need)} fields would pass")  # fmt: skip
+    return line
 
 
 def write(study, out=None, check: str | None = None, tolerance: float = TOLERANCE_PCT,
