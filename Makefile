@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test test-slow lint bench figures clean
+.PHONY: demo test test-slow explore lint bench figures clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -n auto --dist worksteal -m "not slow" --hypothesis-profile=repeatable
 
 test-slow: $(STAMP)
+	$(BIN)/python -m pytest -n auto --dist worksteal -m slow --hypothesis-profile=repeatable
+
+# The slow tier with fresh random examples each run: a bug hunt, not a gate (a failure
+# prints the hypothesis seed that reproduces it).
+explore: $(STAMP)
 	$(BIN)/python -m pytest -n auto --dist worksteal -m slow
 
 lint: $(STAMP)

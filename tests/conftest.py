@@ -4,8 +4,9 @@ A test with a fast and a slow variant is parametrised, the slow one marked."""
 
 from hypothesis import settings
 
-# make test: the same examples on every run and machine (reproducible failures and
-# durations); make test-slow and a bare pytest explore new examples each run.
+# make test and make test-slow (so CI): the same examples on every run and machine
+# (reproducible failures and durations); make explore and a bare pytest draw new
+# examples each run.
 settings.register_profile("repeatable", derandomize=True)
 
 
