@@ -1,15 +1,17 @@
 """The lawnmower baseline: boustrophedon coverage at a fixed altitude.
 
 Lanes run east-west, one footprint apart (so their footprints tile the field
-north-south), inset by half a footprint at each end.  The UAV descends from its
+north-south), inset by half a footprint at each end (by ``field.clearance_m`` where
+that is more, a narrow camera's footprint: then a strip along the edges, the clearance
+less half a footprint wide, is outside every footprint).  The UAV descends from its
 start to the south-west lane end, then flies the lanes alternately east and
 west.  Every leg is a rest-to-rest minimum-snap segment (a straight line), made
 by the same trajectory generator as the adaptive plans, and lasts a whole number
 of camera periods, so an image is taken at every lane end; each leg gets the
 fewest periods that keep it within the speed and acceleration limits and keep
 consecutive images along a lane at most one footprint apart.  Every cell is
-therefore seen (tests/test_coverage.py checks it).  Periods left in the budget
-are then given to the lanes in turn, so coverage finishes within the budget at
+therefore seen, but for that strip (tests/test_mission.py checks it).  Periods left in
+the budget are then given to the lanes in turn, so coverage finishes within the budget at
 the slowest speed that does (seed: fixed 8.66 m, lanes one footprint apart,
 the speed that completes coverage within B).
 
@@ -85,12 +87,12 @@ class Lawnmower:
         # more (a narrow camera's footprint): never outside the flight box
         c = float(getattr(f, "clearance_m", 0.0))
         iy, ix = max(hy, c), max(hx, c)
-        if iy == hy:  # footprints must cover the cell *centres* c/2 .. size - c/2
+        if c <= hy:  # footprints must cover the cell *centres* c/2 .. size - c/2
             span = f.size_y - f.cell_size - 2 * hy
         else:  # lanes from the clearance to the clearance, one footprint apart at most
-            span = f.size_y - 2 * iy
+            span = f.size_y - 2 * c
         n_lanes = 1 + max(0, math.ceil(span / (2 * hy) - 1e-12))
-        if n_lanes == 1 or f.size_y <= 2 * iy:
+        if n_lanes == 1:
             ys = np.array([f.size_y / 2])
         else:
             ys = np.linspace(iy, f.size_y - iy, n_lanes)
