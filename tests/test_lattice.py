@@ -13,8 +13,15 @@ from hypothesis import strategies as st
 
 import formulations
 from ipp_opt import formulation_io, suite
+from ipp_opt.constraints import ROUTE_SLACK_M
 from ipp_opt.field import FieldSpec
-from ipp_opt.planning.lattice import FootprintLattice, Lattice
+from ipp_opt.planning.lattice import (
+    FILL_MIN_FRACTION,
+    FootprintLattice,
+    Lattice,
+    clear,
+    seen_by,
+)
 from ipp_opt.planning.parts import CandidateLattice
 from ipp_opt.scenario import Scenario
 from ipp_opt.sensor import Camera
@@ -135,3 +142,103 @@ def test_a_larger_field_never_gets_fewer_points_and_the_cap_holds(small, grow, n
 def test_bad_settings_name_the_key(kwargs, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
         FootprintLattice(**kwargs)
+
+
+# ---- ground only dropped points saw: fill_unseen ---------------------------------------
+
+
+def _unseen(field, camera, points):
+    """Cells inside ``field`` that no viewpoint of ``points`` sees (count)."""
+    seen = seen_by(field, camera, points)
+    inside = np.ones(field.shape, bool) if field.inside is None else field.inside
+    return int((inside & ~seen).sum())
+
+
+def test_on_the_l_shaped_field_no_cell_is_left_to_chance():
+    """The suite's L-shaped field: its bounding box's centre (26 m) and the 14 m points
+    off the L are dropped, and before the fill two 4 x 4 m squares by the inner corner
+    (128 cells) lay in no viewpoint's footprint; now every cell does, from admissible
+    points, with the lattice's own points first and unchanged."""
+    sc = suite.load("l-shaped-nofly")
+    for lat in (Lattice(), FootprintLattice()):
+        pts = lat.points(sc.field, sc.camera)
+        assert _unseen(sc.field, sc.camera, pts) == 0, lat
+        assert clear(sc.field, pts[:, :2], ROUTE_SLACK_M).all()
+        assert np.all(np.diff(pts[:, 2]) >= 0)  # level by level
+        grid = _grid(lat, sc.field, sc.camera)
+        kept = grid[clear(sc.field, grid[:, :2], ROUTE_SLACK_M)]
+        assert _unseen(sc.field, sc.camera, kept) == 128  # what the fill is for
+        assert {tuple(p) for p in kept} < {tuple(p) for p in pts}
+
+
+def _grid(lat, field, camera):
+    """The lattice's levels before any point is dropped or added."""
+    x0, y0, x1, y1 = (float(v) for v in field.region.bounds)
+    counts = (
+        lat.counts(field, camera)
+        if isinstance(lat, FootprintLattice)
+        else [(math.isqrt(n),) * 2 for n in lat.counts]
+    )
+    out = []
+    for h, (kx, ky) in zip(lat.altitudes, counts, strict=True):
+        hx, hy = (float(v) for v in camera.half_extent(h))
+        xs = np.linspace(x0 + hx, x1 - hx, kx) if kx > 1 else [0.5 * (x0 + x1)]
+        ys = np.linspace(y0 + hy, y1 - hy, ky) if ky > 1 else [0.5 * (y0 + y1)]
+        gx, gy = np.meshgrid(xs, ys)
+        out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)]))
+    return np.concatenate(out)
+
+
+def test_where_nothing_is_dropped_the_lattice_is_as_designed():
+    """Every rectangle of the suite (no zones, clearance inside the lowest inset): the
+    points are the grid's, with the ground between footprints left as designed."""
+    for name in suite.names():
+        sc = suite.load(name)
+        if sc.field.boundary is not None or sc.field.no_fly:
+            continue
+        for lat in (Lattice(), FootprintLattice()):
+            assert np.array_equal(
+                lat.points(sc.field, sc.camera), _grid(lat, sc.field, sc.camera)
+            ), (name, lat)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    size=st.integers(30, 120).map(float),
+    zx=st.floats(0.2, 0.8),
+    zy=st.floats(0.2, 0.8),
+    zw=st.floats(3.0, 15.0),
+)
+def test_a_zone_hides_no_ground_the_grid_saw_in_pieces_of_a_footprint(size, zx, zy, zw):
+    """A square no-fly zone anywhere on a rectangle: after the fill, what the grid saw
+    and the kept points do not is at most slivers, each level's added points see at least
+    a tenth of a footprint that was unseen, and every point keeps the clearance."""
+    x, y = zx * size, zy * size
+    zone = ((x - zw / 2, y - zw / 2), (x + zw / 2, y - zw / 2), (x + zw / 2, y + zw / 2),
+            (x - zw / 2, y + zw / 2))  # fmt: skip
+    field = FieldSpec(size_x=size, size_y=size, cell_size=1.0, no_fly=(zone,))
+    camera = Camera()
+    lat = FootprintLattice(max_points=10**6)
+    grid = _grid(lat, field, camera)
+    kept = grid[clear(field, grid[:, :2], ROUTE_SLACK_M)]
+    if len(kept) == 0:
+        return
+    pts = lat.points(field, camera)
+    assert clear(field, pts[:, :2], ROUTE_SLACK_M).all()
+    before = seen_by(field, camera, grid) & ~seen_by(field, camera, kept)
+    after = before & ~seen_by(field, camera, pts)
+    assert after.sum() <= before.sum()
+    if len(pts) > len(kept):
+        assert after.sum() < before.sum()
+    # brute force over every admissible cell centre: no level leaves what a point would see
+    xs, ys = field.cell_centres()
+    gx, gy = np.meshgrid(xs, ys)
+    cand = np.column_stack([gx.ravel(), gy.ravel()])
+    cand = cand[clear(field, cand, ROUTE_SLACK_M)]
+    for h in lat.altitudes:
+        level_added = pts[(pts[:, 2] == h)]
+        left = before & ~seen_by(field, camera, np.concatenate([kept, level_added]))
+        w = camera.windows(field, np.column_stack([cand, np.full(len(cand), h)]))
+        full = ((w[:, 1] - w[:, 0]) * (w[:, 3] - w[:, 2])).max()
+        best = max(int(left[a:b, c:d].sum()) for a, b, c, d in w.tolist())
+        assert best < max(FILL_MIN_FRACTION * full, 1.0)

@@ -79,10 +79,11 @@ class Lattice:
             gx, gy = np.meshgrid(xs, ys)
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(n, h)]))
         points = np.concatenate(out)
-        return _kept(
+        kept = _kept(
             field, points, f"altitudes {self.altitudes}, counts {self.counts}",
             "use more points per level",
         )  # fmt: skip
+        return fill_unseen(field, camera, points, kept, self.altitudes)
 
 
 TOP_LEVELS = ("centre", "grid")  # FootprintLattice.top: one overview point, or a grid
@@ -177,10 +178,11 @@ class FootprintLattice:
             gx, gy = np.meshgrid(_spread(kx, x0 + hx, x1 - hx), _spread(ky, y0 + hy, y1 - hy))
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(kx * ky, h)]))
         points = np.concatenate(out)
-        return _kept(
+        kept = _kept(
             field, points, f"altitudes {self.altitudes}, spacing {self.spacing}",
             "use a smaller lattice.spacing",
         )  # fmt: skip
+        return fill_unseen(field, camera, points, kept, self.altitudes, self.max_points)
 
 
 def _count(extent: float, spacing: float) -> int:
@@ -239,6 +241,91 @@ def _kept(field: FieldSpec, points: np.ndarray, settings: str, remedy: str) -> n
             f"({settings}): {remedy} or a smaller clearance"
         )
     return points[keep]
+
+
+FILL_MIN_FRACTION = 0.1
+"""A viewpoint :func:`fill_unseen` adds must see at least this fraction of a footprint's
+cells that no other viewpoint sees (smaller slivers stay to the images taken on the way)."""
+
+
+def seen_by(field: FieldSpec, camera: Camera, points: np.ndarray) -> np.ndarray:
+    """(ny, nx) bool: the cells some viewpoint of ``points`` ((M, 3), m) sees."""
+    seen = np.zeros(field.shape, dtype=bool)
+    for iy0, iy1, ix0, ix1 in camera.windows(field, points).tolist():
+        seen[iy0:iy1, ix0:ix1] = True
+    return seen
+
+
+def fill_unseen(
+    field: FieldSpec,
+    camera: Camera,
+    grid: np.ndarray,
+    points: np.ndarray,
+    altitudes,
+    max_points: int | None = None,
+) -> np.ndarray:
+    """``points`` ((M, 3), m), the kept part of a lattice's ``grid`` ((N, 3), m), with
+    viewpoints added for the ground that only dropped points saw.
+
+    A lattice spreads its levels over the field's bounding box and drops the points that
+    do not keep the clearance, so on a polygon field, or around a no-fly zone, some of
+    the field that the grid meant to see can lie in no kept viewpoint's footprint at any
+    level (on the suite's L-shaped field, two 4 x 4 m squares by the inner corner, seen
+    only from the dropped centre of the bounding box).  Greedy selection never aims at
+    such ground: it is seen only by images taken on the way, or not at all.  Here every
+    level in ``altitudes`` (m) covers those cells again on its own, by greedy set
+    cover: the admissible cell centre (clearance plus
+    :data:`~ipp_opt.constraints.ROUTE_SLACK_M`, as :func:`_kept`) whose footprint sees
+    most of what is still unseen at that level, ties to the one nearest those cells'
+    centroid, until the best would see less than :data:`FILL_MIN_FRACTION` of a
+    footprint, or the lattice holds ``max_points``.  Ground the grid itself leaves
+    between its footprints is the lattice's design and stays as it is; where no point
+    was dropped (every rectangle without zones and with the clearance inside the lowest
+    level's inset, e.g. the seed paper's field) ``points`` is returned unchanged.  The
+    result is level by level, each level's given points first.
+    """
+    if len(points) == len(grid):
+        return points
+    unseen = seen_by(field, camera, grid) & ~seen_by(field, camera, points)
+    if field.inside is not None:
+        unseen &= field.inside
+    if not unseen.any():
+        return points
+    xs, ys = field.cell_centres()
+    gx, gy = np.meshgrid(xs, ys)
+    cand = np.column_stack([gx.ravel(), gy.ravel()])
+    cand = cand[clear(field, cand, ROUTE_SLACK_M)]
+    if len(cand) == 0:
+        return points
+    added: list[np.ndarray] = []
+    room = np.inf if max_points is None else max_points - len(points)
+    for h in altitudes:
+        poses = np.column_stack([cand, np.full(len(cand), float(h))])
+        win = camera.windows(field, poses)
+        area = (win[:, 1] - win[:, 0]) * (win[:, 3] - win[:, 2])
+        least = FILL_MIN_FRACTION * float(area.max())
+        todo = unseen.copy()
+        while todo.any() and len(added) < room:
+            sat = np.zeros((todo.shape[0] + 1, todo.shape[1] + 1))
+            sat[1:, 1:] = todo.cumsum(0).cumsum(1)
+            count = (
+                sat[win[:, 1], win[:, 3]] - sat[win[:, 0], win[:, 3]]
+                - sat[win[:, 1], win[:, 2]] + sat[win[:, 0], win[:, 2]]
+            )  # fmt: skip
+            best = count.max()
+            if best < max(least, 1.0):
+                break
+            iy, ix = np.nonzero(todo)
+            centroid = np.array([xs[ix].mean(), ys[iy].mean()])
+            tied = np.flatnonzero(count == best)
+            i = tied[np.argmin(((cand[tied] - centroid) ** 2).sum(axis=1))]
+            added.append(poses[i])
+            iy0, iy1, ix0, ix1 = win[i].tolist()
+            todo[iy0:iy1, ix0:ix1] = False
+    if not added:
+        return points
+    out = np.concatenate([points, np.array(added)])
+    return out[np.argsort(out[:, 2], kind="stable")]
 
 
 def clear(field: FieldSpec, xy, slack: float = 0.0) -> np.ndarray:

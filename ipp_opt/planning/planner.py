@@ -293,7 +293,9 @@ class Formulation:
         scoring objective drawn for mission time ``t``) and the greedy viewpoints."""
         constraints = scenario.constraints if constraints is None else tuple(constraints)
         draws = part_rng(rng, "objective") if objective_rng is None else objective_rng
-        lattice = self._lattice(scenario, constraints)
+        workspace = Workspace() if workspace is None else workspace
+        key = ("lattice", id(scenario), *(id(c) for c in constraints))  # one per mission
+        lattice = workspace.get(key, lambda: self._lattice(scenario, constraints))
         vps = select_viewpoints(
             scenario,
             grid,
@@ -322,7 +324,7 @@ class Formulation:
             horizon=self.horizon,
             n_intermediate=self.n_intermediate,
             limit_fraction=self._limit_fraction(),
-            workspace=Workspace() if workspace is None else workspace,
+            workspace=workspace,
         )
         return context, vps
 
@@ -357,7 +359,9 @@ class Formulation:
         keep = admissible(points, geometric(constraints))
         if not keep.any():
             raise ValueError("no lattice viewpoint lies outside the geometric constraints")
-        return points[keep]
+        points = points[keep]
+        points.setflags(write=False)  # shared by the mission's replans
+        return points
 
     def _limit_fraction(self) -> float:
         """Of the limits plans aim at: whole plans end at rest, so the next replan
