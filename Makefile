@@ -49,6 +49,7 @@ figures: $(STAMP)
 	$(BIN)/python examples/trajectory_figure.py --docs
 	$(BIN)/python examples/fig1_paths.py --docs
 	$(BIN)/python examples/polygon_field.py --docs
+	$(BIN)/python examples/lattice_fill_figure.py --docs
 	$(BIN)/python examples/compare_formulations.py --docs --out out/compare
 
 clean:

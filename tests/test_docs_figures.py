@@ -37,7 +37,7 @@ ARITH_RTOL = 1e-9
 SMOOTH = ("lawnmower", "information-none", "information-global")
 # every figure `make figures` draws, and the sidecar that holds its numbers
 SIDECARS = ("study100/fig1_paths", "polygon_field", "sensor_model", "trajectory_limits",
-            "compare_5_seeds")  # fmt: skip
+            "compare_5_seeds", "lattice_fill")  # fmt: skip
 
 
 def _numbers(name: str) -> dict:
@@ -117,6 +117,15 @@ def test_sensor_peaks_match_the_code(tmp_path):
     assert set(peaks) <= set(data)
     for key, value in peaks.items():
         assert value == pytest.approx(data[key], rel=ARITH_RTOL), key
+
+
+def test_lattice_fill_numbers_match_the_code(tmp_path):
+    """Points and unseen shares are decisions and counts: equal, not close."""
+    data = _numbers("lattice_fill")
+    got = _example("lattice_fill_figure").lattice_fill_figure(tmp_path / "f.png")
+    assert set(got) <= set(data)
+    for key, value in got.items():
+        assert value == data[key], key
 
 
 def test_trajectory_durations_match_the_code():

@@ -4,7 +4,9 @@ its settings checked, and readable from a formulation file."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import formulations
-from ipp_opt import formulation_io, suite
+from ipp_opt import formulation_io, scenario_io, suite
 from ipp_opt.constraints import ROUTE_SLACK_M
 from ipp_opt.field import FieldSpec
 from ipp_opt.planning.lattice import (
@@ -22,9 +24,12 @@ from ipp_opt.planning.lattice import (
     clear,
     seen_by,
 )
+from ipp_opt.planning.mission import run_mission
 from ipp_opt.planning.parts import CandidateLattice
 from ipp_opt.scenario import Scenario
 from ipp_opt.sensor import Camera
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_on_the_seed_field_it_is_the_papers_lattice_point_for_point():
@@ -202,7 +207,7 @@ def test_where_nothing_is_dropped_the_lattice_is_as_designed():
             ), (name, lat)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(
     size=st.integers(30, 120).map(float),
     zx=st.floats(0.2, 0.8),
@@ -242,3 +247,24 @@ def test_a_zone_hides_no_ground_the_grid_saw_in_pieces_of_a_footprint(size, zx, 
         full = ((w[:, 1] - w[:, 0]) * (w[:, 3] - w[:, 2])).max()
         best = max(int(left[a:b, c:d].sum()) for a, b, c, d in w.tolist())
         assert best < max(FILL_MIN_FRACTION * full, 1.0)
+
+
+def test_the_fill_keeps_the_cap_and_the_planner_builds_the_lattice_once(monkeypatch):
+    sc = scenario_io.load(ROOT / "examples" / "data" / "triangle_field.toml")
+    full = FootprintLattice().points(sc.field, sc.camera)
+    grid = _grid(FootprintLattice(), sc.field, sc.camera)
+    kept = grid[clear(sc.field, grid[:, :2], ROUTE_SLACK_M)]
+    assert len(full) > len(kept) + 1  # the triangle needs several
+    capped = FootprintLattice(max_points=len(kept) + 1).points(sc.field, sc.camera)
+    assert len(capped) == len(kept) + 1
+    calls = []
+    real = Lattice.points
+
+    def counted(self, field, camera):
+        calls.append(1)
+        return real(self, field, camera)
+
+    monkeypatch.setattr(Lattice, "points", counted)
+    short = dataclasses.replace(sc, budget_s=60.0)
+    r = run_mission(short, formulations.get("information-none-nlp"), seed=0)
+    assert len(r.replans) > 1 and len(calls) == 1

@@ -301,7 +301,7 @@ def test_the_readme_polygon_snippet_is_the_figures_scenario():
 @pytest.mark.parametrize(
     ("name", "stem"),
     [("polygon_field", "polygon_field"), ("sensor_figure", "sensor_model"),
-     ("trajectory_figure", "trajectory_limits")],
+     ("trajectory_figure", "trajectory_limits"), ("lattice_fill_figure", "lattice_fill")],
 )  # fmt: skip
 def test_examples_write_to_out_unless_asked_for_the_docs(name, stem):
     example = _example(name)

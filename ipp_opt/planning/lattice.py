@@ -248,6 +248,11 @@ FILL_MIN_FRACTION = 0.1
 cells that no other viewpoint sees (smaller slivers stay to the images taken on the way)."""
 
 
+FILL_MAX_CANDIDATES = 40_000
+"""At most about this many cell centres are tried as added viewpoints (every ``k``-th cell
+along each axis on a finer grid), so the fill's memory and time stay bounded."""
+
+
 def seen_by(field: FieldSpec, camera: Camera, points: np.ndarray) -> np.ndarray:
     """(ny, nx) bool: the cells some viewpoint of ``points`` ((M, 3), m) sees."""
     seen = np.zeros(field.shape, dtype=bool)
@@ -275,8 +280,9 @@ def fill_unseen(
     such ground: it is seen only by images taken on the way, or not at all.  Here every
     level in ``altitudes`` (m) covers those cells again on its own, by greedy set
     cover: the admissible cell centre (clearance plus
-    :data:`~ipp_opt.constraints.ROUTE_SLACK_M`, as :func:`_kept`) whose footprint sees
-    most of what is still unseen at that level, ties to the one nearest those cells'
+    :data:`~ipp_opt.constraints.ROUTE_SLACK_M`, as :func:`_kept`; at most
+    :data:`FILL_MAX_CANDIDATES` of them) whose footprint sees most of what is still
+    unseen at that level, ties to the one nearest those cells'
     centroid, until the best would see less than :data:`FILL_MIN_FRACTION` of a
     footprint, or the lattice holds ``max_points``.  Ground the grid itself leaves
     between its footprints is the lattice's design and stays as it is; where no point
@@ -292,7 +298,8 @@ def fill_unseen(
     if not unseen.any():
         return points
     xs, ys = field.cell_centres()
-    gx, gy = np.meshgrid(xs, ys)
+    step = max(1, math.ceil(math.sqrt(xs.size * ys.size / FILL_MAX_CANDIDATES)))
+    gx, gy = np.meshgrid(xs[step // 2 :: step], ys[step // 2 :: step])
     cand = np.column_stack([gx.ravel(), gy.ravel()])
     cand = cand[clear(field, cand, ROUTE_SLACK_M)]
     if len(cand) == 0:
