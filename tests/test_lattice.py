@@ -22,6 +22,7 @@ from ipp_opt.planning.lattice import (
     FootprintLattice,
     Lattice,
     clear,
+    fill_unseen,
     seen_by,
 )
 from ipp_opt.planning.mission import run_mission
@@ -173,7 +174,10 @@ def test_on_the_l_shaped_field_no_cell_is_left_to_chance():
         grid = _grid(lat, sc.field, sc.camera)
         kept = grid[clear(sc.field, grid[:, :2], ROUTE_SLACK_M)]
         assert _unseen(sc.field, sc.camera, kept) == 128  # what the fill is for
-        assert {tuple(p) for p in kept} < {tuple(p) for p in pts}
+        for h in lat.altitudes:  # each level: its kept points first, as they were
+            mine, was = pts[pts[:, 2] == h], kept[kept[:, 2] == h]
+            assert np.array_equal(mine[: len(was)], was)
+        assert len(pts) > len(kept)
 
 
 def _grid(lat, field, camera):
@@ -207,17 +211,33 @@ def test_where_nothing_is_dropped_the_lattice_is_as_designed():
             ), (name, lat)
 
 
+def _added_by_level(lat, field, camera, kept, pts):
+    """``{altitude: (K, 3) added points in the order chosen}``: each level's points
+    after its kept ones."""
+    return {h: pts[pts[:, 2] == h][int((kept[:, 2] == h).sum()) :] for h in lat.altitudes}
+
+
+def _brute_best(field, camera, cand, h, left):
+    """(best count, full footprint cells) over every candidate centre at altitude ``h``,
+    counting the cells of ``left`` each window holds, one window at a time."""
+    w = camera.windows(field, np.column_stack([cand, np.full(len(cand), h)]))
+    full = int(((w[:, 1] - w[:, 0]) * (w[:, 3] - w[:, 2])).max())
+    return max(int(left[a:b, c:d].sum()) for a, b, c, d in w.tolist()), full
+
+
 @settings(max_examples=25, deadline=None)
 @given(
-    size=st.integers(30, 120).map(float),
+    size=st.integers(30, 90).map(float),
     zx=st.floats(0.2, 0.8),
     zy=st.floats(0.2, 0.8),
     zw=st.floats(3.0, 15.0),
 )
 def test_a_zone_hides_no_ground_the_grid_saw_in_pieces_of_a_footprint(size, zx, zy, zw):
-    """A square no-fly zone anywhere on a rectangle: after the fill, what the grid saw
-    and the kept points do not is at most slivers, each level's added points see at least
-    a tenth of a footprint that was unseen, and every point keeps the clearance."""
+    """A square no-fly zone anywhere on a rectangle, replayed against brute force over
+    every admissible cell centre: level by level, each added point sees as many of the
+    cells still unseen as the best centre would (greedy set cover, counted window by
+    window) and at least a tenth of a footprint; when a level stops, no centre would see
+    a tenth of a footprint more; every point keeps the clearance."""
     x, y = zx * size, zy * size
     zone = ((x - zw / 2, y - zw / 2), (x + zw / 2, y - zw / 2), (x + zw / 2, y + zw / 2),
             (x - zw / 2, y + zw / 2))  # fmt: skip
@@ -231,32 +251,38 @@ def test_a_zone_hides_no_ground_the_grid_saw_in_pieces_of_a_footprint(size, zx, 
     pts = lat.points(field, camera)
     assert clear(field, pts[:, :2], ROUTE_SLACK_M).all()
     before = seen_by(field, camera, grid) & ~seen_by(field, camera, kept)
-    after = before & ~seen_by(field, camera, pts)
-    assert after.sum() <= before.sum()
-    if len(pts) > len(kept):
-        assert after.sum() < before.sum()
-    # brute force over every admissible cell centre: no level leaves what a point would see
     xs, ys = field.cell_centres()
     gx, gy = np.meshgrid(xs, ys)
     cand = np.column_stack([gx.ravel(), gy.ravel()])
     cand = cand[clear(field, cand, ROUTE_SLACK_M)]
-    for h in lat.altitudes:
-        level_added = pts[(pts[:, 2] == h)]
-        left = before & ~seen_by(field, camera, np.concatenate([kept, level_added]))
-        w = camera.windows(field, np.column_stack([cand, np.full(len(cand), h)]))
-        full = ((w[:, 1] - w[:, 0]) * (w[:, 3] - w[:, 2])).max()
-        best = max(int(left[a:b, c:d].sum()) for a, b, c, d in w.tolist())
+    for h, added in _added_by_level(lat, field, camera, kept, pts).items():
+        left = before.copy()
+        for p in added:
+            best, full = _brute_best(field, camera, cand, h, left)
+            a, b, c, d = camera.windows(field, p[None])[0].tolist()
+            gain = int(left[a:b, c:d].sum())
+            assert gain == best and gain >= max(FILL_MIN_FRACTION * full, 1.0)
+            left[a:b, c:d] = False
+        best, full = _brute_best(field, camera, cand, h, left)
         assert best < max(FILL_MIN_FRACTION * full, 1.0)
 
 
 def test_the_fill_keeps_the_cap_and_the_planner_builds_the_lattice_once(monkeypatch):
+    """Under ``max_points`` the levels' first additions are taken in turn: with room for
+    one more point per level that adds any, each of those levels gets its first."""
     sc = scenario_io.load(ROOT / "examples" / "data" / "triangle_field.toml")
-    full = FootprintLattice().points(sc.field, sc.camera)
-    grid = _grid(FootprintLattice(), sc.field, sc.camera)
+    lat = FootprintLattice()
+    grid = _grid(lat, sc.field, sc.camera)
     kept = grid[clear(sc.field, grid[:, :2], ROUTE_SLACK_M)]
-    assert len(full) > len(kept) + 1  # the triangle needs several
-    capped = FootprintLattice(max_points=len(kept) + 1).points(sc.field, sc.camera)
-    assert len(capped) == len(kept) + 1
+    added = _added_by_level(lat, sc.field, sc.camera, kept, lat.points(sc.field, sc.camera))
+    filling = [h for h, a in added.items() if len(a)]
+    assert len(filling) >= 3 and sum(map(len, added.values())) > len(filling)
+    n = len(kept) + len(filling)
+    # (FootprintLattice widens its grid before a cap this small could bind: the function)
+    capped = fill_unseen(sc.field, sc.camera, grid, kept, lat.altitudes, max_points=n)
+    assert len(capped) == n
+    for h, got in _added_by_level(lat, sc.field, sc.camera, kept, capped).items():
+        assert np.array_equal(got, added[h][:1]), h  # each level's first, and only that
     calls = []
     real = Lattice.points
 

@@ -17,7 +17,8 @@ from ipp_opt.sensor import Camera
 class Lattice:
     """Levels of regular grids of viewpoints, from low to high altitude.
 
-    Level ``i`` holds ``counts[i]`` points (a perfect square, ``k x k``) at
+    Level ``i`` holds ``counts[i]`` points (a perfect square, ``k x k``; before points
+    are dropped for the clearance and added by :func:`fill_unseen`) at
     ``altitudes[i]`` metres, spread evenly over the field inset by half the
     footprint at that altitude (the centre only where the footprint is wider
     than the field).  Most points sit low, where images are sharp; one sits on
@@ -107,7 +108,9 @@ class FootprintLattice:
     paper's counts on its field is (1.333, 1.394].
 
     ``top``: the highest level's points. ``"centre"`` (the default) keeps the paper's one
-    overview point there, the middle of the field, whatever its size; ``"grid"`` spreads
+    overview point there, the middle of the field's bounding box, whatever its size
+    (where that middle is dropped, :func:`fill_unseen` may give the level points
+    elsewhere); ``"grid"`` spreads
     that level like the others. Images from the top level are the weakest the lattice
     offers (at 26 m the default classifier's true-positive rate is 0.66 and its
     false-positive rate 0.30), and on a fresh map a grid of them looks best to a
@@ -277,18 +280,23 @@ def fill_unseen(
     the field that the grid meant to see can lie in no kept viewpoint's footprint at any
     level (on the suite's L-shaped field, two 4 x 4 m squares by the inner corner, seen
     only from the dropped centre of the bounding box).  Greedy selection never aims at
-    such ground: it is seen only by images taken on the way, or not at all.  Here every
-    level in ``altitudes`` (m) covers those cells again on its own, by greedy set
-    cover: the admissible cell centre (clearance plus
+    such ground: it is seen only by images taken on the way, or not at all.
+
+    Here each level in ``altitudes`` (m) covers those cells again on its own, by greedy
+    set cover: the admissible cell centre (clearance plus
     :data:`~ipp_opt.constraints.ROUTE_SLACK_M`, as :func:`_kept`; at most
     :data:`FILL_MAX_CANDIDATES` of them) whose footprint sees most of what is still
-    unseen at that level, ties to the one nearest those cells'
-    centroid, until the best would see less than :data:`FILL_MIN_FRACTION` of a
-    footprint, or the lattice holds ``max_points``.  Ground the grid itself leaves
-    between its footprints is the lattice's design and stays as it is; where no point
-    was dropped (every rectangle without zones and with the clearance inside the lowest
-    level's inset, e.g. the seed paper's field) ``points`` is returned unchanged.  The
-    result is level by level, each level's given points first.
+    unseen at that level, ties to the one nearest those cells' centroid, until the best
+    would see less than :data:`FILL_MIN_FRACTION` of a footprint (so a level whose tenth
+    of a footprint is more than the unseen ground adds nothing: on the L, the 20 m and
+    26 m levels).  Under ``max_points`` the levels' additions are taken in turn (each
+    level's first, then each one's second, ...) until the lattice is full.
+
+    Ground the grid itself leaves between its footprints is the lattice's design and
+    stays as it is; where no point was dropped (every rectangle without zones and with
+    the clearance inside the lowest level's inset, e.g. the seed paper's field)
+    ``points`` is returned unchanged.  The result is level by level, each level's given
+    points first, then its added ones in the order they were chosen.
     """
     if len(points) == len(grid):
         return points
@@ -304,35 +312,52 @@ def fill_unseen(
     cand = cand[clear(field, cand, ROUTE_SLACK_M)]
     if len(cand) == 0:
         return points
-    added: list[np.ndarray] = []
-    room = np.inf if max_points is None else max_points - len(points)
+    per_level = []
     for h in altitudes:
         poses = np.column_stack([cand, np.full(len(cand), float(h))])
-        win = camera.windows(field, poses)
-        area = (win[:, 1] - win[:, 0]) * (win[:, 3] - win[:, 2])
-        least = FILL_MIN_FRACTION * float(area.max())
-        todo = unseen.copy()
-        while todo.any() and len(added) < room:
-            sat = np.zeros((todo.shape[0] + 1, todo.shape[1] + 1))
-            sat[1:, 1:] = todo.cumsum(0).cumsum(1)
-            count = (
-                sat[win[:, 1], win[:, 3]] - sat[win[:, 0], win[:, 3]]
-                - sat[win[:, 1], win[:, 2]] + sat[win[:, 0], win[:, 2]]
-            )  # fmt: skip
-            best = count.max()
-            if best < max(least, 1.0):
-                break
-            iy, ix = np.nonzero(todo)
-            centroid = np.array([xs[ix].mean(), ys[iy].mean()])
-            tied = np.flatnonzero(count == best)
-            i = tied[np.argmin(((cand[tied] - centroid) ** 2).sum(axis=1))]
-            added.append(poses[i])
-            iy0, iy1, ix0, ix1 = win[i].tolist()
-            todo[iy0:iy1, ix0:ix1] = False
+        per_level.append(poses[_set_cover(camera.windows(field, poses), unseen, cand, xs, ys)])
+    # round robin over the levels, so that under a cap each keeps its first additions
+    # (those that see most)
+    ranks = range(max(map(len, per_level), default=0))
+    added = [level[r] for r in ranks for level in per_level if r < len(level)]
+    if max_points is not None:
+        added = added[: max(max_points - len(points), 0)]
     if not added:
         return points
     out = np.concatenate([points, np.array(added)])
     return out[np.argsort(out[:, 2], kind="stable")]
+
+
+def _set_cover(win: np.ndarray, unseen: np.ndarray, cand: np.ndarray, xs, ys) -> list[int]:
+    """Greedy set cover of the ``unseen`` cells ((ny, nx) bool) by the candidate windows
+    ``win`` ((C, 4), of the centres ``cand`` (C, 2) m; ``xs``, ``ys`` the cell centres):
+    the indices chosen in order, each the window holding most of what is left (counted
+    exactly with a summed-area table; ties to the centre nearest those cells' centroid),
+    until the best would hold less than :data:`FILL_MIN_FRACTION` of a full window."""
+    area = (win[:, 1] - win[:, 0]) * (win[:, 3] - win[:, 2])
+    least = max(FILL_MIN_FRACTION * float(area.max()), 1.0)
+    todo = unseen.copy()
+    chosen: list[int] = []
+    while todo.any():
+        sat = np.zeros((todo.shape[0] + 1, todo.shape[1] + 1))
+        sat[1:, 1:] = todo.cumsum(0).cumsum(1)
+        count = (
+            sat[win[:, 1], win[:, 3]] - sat[win[:, 0], win[:, 3]]
+            - sat[win[:, 1], win[:, 2]] + sat[win[:, 0], win[:, 2]]
+        )  # fmt: skip
+        best = count.max()
+        if best < least:
+            break
+        iy, ix = np.nonzero(todo)
+        centroid = np.array([xs[ix].mean(), ys[iy].mean()])
+        tied = np.flatnonzero(count == best)
+        i = int(tied[np.argmin(((cand[tied] - centroid) ** 2).sum(axis=1))])
+        iy0, iy1, ix0, ix1 = win[i].tolist()
+        if not todo[iy0:iy1, ix0:ix1].any():  # cannot happen with exact counts
+            raise RuntimeError("fill_unseen: a chosen viewpoint sees no unseen cell")
+        chosen.append(i)
+        todo[iy0:iy1, ix0:ix1] = False
+    return chosen
 
 
 def clear(field: FieldSpec, xy, slack: float = 0.0) -> np.ndarray:

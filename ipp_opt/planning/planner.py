@@ -291,11 +291,11 @@ class Formulation:
                  constraints, workspace) -> tuple[ReplanContext, object]:  # fmt: skip
         """The replan's :class:`ReplanContext` (built once: the admitted lattice, the
         scoring objective drawn for mission time ``t``) and the greedy viewpoints."""
-        constraints = scenario.constraints if constraints is None else tuple(constraints)
+        own = constraints is None
+        constraints = scenario.constraints if own else tuple(constraints)
         draws = part_rng(rng, "objective") if objective_rng is None else objective_rng
         workspace = Workspace() if workspace is None else workspace
-        key = ("lattice", id(scenario), *(id(c) for c in constraints))  # one per mission
-        lattice = workspace.get(key, lambda: self._lattice(scenario, constraints))
+        lattice = self._mission_lattice(scenario, None if own else constraints, workspace)
         vps = select_viewpoints(
             scenario,
             grid,
@@ -351,6 +351,21 @@ class Formulation:
             elif not isinstance(c, NoFlyZone):
                 out.append(f"{getattr(c, 'name', c)!s}: no part of the planner enforces it")
         return tuple(out)
+
+    def _mission_lattice(self, scenario, constraints, workspace: Workspace) -> np.ndarray:
+        """:meth:`_lattice`, built once per mission: kept in ``workspace`` under the ids of
+        this lattice part, the scenario and ``constraints`` (``None``: the scenario's own,
+        which it builds afresh on each call), with those objects themselves, so that no
+        other object can take their ids while the entry lives."""
+        refs = (self.lattice, scenario, constraints)
+        key = ("lattice", id(self.lattice), id(scenario),
+               "own" if constraints is None else tuple(id(c) for c in constraints))  # fmt: skip
+
+        def build():
+            own = scenario.constraints if constraints is None else constraints
+            return refs, self._lattice(scenario, own)
+
+        return workspace.get(key, build)[1]
 
     def _lattice(self, scenario, constraints) -> np.ndarray:
         """The lattice's viewpoints that the geometric constraints admit (all of them
