@@ -25,19 +25,6 @@ from ipp_opt.planning.lattice import FootprintLattice, clear, seen_by
 HERE = Path(__file__).resolve().parent
 
 
-def grid_points(lattice: FootprintLattice, field, camera) -> np.ndarray:
-    """(N, 3) m: the lattice's levels over the field's bounding box, nothing dropped."""
-    x0, y0, x1, y1 = (float(v) for v in field.region.bounds)
-    out = []
-    for h, (kx, ky) in zip(lattice.altitudes, lattice.counts(field, camera), strict=True):
-        hx, hy = (float(v) for v in camera.half_extent(h))
-        xs = np.linspace(x0 + hx, x1 - hx, kx) if kx > 1 else [0.5 * (x0 + x1)]
-        ys = np.linspace(y0 + hy, y1 - hy, ky) if ky > 1 else [0.5 * (y0 + y1)]
-        gx, gy = np.meshgrid(xs, ys)
-        out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)]))
-    return np.concatenate(out)
-
-
 def unseen_share(field, camera, points) -> tuple[np.ndarray, float]:
     """``(mask (ny, nx), share)``: the field's cells no viewpoint sees, and their share."""
     inside = np.ones(field.shape, bool) if field.inside is None else field.inside
@@ -60,7 +47,7 @@ def lattice_fill_figure(path) -> dict:
     fig, axes = plt.subplots(2, 2, figsize=(9.5, 9.0))
     numbers: dict = {}
     for row, (name, sc) in zip(axes, fields().items(), strict=True):
-        grid = grid_points(lattice, sc.field, sc.camera)
+        grid = lattice.grid(sc.field, sc.camera)
         kept = grid[clear(sc.field, grid[:, :2], ROUTE_SLACK_M)]
         built = lattice.points(sc.field, sc.camera)
         new = np.array([p for p in built if not any(np.array_equal(p, q) for q in kept)])

@@ -171,31 +171,13 @@ def test_on_the_l_shaped_field_no_cell_is_left_to_chance():
         assert _unseen(sc.field, sc.camera, pts) == 0, lat
         assert clear(sc.field, pts[:, :2], ROUTE_SLACK_M).all()
         assert np.all(np.diff(pts[:, 2]) >= 0)  # level by level
-        grid = _grid(lat, sc.field, sc.camera)
+        grid = lat.grid(sc.field, sc.camera)
         kept = grid[clear(sc.field, grid[:, :2], ROUTE_SLACK_M)]
         assert _unseen(sc.field, sc.camera, kept) == 128  # what the fill is for
         for h in lat.altitudes:  # each level: its kept points first, as they were
             mine, was = pts[pts[:, 2] == h], kept[kept[:, 2] == h]
             assert np.array_equal(mine[: len(was)], was)
         assert len(pts) > len(kept)
-
-
-def _grid(lat, field, camera):
-    """The lattice's levels before any point is dropped or added."""
-    x0, y0, x1, y1 = (float(v) for v in field.region.bounds)
-    counts = (
-        lat.counts(field, camera)
-        if isinstance(lat, FootprintLattice)
-        else [(math.isqrt(n),) * 2 for n in lat.counts]
-    )
-    out = []
-    for h, (kx, ky) in zip(lat.altitudes, counts, strict=True):
-        hx, hy = (float(v) for v in camera.half_extent(h))
-        xs = np.linspace(x0 + hx, x1 - hx, kx) if kx > 1 else [0.5 * (x0 + x1)]
-        ys = np.linspace(y0 + hy, y1 - hy, ky) if ky > 1 else [0.5 * (y0 + y1)]
-        gx, gy = np.meshgrid(xs, ys)
-        out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)]))
-    return np.concatenate(out)
 
 
 def test_where_nothing_is_dropped_the_lattice_is_as_designed():
@@ -206,9 +188,8 @@ def test_where_nothing_is_dropped_the_lattice_is_as_designed():
         if sc.field.boundary is not None or sc.field.no_fly:
             continue
         for lat in (Lattice(), FootprintLattice()):
-            assert np.array_equal(
-                lat.points(sc.field, sc.camera), _grid(lat, sc.field, sc.camera)
-            ), (name, lat)
+            pts, grid = lat.points(sc.field, sc.camera), lat.grid(sc.field, sc.camera)
+            assert np.array_equal(pts, grid), (name, lat)
 
 
 def _added_by_level(lat, field, camera, kept, pts):
@@ -244,7 +225,7 @@ def test_a_zone_hides_no_ground_the_grid_saw_in_pieces_of_a_footprint(size, zx, 
     field = FieldSpec(size_x=size, size_y=size, cell_size=1.0, no_fly=(zone,))
     camera = Camera()
     lat = FootprintLattice(max_points=10**6)
-    grid = _grid(lat, field, camera)
+    grid = lat.grid(field, camera)
     kept = grid[clear(field, grid[:, :2], ROUTE_SLACK_M)]
     if len(kept) == 0:
         return
@@ -272,7 +253,7 @@ def test_the_fill_keeps_the_cap_and_the_planner_builds_the_lattice_once(monkeypa
     one more point per level that adds any, each of those levels gets its first."""
     sc = scenario_io.load(ROOT / "examples" / "data" / "triangle_field.toml")
     lat = FootprintLattice()
-    grid = _grid(lat, sc.field, sc.camera)
+    grid = lat.grid(sc.field, sc.camera)
     kept = grid[clear(sc.field, grid[:, :2], ROUTE_SLACK_M)]
     added = _added_by_level(lat, sc.field, sc.camera, kept, lat.points(sc.field, sc.camera))
     filling = [h for h, a in added.items() if len(a)]

@@ -62,7 +62,19 @@ class Lattice:
         object.__setattr__(self, "counts", tuple(int(n) for n in counts))
 
     def points(self, field: FieldSpec, camera: Camera) -> np.ndarray:
-        """(M, 3) array of viewpoints, metres (x, y, altitude), level by level."""
+        """(M, 3) array of viewpoints, metres (x, y, altitude), level by level: the
+        :meth:`grid` without the points that miss the clearance, with
+        :func:`fill_unseen`'s."""
+        grid = self.grid(field, camera)
+        kept = _kept(
+            field, grid, f"altitudes {self.altitudes}, counts {self.counts}",
+            "use more points per level",
+        )  # fmt: skip
+        return fill_unseen(field, camera, grid, kept, self.altitudes)
+
+    def grid(self, field: FieldSpec, camera: Camera) -> np.ndarray:
+        """(N, 3) m: the levels' grids over the field (its boundary's bounding box),
+        before any point is dropped or added."""
         if field.boundary is None:
             x0, y0, x1, y1 = 0.0, 0.0, field.size_x, field.size_y
         else:
@@ -79,12 +91,7 @@ class Lattice:
                 ys = _spread(k, y0 + hy, y1 - hy)
             gx, gy = np.meshgrid(xs, ys)
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(n, h)]))
-        points = np.concatenate(out)
-        kept = _kept(
-            field, points, f"altitudes {self.altitudes}, counts {self.counts}",
-            "use more points per level",
-        )  # fmt: skip
-        return fill_unseen(field, camera, points, kept, self.altitudes)
+        return np.concatenate(out)
 
 
 TOP_LEVELS = ("centre", "grid")  # FootprintLattice.top: one overview point, or a grid
@@ -170,7 +177,19 @@ class FootprintLattice:
             spacing *= 1.05
 
     def points(self, field: FieldSpec, camera: Camera) -> np.ndarray:
-        """(M, 3) array of viewpoints, metres (x, y, altitude), level by level."""
+        """(M, 3) array of viewpoints, metres (x, y, altitude), level by level: the
+        :meth:`grid` without the points that miss the clearance, with
+        :func:`fill_unseen`'s (within ``max_points``)."""
+        grid = self.grid(field, camera)
+        kept = _kept(
+            field, grid, f"altitudes {self.altitudes}, spacing {self.spacing}",
+            "use a smaller lattice.spacing",
+        )  # fmt: skip
+        return fill_unseen(field, camera, grid, kept, self.altitudes, self.max_points)
+
+    def grid(self, field: FieldSpec, camera: Camera) -> np.ndarray:
+        """(N, 3) m: the levels' grids over the field (its boundary's bounding box),
+        :meth:`counts` points each, before any point is dropped or added."""
         if field.boundary is None:
             x0, y0, x1, y1 = 0.0, 0.0, float(field.size_x), float(field.size_y)
         else:
@@ -180,12 +199,7 @@ class FootprintLattice:
             hx, hy = (float(v) for v in camera.half_extent(h))
             gx, gy = np.meshgrid(_spread(kx, x0 + hx, x1 - hx), _spread(ky, y0 + hy, y1 - hy))
             out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(kx * ky, h)]))
-        points = np.concatenate(out)
-        kept = _kept(
-            field, points, f"altitudes {self.altitudes}, spacing {self.spacing}",
-            "use a smaller lattice.spacing",
-        )  # fmt: skip
-        return fill_unseen(field, camera, points, kept, self.altitudes, self.max_points)
+        return np.concatenate(out)
 
 
 def _count(extent: float, spacing: float) -> int:
