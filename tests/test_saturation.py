@@ -20,7 +20,9 @@ from hypothesis import strategies as st
 import formulations
 from ipp_opt import OccupancyGrid, Scenario, suite
 from ipp_opt.belief import entropy_bits
+from ipp_opt.constraints import NoFlyZone
 from ipp_opt.formulation_io import from_table, to_table
+from ipp_opt.geometry import Polygon
 from ipp_opt.planning.acceptance import ReplanDraws
 from ipp_opt.planning.context import ReplanContext, Workspace
 from ipp_opt.planning.objectives import Classification, Information
@@ -225,7 +227,8 @@ def test_gate_and_saturation_round_trip_through_toml():
     )
     table = to_table(f)
     assert table["gate"] == {"kind": "pace", "threshold": 0.8, "mission_threshold": 2.0,
-                             "saturated": {"kind": "none"}, "start_threshold": 1.0}  # fmt: skip
+                             "saturated": {"kind": "none"}, "start_threshold": 1.0,
+                             "saturated_on": "any"}  # fmt: skip
     assert table["acceptance"]["kind"] == "saturation"
     back = from_table(table)
     assert to_table(back) == table
@@ -268,6 +271,72 @@ def test_select_returns_the_formulations_optimiser_when_open_and_saturated_when_
     assert PaceGate().select(ctx, cand(rate * 2), own)[0] is None
     with pytest.raises(ValueError, match="gate.saturated"):
         PaceGate(saturated="cmaes")
+
+
+
+@pytest.mark.parametrize("regular, runs", [(True, False), (None, False), (False, True)])
+def test_saturated_on_an_irregular_lattice_runs_only_where_the_lattice_was_cut(regular, runs):
+    """``saturated_on = "irregular-lattice"``: the closed gate runs ``saturated`` only
+    where the context says points were dropped or added (False); on a whole grid (True)
+    or an unknown lattice (None) it flies greedy's plan.  ``"any"`` runs it on all three;
+    the open gate is the formulation's optimiser either way."""
+    grid = OccupancyGrid(SCEN.field.shape)
+    ctx = dataclasses.replace(context(grid), lattice_regular=regular)
+    rate = grid.n_map_cells / SCEN.budget_s
+    own = object()
+    other = CountingOptimiser(formulations.get("information-local-trust-nlp").optimiser)
+    gate = PaceGate(saturated=other, saturated_on="irregular-lattice")
+    chosen, info = gate.select(ctx, cand(rate * 2), own)
+    assert info["gate"] == "closed" and (chosen is other) == runs
+    assert (chosen is None) == (not runs)
+    assert gate.select(ctx, cand(rate / 2), own)[0] is own
+    assert PaceGate(saturated=other).select(ctx, cand(rate * 2), own)[0] is other
+
+
+def test_a_bad_saturated_on_is_named():
+    with pytest.raises(ValueError, match="gate.saturated_on .*'rectangle'"):
+        PaceGate(saturated_on="rectangle")
+
+
+class RegularProbe:
+    """A gate that records the context's ``lattice_regular`` and never opens."""
+
+    def select(self, context, greedy, optimiser):
+        self.regular = context.lattice_regular
+        return None, {}
+
+
+def _regular(f, sc, constraints=None):
+    probe = RegularProbe()
+    dataclasses.replace(f, gate=probe).plan(
+        sc, sc.belief(), BoundaryState(sc.start.position), 0.0, 0.0,
+        np.random.default_rng(0), constraints=constraints,
+    )  # fmt: skip
+    return probe.regular
+
+
+@pytest.mark.parametrize("lattice", ["information-paced-nlp", "information-global-nlp"])
+def test_the_lattice_is_regular_exactly_on_the_suites_rectangles(lattice):
+    """The planner marks its lattice regular where it is the part's whole grid: on the
+    suite's rectangles without zones (every scenario but the L); not on the L (points off
+    the polygon and in its zones' clearance dropped, three added), nor on a rectangle
+    once a no-fly zone drops a point; unknown (None) for a lattice part without a
+    grid.  Independent of the flag's code: the rectangles are the scenarios with neither
+    a boundary nor zones."""
+    f = formulations.get(lattice)
+    for name in suite.names():
+        sc = suite.load(name)
+        plain = sc.field.boundary is None and not sc.field.no_fly
+        assert _regular(f, sc) is plain, name
+    sc = suite.load("seed")
+    zone = NoFlyZone(Polygon([(20.0, 20.0), (30.0, 20.0), (30.0, 30.0), (20.0, 30.0)]))
+    assert _regular(f, sc, (*sc.constraints, zone)) is False
+
+    class NoGrid:
+        def points(self, field, camera):
+            return f.lattice.points(field, camera)
+
+    assert _regular(dataclasses.replace(f, lattice=NoGrid()), sc) is None
 
 
 # ------------------------------------------------------------------ the start pace

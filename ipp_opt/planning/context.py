@@ -84,6 +84,11 @@ class ReplanContext:
     remaining_s : s — budget left (default ``scenario.budget_s - t``).
     period_s : s — camera period (default ``scenario.camera.period_s``).
     workspace : Workspace — the mission's caches (default: a fresh, empty one).
+    lattice_regular : bool or None — True: ``lattice`` is its lattice part's grid with
+        nothing dropped or added (a rectangle without zones); False: points were dropped
+        (off a polygon, in a zone's clearance, outside the constraints) or added
+        (:func:`~ipp_opt.planning.lattice.fill_unseen`); None: not known (a lattice part
+        without a ``grid``, or no lattice).
     """
 
     scenario: object
@@ -104,6 +109,7 @@ class ReplanContext:
     remaining_s: float | None = None
     period_s: float | None = None
     workspace: Workspace | None = None
+    lattice_regular: bool | None = None
 
     def __post_init__(self):
         sc = self.scenario

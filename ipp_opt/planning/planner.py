@@ -295,7 +295,9 @@ class Formulation:
         constraints = scenario.constraints if own else tuple(constraints)
         draws = part_rng(rng, "objective") if objective_rng is None else objective_rng
         workspace = Workspace() if workspace is None else workspace
-        lattice = self._mission_lattice(scenario, None if own else constraints, workspace)
+        lattice, regular = self._mission_lattice(
+            scenario, None if own else constraints, workspace
+        )
         vps = select_viewpoints(
             scenario,
             grid,
@@ -325,6 +327,7 @@ class Formulation:
             n_intermediate=self.n_intermediate,
             limit_fraction=self._limit_fraction(),
             workspace=workspace,
+            lattice_regular=regular,
         )
         return context, vps
 
@@ -352,7 +355,7 @@ class Formulation:
                 out.append(f"{getattr(c, 'name', c)!s}: no part of the planner enforces it")
         return tuple(out)
 
-    def _mission_lattice(self, scenario, constraints, workspace: Workspace) -> np.ndarray:
+    def _mission_lattice(self, scenario, constraints, workspace: Workspace):
         """:meth:`_lattice`, built once per mission: kept in ``workspace`` under the ids of
         this lattice part, the scenario and ``constraints`` (``None``: the scenario's own,
         which it builds afresh on each call), with those objects themselves, so that no
@@ -363,20 +366,28 @@ class Formulation:
 
         def build():
             own = scenario.constraints if constraints is None else constraints
-            return refs, self._lattice(scenario, own)
+            return refs, *self._lattice(scenario, own)
 
-        return workspace.get(key, build)[1]
+        _, points, regular = workspace.get(key, build)
+        return points, regular
 
-    def _lattice(self, scenario, constraints) -> np.ndarray:
+    def _lattice(self, scenario, constraints) -> tuple[np.ndarray, bool | None]:
         """The lattice's viewpoints that the geometric constraints admit (all of them
-        for the scenario's own constraints: the lattice keeps clear of its zones)."""
+        for the scenario's own constraints: the lattice keeps clear of its zones), and
+        whether they are the lattice part's whole grid, nothing dropped or added
+        (``None``: the part has no ``grid`` to compare with)."""
         points = self.lattice.points(scenario.field, scenario.camera)
         keep = admissible(points, geometric(constraints))
         if not keep.any():
             raise ValueError("no lattice viewpoint lies outside the geometric constraints")
         points = points[keep]
         points.setflags(write=False)  # shared by the mission's replans
-        return points
+        grid = getattr(self.lattice, "grid", None)
+        regular = None
+        if grid is not None:
+            full = grid(scenario.field, scenario.camera)
+            regular = bool(full.shape == points.shape and np.array_equal(full, points))
+        return points, regular
 
     def _limit_fraction(self) -> float:
         """Of the limits plans aim at: whole plans end at rest, so the next replan

@@ -141,6 +141,9 @@ def _to_mission(p: float, context: ReplanContext) -> float:
     return float("inf") if left <= 0.0 else p * float(context.scenario.budget_s) / left
 
 
+SATURATED_ON = ("any", "irregular-lattice")  # PaceGate.saturated_on
+
+
 @dataclass(frozen=True)
 class PaceGate:
     """Run the formulation's optimiser at every replan of a mission whose
@@ -156,12 +159,22 @@ class PaceGate:
     a mission whose whole budget would clear its map twice at today's relative pace
     spends its last minutes on a fragmented map, where the budget left is short but
     myopic plans still cost the plans after them (docs/suite.md has the pilots that set
-    it and the start threshold's evidence)."""
+    it and the start threshold's evidence).
+
+    ``saturated_on``: where the closed gate runs ``saturated`` — ``"any"`` (default:
+    every lattice) or ``"irregular-lattice"`` (only where the replan's lattice is not its
+    part's whole grid, :attr:`ReplanContext.lattice_regular` False: points dropped off a
+    polygon or in a zone's clearance, or added for unseen ground; elsewhere greedy's plan
+    is flown). On a rectangle the grid's footprints tile the field, and greedy's
+    viewpoints are already where the images fit; where the field cut the grid, the kept
+    and added points fit it less well, and small moves round greedy's plan pay
+    (docs/suite.md has the fields that measured it)."""
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0
     saturated: Optimiser | None = None
     start_threshold: float | None = 1.0
+    saturated_on: str = "any"
 
     def __post_init__(self):
         _check_threshold(self.threshold)
@@ -170,6 +183,11 @@ class PaceGate:
                 _check_threshold(getattr(self, name), name)
         if self.saturated is not None and not isinstance(self.saturated, Optimiser):
             raise ValueError(f"gate.saturated must be an optimiser or none, got {self.saturated!r}")
+        if self.saturated_on not in SATURATED_ON:
+            raise ValueError(
+                f"gate.saturated_on must be one of {', '.join(SATURATED_ON)}, "
+                f"got {self.saturated_on!r}"
+            )
 
     def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
         """``(open?, info)``: open when the start pace is below its threshold, or both
@@ -192,10 +210,17 @@ class PaceGate:
         """``optimiser`` when :meth:`opens`, else ``saturated`` (``gate`` in the info:
         ``"open"`` or ``"closed"``)."""
         opens, info = self.opens(context, greedy)
-        return (optimiser if opens else self.saturated), {
+        return (optimiser if opens else self._closed(context)), {
             **info,
             "gate": "open" if opens else "closed",
         }
+
+    def _closed(self, context: ReplanContext):
+        """The closed gate's optimiser: ``saturated`` where :attr:`saturated_on` admits
+        this replan's lattice, else ``None`` (greedy's plan)."""
+        if self.saturated_on == "irregular-lattice" and context.lattice_regular is not False:
+            return None
+        return self.saturated
 
 
 @dataclass(frozen=True)
