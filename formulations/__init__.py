@@ -123,6 +123,14 @@ def _dominant_every() -> Rollout:
     return dominance_every(Information())
 
 
+def _paced_gate() -> PaceGate:
+    """The recommended formulation's gate: global CMA-ES while the pace says the mission
+    is short of time; on saturated maps greedy's plan, or the 2 m trust region where the
+    field cut the lattice's grid (docs/suite.md, "The trust region where the field cut
+    the lattice")."""
+    return PaceGate(saturated=CMAES(scope="local", **TRUST), saturated_on="irregular-lattice")
+
+
 # the seed paper's study: three objectives with local CMA-ES, three optimisers with the
 # time-varying objective; the two other information ones; the evidence-recommended ones
 # (docs/planning.md); the lawnmower
@@ -153,7 +161,7 @@ for _name, _doc, _factory in (
                acceptance=_dominant_every)),
     (RECOMMENDED, "default: footprint lattice; global CMA-ES when not saturated",
      _adaptive(RECOMMENDED, Information, CMAES, timing=NLPTiming, lattice=FootprintLattice,
-               gate=PaceGate)),
+               gate=_paced_gate)),
     ("lawnmower", "boustrophedon coverage at 8.66 m, lanes one footprint apart",
      Lawnmower),
 ):  # fmt: skip

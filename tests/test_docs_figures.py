@@ -170,20 +170,21 @@ def test_the_planning_page_table_is_the_5_seed_figures_numbers():
         )
 
 
-def test_the_suite_pages_check_table_is_the_studys():
-    """docs/suite.md's check table is the shipped study leaderboard's (figures/suite50:
-    leaderboard.md's check section, written from the same rows as check.csv), and its
-    percentages are check.csv's, rounded as printed."""
+@pytest.mark.parametrize("study, scenarios", [("suite50", 9), ("polygons50", 4)])
+def test_the_suite_pages_check_tables_are_the_studys(study, scenarios):
+    """docs/suite.md's check tables are the shipped studies' leaderboards' (figures/suite50
+    and figures/polygons50: leaderboard.md's check section, written from the same rows as
+    check.csv), and their percentages are check.csv's, rounded as printed."""
     import csv
     import re
 
     page = (ROOT / "docs" / "suite.md").read_text()
-    board = (DOCS / "suite50" / "leaderboard.md").read_text().split("## Check:", 1)[1]
+    board = (DOCS / study / "leaderboard.md").read_text().split("## Check:", 1)[1]
     rows = [line for line in board.splitlines() if line.startswith("| ") and " vs " in line]
-    assert len(rows) == 9
+    assert len(rows) == scenarios
     for line in rows:
         assert line in page, line
-    with open(DOCS / "suite50" / "check.csv", newline="") as fh:
+    with open(DOCS / study / "check.csv", newline="") as fh:
         checks = {c["scenario"]: c for c in csv.DictReader(fh)}
     for line in rows:
         cells = [c.strip() for c in line.strip("|").split("|")]

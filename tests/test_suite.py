@@ -52,6 +52,25 @@ def test_every_suite_scenario_validates_and_can_start(name):
     assert same(again, scenario)
 
 
+HELD_OUT = ("triangle_field", "pentagon_field", "u_field")  # examples/data: polygon study
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_the_held_out_polygon_fields_validate_and_cut_the_lattice(name):
+    """The polygon study's fields outside the suite (docs/suite.md) can start a mission,
+    and each cuts the footprint lattice's grid (points off the polygon dropped), which is
+    what the recommended formulation's saturated-map rule looks at."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "data" / f"{name}.toml"
+    scenario = scenario_io.load(path)
+    check_mission_start(scenario)
+    lattice = formulations.get(formulations.RECOMMENDED).lattice
+    grid = lattice.grid(scenario.field, scenario.camera)
+    points = lattice.points(scenario.field, scenario.camera)
+    assert not (grid.shape == points.shape and (grid == points).all())
+
+
 def test_every_suite_scenario_flies_a_short_mission():
     start = time.perf_counter()
     for name in suite.names():
