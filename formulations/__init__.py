@@ -159,7 +159,7 @@ for _name, _doc, _factory in (
      _adaptive("information-global-dominant-every-nlp", Information,
                lambda: CMAES(scope="global", **TRUST), timing=NLPTiming,
                acceptance=_dominant_every)),
-    (RECOMMENDED, "default: footprint lattice; global CMA-ES when not saturated",
+    (RECOMMENDED, "default: global CMA-ES if short of time, else greedy/trust",
      _adaptive(RECOMMENDED, Information, CMAES, timing=NLPTiming, lattice=FootprintLattice,
                gate=_paced_gate)),
     ("lawnmower", "boustrophedon coverage at 8.66 m, lanes one footprint apart",

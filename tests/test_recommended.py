@@ -45,52 +45,6 @@ def test_the_recommended_formulation_is_a_preset_with_its_parts():
     assert f.optimiser.scope == "global" and f.timing is not None
 
 
-class Spy:
-    """Wraps an optimiser and counts its calls."""
-
-    def __init__(self, inner):
-        self.inner, self.calls = inner, 0
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    def minimise(self, problem):
-        self.calls += 1
-        return self.inner.minimise(problem)
-
-
-@pytest.mark.parametrize("name, trust_runs", [("seed", False), ("l-shaped-nofly", True),
-                                              ("fast-uav-dense", False)])  # fmt: skip
-def test_on_a_saturated_map_the_trust_region_runs_only_where_the_field_cut_the_lattice(
-    name, trust_runs
-):
-    """The first replan of a saturated mission (the gate closed: start pace 1.6–2.0):
-    on the L, whose lattice lost points off the polygon and in its zones' clearance, the
-    recommended formulation runs its trust region; on the rectangles it flies greedy's
-    plan, as the formulation without a ``saturated`` optimiser does, waypoint for
-    waypoint.  The global optimiser runs on neither."""
-    import dataclasses
-
-    from ipp_opt import suite
-    from ipp_opt.trajectory import BoundaryState
-
-    sc = suite.load(name)
-    f = formulations.get(formulations.RECOMMENDED)
-    main_opt = Spy(dataclasses.replace(f.optimiser, popsize=4, iterations=2))
-    trust = Spy(dataclasses.replace(f.gate.saturated, popsize=4, iterations=2))
-    spied = dataclasses.replace(
-        f, optimiser=main_opt, gate=dataclasses.replace(f.gate, saturated=trust)
-    )
-    args = (sc, sc.belief(), BoundaryState(sc.start.position), 0.0, 0.0)
-    plan = spied.plan(*args, np.random.default_rng(4))
-    assert plan.status["gate"] == "closed"
-    assert (main_opt.calls, trust.calls) == (0, int(trust_runs))
-    if not trust_runs:
-        plain = dataclasses.replace(f, gate=dataclasses.replace(f.gate, saturated=None))
-        ref = plain.plan(*args, np.random.default_rng(4))
-        assert np.array_equal(plan.waypoints, ref.waypoints)
-
-
 def _gaps(result):
     recs = [r.status for r in result.replans if "toppra_gap" in r.status]
     gap = np.array([s["toppra_gap"] for s in recs])

@@ -298,6 +298,33 @@ def test_a_bad_saturated_on_is_named():
         PaceGate(saturated_on="rectangle")
 
 
+@pytest.mark.parametrize("name, trust_runs", [("seed", False), ("l-shaped-nofly", True),
+                                              ("fast-uav-dense", False)])  # fmt: skip
+def test_on_a_saturated_map_the_trust_region_runs_only_where_the_field_cut_the_lattice(
+    name, trust_runs
+):
+    """The first replan of a saturated mission (the gate closed: start pace 1.6–2.0):
+    on the L, whose lattice lost points off the polygon and in its zones' clearance, the
+    recommended formulation runs its trust region; on the rectangles it flies greedy's
+    plan, as the formulation without a ``saturated`` optimiser does, waypoint for
+    waypoint.  The global optimiser runs on neither."""
+    sc = suite.load(name)
+    f = formulations.get(formulations.RECOMMENDED)
+    main_opt = CountingOptimiser(dataclasses.replace(f.optimiser, popsize=4, iterations=2))
+    trust = CountingOptimiser(dataclasses.replace(f.gate.saturated, popsize=4, iterations=2))
+    spied = dataclasses.replace(
+        f, optimiser=main_opt, gate=dataclasses.replace(f.gate, saturated=trust)
+    )
+    args = (sc, sc.belief(), BoundaryState(sc.start.position), 0.0, 0.0)
+    plan = spied.plan(*args, np.random.default_rng(4))
+    assert plan.status["gate"] == "closed"
+    assert (main_opt.calls, trust.calls) == (0, int(trust_runs))
+    if not trust_runs:
+        plain = dataclasses.replace(f, gate=dataclasses.replace(f.gate, saturated=None))
+        ref = plain.plan(*args, np.random.default_rng(4))
+        assert np.array_equal(plan.waypoints, ref.waypoints)
+
+
 class RegularProbe:
     """A gate that records the context's ``lattice_regular`` and never opens."""
 

@@ -7,6 +7,7 @@ import dataclasses
 import json
 import time
 
+import numpy as np
 import pytest
 
 import formulations
@@ -68,7 +69,7 @@ def test_the_held_out_polygon_fields_validate_and_cut_the_lattice(name):
     lattice = formulations.get(formulations.RECOMMENDED).lattice
     grid = lattice.grid(scenario.field, scenario.camera)
     points = lattice.points(scenario.field, scenario.camera)
-    assert not (grid.shape == points.shape and (grid == points).all())
+    assert not np.array_equal(grid, points)
 
 
 def test_every_suite_scenario_flies_a_short_mission():

@@ -383,11 +383,9 @@ class Formulation:
         points = points[keep]
         points.setflags(write=False)  # shared by the mission's replans
         grid = getattr(self.lattice, "grid", None)
-        regular = None
-        if grid is not None:
-            full = grid(scenario.field, scenario.camera)
-            regular = bool(full.shape == points.shape and np.array_equal(full, points))
-        return points, regular
+        if grid is None:
+            return points, None
+        return points, bool(np.array_equal(grid(scenario.field, scenario.camera), points))
 
     def _limit_fraction(self) -> float:
         """Of the limits plans aim at: whole plans end at rest, so the next replan

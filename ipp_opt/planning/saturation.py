@@ -207,8 +207,9 @@ class PaceGate:
         return opens, info
 
     def select(self, context: ReplanContext, greedy, optimiser) -> tuple[object, dict]:
-        """``optimiser`` when :meth:`opens`, else ``saturated`` (``gate`` in the info:
-        ``"open"`` or ``"closed"``)."""
+        """``optimiser`` when :meth:`opens`, else ``saturated`` where
+        :attr:`saturated_on` admits the replan's lattice and ``None`` (greedy's plan)
+        where it does not (``gate`` in the info: ``"open"`` or ``"closed"``)."""
         opens, info = self.opens(context, greedy)
         return (optimiser if opens else self._closed(context)), {
             **info,
