@@ -156,6 +156,73 @@ def test_a_folder_that_is_neither_is_a_one_line_error(tmp_path, capsys):
     assert "not a folder" in capsys.readouterr().err
 
 
+def _split(study, out, parts):
+    """Sweep folders under ``out`` holding the formulations of ``study/one`` in the groups
+    ``parts`` (name -> labels): the same scenario, the same trial files."""
+    spec = sweep.read_settings(study / "one")
+    trials = sweep.read_trials(study / "one", spec)
+    scenario = dataclasses.replace(Scenario(), budget_s=BUDGET_S)
+    for name, labels in parts.items():
+        sweep.prepare(out / name, sweep.SweepSpec.create(scenario, labels, SEEDS))
+        for (f, _), rec in trials.items():
+            if f in labels:
+                sweep.write_trial(out / name, rec)
+    return [out / name for name in parts]
+
+
+def test_sweeps_of_one_scenario_in_separate_folders_are_one_scenario(study, tmp_path):
+    """Split into three sweep folders, the formulations of one sweep rank, pair and
+    check exactly as in the one folder: a second way to the same numbers."""
+    folders = _split(study, tmp_path, {"a": [A], "b": [B], "c": [L]})
+    assert leaderboard.study_folders([str(f) for f in folders]) == {"a": folders}
+    whole = leaderboard.scenario_rows(study / "one", "one")
+    assert leaderboard.scenario_rows(folders, "one") == whole
+    assert leaderboard.check_rows(folders, B, "one") == leaderboard.check_rows(
+        study / "one", B, "one"
+    )
+    assert main(["leaderboard", *(f"one={f}" for f in folders), "--out", str(tmp_path / "lb")]) == 0
+    with open(tmp_path / "lb" / "leaderboard.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["formulation"] for r in rows] == [A, B, L] and {r["scenario"] for r in rows} == {
+        "one"
+    }
+
+
+def test_a_sweep_joins_the_suite_scenario_it_flies_and_names_decide(study, tmp_path):
+    """A sweep folder beside a suite study joins the scenario it flies; here the suite's
+    two scenarios fly one TOML, so a nameless folder is ambiguous and a name decides."""
+    (extra,) = _split(study, tmp_path, {"extra": [C]})
+    for rec in sweep.read_trials(study / "one", sweep.read_settings(study / "one")).values():
+        if rec["formulation"] == A:
+            sweep.write_trial(extra, {**rec, "formulation": C})
+    with pytest.raises(ValueError, match="flies the scenario of one, two; say which"):
+        leaderboard.study_folders([study, extra])
+    got = leaderboard.study_folders([study, f"two={extra}"])
+    assert got == {"one": [study / "one"], "two": [study / "two", extra]}
+    rows = {r["formulation"]: r for r in leaderboard.scenario_rows(got["two"], "two")}
+    assert set(rows) == {A, B, L, C} and rows[C]["entropy_B"] == pytest.approx(
+        leaderboard.scenario_rows(study / "one", "one")[0]["entropy_B"]
+    )
+
+
+def test_folders_that_cannot_be_one_leaderboard_are_refused(study, tmp_path, capsys):
+    a, b = _split(study, tmp_path, {"a": [A, L], "b": [A]})
+    with pytest.raises(ValueError, match=r"formulation 'information-local' is in both .*a and .*b"):
+        leaderboard.study_folders([a, b])
+    other = tmp_path / "other"
+    spec = sweep.SweepSpec.create(dataclasses.replace(Scenario(), budget_s=60.0), [B], SEEDS)
+    sweep.prepare(other, spec)
+    with pytest.raises(ValueError, match="the name 'x' is given to two different scenarios"):
+        leaderboard.study_folders([f"x={a}", f"x={other}"])
+    with pytest.raises(ValueError, match="the name before '=' is empty"):
+        leaderboard.study_folders([f"={a}"])
+    with pytest.raises(ValueError, match="have their names already"):
+        leaderboard.study_folders([f"s={study}"])
+    assert main(["leaderboard", str(a), str(other)]) == 2  # nothing written without --out
+    assert "out (--out) is needed when reading 2 folders" in capsys.readouterr().err
+    assert not (a / "leaderboard.md").exists() and not (other / "leaderboard.md").exists()
+
+
 # ------------------------------------------------------------------------- the check
 
 CLOSE_SD = 1.0  # bits: the check's study is quieter (a paired % difference's sd ≈ 0.3 %)

@@ -6,16 +6,20 @@ from __future__ import annotations
 def register(subparsers):
     p = subparsers.add_parser(
         "leaderboard",
-        help="rank formulations over a suite study (or one sweep)",
-        description="Read a suite study folder (`ipp-opt sweep --suite --out DIR`) or one sweep "
-        "folder and write leaderboard.md, leaderboard.csv and leaderboard.png: per scenario "
+        help="rank formulations over a suite study (or sweeps)",
+        description="Read suite study folders (`ipp-opt sweep --suite --out DIR`) or sweep "
+        "folders and write leaderboard.md, leaderboard.csv and leaderboard.png: per scenario "
         "and formulation the entropy ratio to the lawnmower at B/3, 2B/3 and B, the paired "
         "difference of entropy to the scenario's best formulation with 95 % bands "
         "simultaneous over those times, F1 at B, the median replan time and the rank; and "
-        "the mean rank over the suite. See docs/suite.md.",
+        "the mean rank over the suite. Sweeps of one scenario (in separate folders) are "
+        "merged into one scenario, so formulations flown apart are paired. See docs/suite.md.",
     )
-    p.add_argument("dir", metavar="DIR", help="a suite study folder or a sweep folder")
-    p.add_argument("--out", metavar="FOLDER", help="where to write (default: DIR)")
+    p.add_argument("dir", metavar="DIR", nargs="+",
+                   help="a suite study folder, a sweep folder, or NAME=FOLDER (a sweep folder "
+                   "whose scenario is called NAME; default: the folder's name)")  # fmt: skip
+    p.add_argument("--out", metavar="FOLDER",
+                   help="where to write (default: DIR; needed with several)")  # fmt: skip
     p.add_argument(
         "--check",
         metavar="NAME",

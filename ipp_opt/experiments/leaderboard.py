@@ -55,36 +55,116 @@ CHECK_COLUMNS = (
 )  # fmt: skip
 
 
-def study_folders(path) -> dict[str, Path]:
-    """``{scenario name: sweep folder}`` of a suite study folder (its ``suite.json``'s
-    order) or of one sweep folder (named after the folder); else ``ValueError``."""
+def study_folders(paths) -> dict[str, list[Path]]:
+    """``{scenario name: [sweep folders]}`` of one or several folders, in the order given.
+
+    Each of ``paths`` is a suite study folder (its ``suite.json``'s scenarios, named as
+    there), a sweep folder, or ``"NAME=FOLDER"`` (a sweep folder whose scenario is NAME;
+    a path that exists is always taken as a path). The folders of one name are one
+    scenario whose formulations are those of all of them, so formulations flown in
+    separate sweeps are ranked and paired together. A folder without a name joins the
+    named scenario it flies (its digest), else it is a scenario of its own, named after
+    the folder. ``ValueError`` for a folder that is neither, a suite study without a sweep
+    for one of its scenarios, one name given to two different scenarios, a nameless
+    folder that flies the scenario of two names, and a formulation in two folders of one
+    scenario."""
+    from ipp_opt.experiments.trials import read_settings
+
+    named = _entries([paths] if isinstance(paths, str | Path) else paths)
+    digests = {path: read_settings(path).scenario_sha256 for _, path, _ in named}
+    groups: dict[str, list[Path]] = {}
+    for name, path, given in sorted(named, key=lambda x: not x[2]):  # the named ones first
+        if not given:
+            same = [n for n, fs in groups.items() if digests[fs[0]] == digests[path]]
+            if len(same) > 1:
+                raise ValueError(
+                    f"{path} flies the scenario of {', '.join(same)}; say which with NAME=FOLDER"
+                )
+            name = same[0] if same else name
+        if name in groups and digests[groups[name][0]] != digests[path]:
+            raise ValueError(
+                f"the name {name!r} is given to two different scenarios ({groups[name][0]} and "
+                f"{path}); name them apart with NAME=FOLDER"
+            )
+        groups.setdefault(name, []).append(path)
+    first = {path: i for i, (_, path, _) in enumerate(named)}
+    out = dict(sorted(groups.items(), key=lambda kv: first[kv[1][0]]))
+    for folders in out.values():
+        _specs(folders)  # a formulation in two folders of one scenario is refused here
+    return out
+
+
+def _entries(paths) -> list[tuple[str, Path, bool]]:
+    """``(name, sweep folder, name given?)`` of every sweep folder in ``paths``."""
     from ipp_opt.experiments.sweep import SUITE_FILE, read_suite
 
-    path = Path(path)
-    if not path.is_dir():
-        raise ValueError(f"{path} is not a folder")
-    if (path / SUITE_FILE).is_file():
-        folders = {e["name"]: path / e["name"] for e in read_suite(path)["scenarios"]}
-        absent = [n for n, p in folders.items() if not (p / "sweep.json").is_file()]
-        if absent:
-            raise ValueError(f"{path}: the suite study has no sweep yet for {', '.join(absent)}")
-        return folders
-    if (path / "sweep.json").is_file():
-        return {path.resolve().name: path}
-    raise ValueError(
-        f"{path} is neither a suite study folder (suite.json) nor a sweep folder (sweep.json)"
-    )
+    named: list[tuple[str, Path, bool]] = []
+    for item in paths:
+        name, path, given = None, Path(item), False
+        if not path.exists() and isinstance(item, str) and "=" in item:
+            name, path, given = item.split("=", 1)[0], Path(item.split("=", 1)[1]), True
+            if not name:
+                raise ValueError(f"{item!r}: the name before '=' is empty")
+        if not path.is_dir():
+            raise ValueError(f"{path} is not a folder")
+        if (path / SUITE_FILE).is_file():
+            if given:
+                raise ValueError(f"{item!r}: a suite study's scenarios have their names already")
+            folders = [(e["name"], path / e["name"]) for e in read_suite(path)["scenarios"]]
+            absent = [n for n, p in folders if not (p / "sweep.json").is_file()]
+            if absent:
+                raise ValueError(
+                    f"{path}: the suite study has no sweep yet for {', '.join(absent)}"
+                )
+            named += [(n, p, True) for n, p in folders]
+        elif (path / "sweep.json").is_file():
+            named.append((name or path.resolve().name, path, given))
+        else:
+            raise ValueError(
+                f"{path} is neither a suite study folder (suite.json) nor a sweep folder "
+                "(sweep.json)"
+            )
+    return named
 
 
-def _finished(folder) -> tuple[dict, list[str]]:
-    """The sweep folder's trial records and the formulations with a finished trial, in
-    the sweep's order."""
-    from ipp_opt.experiments.trials import read_settings, read_trials
+def _finished(folders) -> tuple[dict, list[str]]:
+    """The trial records of the sweep folder(s) ``folders`` (one scenario) and the
+    formulations with a finished trial, in the sweeps' order; ``ValueError`` for a
+    formulation in two of them."""
+    from ipp_opt.experiments.trials import read_trials
 
-    spec = read_settings(folder)
-    trials = read_trials(folder, spec)
+    trials, order = {}, []
+    for folder, spec in _specs(folders):
+        trials.update(read_trials(folder, spec))
+        order += spec.formulations
     ok = {f for (f, _), r in trials.items() if r["status"] == "ok"}
-    return trials, [f for f in spec.formulations if f in ok]
+    return trials, [f for f in order if f in ok]
+
+
+def _specs(folders) -> list[tuple]:
+    """``(folder, SweepSpec)`` of each sweep folder; ``ValueError`` for a formulation in
+    two of them."""
+    from ipp_opt.experiments.trials import read_settings
+
+    out, home = [], {}
+    for folder in _folders(folders):
+        spec = read_settings(folder)
+        for f in spec.formulations:
+            if f in home:
+                raise ValueError(
+                    f"formulation {f!r} is in both {home[f]} and {folder}; keep one of them"
+                )
+            home[f] = folder
+        out.append((folder, spec))
+    return out
+
+
+def _folders(folder) -> list:
+    return [folder] if isinstance(folder, str | Path) else list(folder)
+
+
+def _label(folder) -> str:
+    return Path(_folders(folder)[0]).resolve().name
 
 
 def _checked_times(pc) -> list[int]:
@@ -94,8 +174,8 @@ def _checked_times(pc) -> list[int]:
 
 
 def scenario_rows(folder, scenario: str = "") -> list[dict]:
-    """The leaderboard rows (:data:`COLUMNS`) of the sweep folder ``folder``, in rank
-    order."""
+    """The leaderboard rows (:data:`COLUMNS`) of the sweep folder ``folder`` (or a list of
+    sweep folders of one scenario), in rank order."""
     from scipy.stats import rankdata
 
     from ipp_opt.experiments.compare import paired_curves
@@ -103,9 +183,9 @@ def scenario_rows(folder, scenario: str = "") -> list[dict]:
 
     trials, names = _finished(folder)
     if not names:
-        raise ValueError(f"{folder}: no finished trials")
-    pc = paired_curves([folder], names, "entropy_bits")
-    f1 = paired_curves([folder], names, "f1")
+        raise ValueError(f"{_label(folder)}: no finished trials")
+    pc = paired_curves(_folders(folder), names, "entropy_bits")
+    f1 = paired_curves(_folders(folder), names, "f1")
     idx = _checked_times(pc)
     ent = {f: pc.values[f][:, idx] for f in names}  # (n, 3)
     mean_b = np.array([ent[f][:, -1].mean() for f in names])
@@ -130,7 +210,7 @@ def scenario_rows(folder, scenario: str = "") -> list[dict]:
             if rp.get("wall_s") is not None
         ]
         row = {
-            "scenario": scenario or Path(folder).resolve().name,
+            "scenario": scenario or _label(folder),
             "formulation": f,
             "n": len(pc.seeds),
             "entropy_B": float(mean_b[i]),
@@ -151,7 +231,8 @@ def scenario_rows(folder, scenario: str = "") -> list[dict]:
 def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TOLERANCE_PCT,
                greedy: str = GREEDY) -> dict:  # fmt: skip
     """Is ``candidate`` within ``tolerance`` % of the best at B/3, 2B/3 and B, with F1 at B
-    no worse than ``greedy``'s, on the sweep folder ``folder``?
+    no worse than ``greedy``'s, on the sweep folder ``folder`` (or a list of sweep folders
+    of one scenario)?
 
     At each time the best is the other formulation with the lowest mean entropy there
     (lawnmower included). ``pct_*``: the mean paired difference of entropy to it, in % of
@@ -170,13 +251,15 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
 
     _, names = _finished(folder)
     if candidate not in names:
-        raise ValueError(f"{folder}: no finished trials of the candidate {candidate!r}")
+        raise ValueError(f"{_label(folder)}: no finished trials of the candidate {candidate!r}")
     others = [f for f in names if f != candidate]
     if not others:
-        raise ValueError(f"{folder}: nothing to check {candidate!r} against")
-    pc = paired_curves([folder], names, "entropy_bits")
+        raise ValueError(f"{_label(folder)}: nothing to check {candidate!r} against")
+    pc = paired_curves(_folders(folder), names, "entropy_bits")
     if len(pc.seeds) < 2:
-        raise ValueError(f"{folder}: the check needs at least 2 seeds every formulation finished")
+        raise ValueError(
+            f"{_label(folder)}: the check needs at least 2 seeds every formulation finished"
+        )
     idx = _checked_times(pc)
     cand = pc.values[candidate][:, idx]
     best = [min(others, key=lambda f, k=k: pc.values[f][:, i].mean()) for k, i in enumerate(idx)]
@@ -185,14 +268,14 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
         pct = 100.0 * (cand - ref) / ref.mean(axis=0)
     pct = np.where(np.isfinite(pct), pct, 0.0)
     mean, _, high, crit = sup_t_band(pct, np.random.default_rng(BAND_SEED))
-    row = {"scenario": scenario or Path(folder).resolve().name, "candidate": candidate,
+    row = {"scenario": scenario or _label(folder), "candidate": candidate,
            "n": len(pc.seeds), "greedy": greedy if greedy in names else ""}  # fmt: skip
     for k, key in enumerate(_KEYS):
         row[f"best_{key}"] = best[k]
         row[f"pct_{key}"], row[f"pct_{key}_high"] = float(mean[k]), float(high[k])
     row["f1_diff"] = row["f1_diff_high"] = math.nan
     if row["greedy"] and greedy != candidate:
-        f1 = paired_curves([folder], [candidate, greedy], "f1")
+        f1 = paired_curves(_folders(folder), [candidate, greedy], "f1")
         d = f1.values[candidate][:, -1] - f1.values[greedy][:, -1]
         half = sps.t.ppf(0.975, d.size - 1) * d.std(ddof=1) / math.sqrt(d.size)
         row["f1_diff"], row["f1_diff_high"] = float(d.mean()), float(d.mean() + half)
@@ -379,12 +462,18 @@ def verdict(check: dict, tolerance: float = TOLERANCE_PCT) -> str:
 
 def write(study, out=None, check: str | None = None, tolerance: float = TOLERANCE_PCT,
           greedy: str = GREEDY) -> tuple[tuple[Path, ...], list[dict]]:  # fmt: skip
-    """Write ``leaderboard.md``, ``.csv`` and ``.png`` of the study folder ``study`` into
-    ``out`` (default: ``study``); with ``check`` (a formulation's label) also
+    """Write ``leaderboard.md``, ``.csv`` and ``.png`` of the study folder ``study`` (or a
+    list of suite study and sweep folders, :func:`study_folders`) into ``out`` (default:
+    ``study``; needed with several folders); with ``check`` (a formulation's label) also
     ``check.csv`` and a check section in the Markdown (:func:`check_rows` per scenario).
     Returns the paths written and the check rows (empty without ``check``)."""
     if not (isinstance(tolerance, (int, float)) and 0.0 <= tolerance < math.inf):
         raise ValueError(f"tolerance must be a finite percentage >= 0, got {tolerance!r}")
+    several = not isinstance(study, str | Path)
+    if several and len(study) == 1:
+        study, several = study[0], False
+    if several and out is None:
+        raise ValueError(f"out (--out) is needed when reading {len(study)} folders")
     folders = study_folders(study)
     rows, checks = [], []
     for name, folder in folders.items():
