@@ -264,6 +264,45 @@ def test_sweep_suite_on_the_command_line_runs_resumes_and_summarises(tmp_path, m
     assert (out / "leaderboard.csv").read_text().count("\n") == 1 + 4
 
 
+def test_a_suite_study_of_the_users_own_scenario_files(tmp_path, capsys):
+    """--suite entries may be scenario files (named after the stem) or NAME=FILE, beside
+    shipped names; the study resumes and ranks like the shipped suite's."""
+    text = suite.path("seed").read_text()
+    short = text.replace("budget_s = 300.0", f"budget_s = {SHORT_S}")
+    assert short != text
+    (tmp_path / "mine.toml").write_text(short)
+    (tmp_path / "other.toml").write_text(short.replace("count = 120", "count = 30"))
+    assert suite.parse_entries(f"{tmp_path / 'mine.toml'}, b={tmp_path / 'other.toml'}") == {
+        "mine": tmp_path / "mine.toml",
+        "b": tmp_path / "other.toml",
+    }
+    out = tmp_path / "study"
+    argv = ["sweep", "--suite", f"{tmp_path / 'mine.toml'},b={tmp_path / 'other.toml'}",
+            "--formulations", "information-none,lawnmower", "--seeds", "0", "--jobs", "1",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    assert "mine: 2 trials: 2 run" in capsys.readouterr().out
+    assert [e["name"] for e in sweep.read_suite(out)["scenarios"]] == ["mine", "b"]
+    assert sweep.read_settings(out / "b").scenario.weeds.count == 30
+    assert main(argv) == 0 and "b: 2 trials: 0 run, 2 already done" in capsys.readouterr().out
+    assert main(["leaderboard", str(out)]) == 0
+
+
+@pytest.mark.parametrize(
+    ("value", "says"),
+    [
+        ("seed,nope", "no suite scenario named 'nope'"),
+        ("nope.toml", "no such scenario file"),
+        ("x=nope.toml", "nope.toml is not a scenario file"),
+        ("=seed", "the name before '=' is empty"),
+        ("seed,seed", "names the scenario 'seed' twice"),
+    ],
+)
+def test_bad_suite_entries_are_named(value, says):
+    with pytest.raises(ValueError, match=says):
+        suite.parse_entries(value)
+
+
 def test_the_crop_row_mask_is_what_its_script_makes():
     import runpy
     from pathlib import Path

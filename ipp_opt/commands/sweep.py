@@ -33,8 +33,9 @@ def register(subparsers):
         const="",
         metavar="A,B,...",
         help="run the shipped suite's scenarios (all, or the names given; `ipp-opt scenario "
-        "--list`): one sweep folder per scenario under --out, each with its own budget, "
-        "and --out/suite.json (docs/suite.md)",
+        "--list`; an entry may also be a scenario FILE, named after its stem, or NAME=FILE): "
+        "one sweep folder per scenario under --out, each with its own budget, and "
+        "--out/suite.json (docs/suite.md)",
     )
     p.add_argument(
         "--formulations",
@@ -240,8 +241,7 @@ def _run_suite(args, studied, seeds, backend) -> int:
     from ipp_opt import suite
     from ipp_opt.experiments import sweep
 
-    names = suite.parse_names(args.suite)
-    specs = sweep.suite_specs({n: suite.load(n) for n in names}, studied, seeds)
+    specs = sweep.suite_specs(suite.load_entries(suite.parse_entries(args.suite)), studied, seeds)
 
     def started(name, spec):
         if not getattr(args, "quiet", False):

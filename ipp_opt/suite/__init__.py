@@ -10,7 +10,7 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-__all__ = ["FOLDER", "entries", "load", "names", "parse_names", "path", "resolve"]
+__all__ = ["FOLDER", "entries", "load", "load_entries", "names", "parse_entries", "path", "resolve"]
 
 FOLDER = Path(__file__).resolve().parent
 """The suite's folder (scenario files, the index, the mask files they reference)."""
@@ -60,14 +60,46 @@ def resolve(value) -> Path:
     )
 
 
-def parse_names(text: str | None) -> tuple[str, ...]:
-    """Suite names from ``--suite``'s value: None or empty for all, else ``A,B,...``
-    (each known, no repeats)."""
+def parse_entries(text: str | None) -> dict[str, Path]:
+    """``--suite``'s value as ``{scenario name: scenario file}``: None or empty for the
+    whole shipped suite, else ``A,B,...``, each a shipped scenario's name, a scenario file
+    (named after its stem: ``fields/pentagon.toml`` is ``pentagon``) or ``NAME=FILE``.
+    A name may come once. ``ValueError`` naming the entry otherwise."""
     if text is None or not text.strip():
-        return names()
-    picked = tuple(n.strip() for n in text.split(",") if n.strip())
-    for n in picked:
-        path(n)
-    if len(set(picked)) != len(picked):
-        raise ValueError(f"--suite names a scenario twice: {text!r}")
-    return picked
+        return {n: path(n) for n in names()}
+    out: dict[str, Path] = {}
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        name, file = _entry(item)
+        if name in out:
+            raise ValueError(f"--suite names the scenario {name!r} twice: {text!r}")
+        out[name] = file
+    return out
+
+
+def _entry(item: str) -> tuple[str, Path]:
+    p = Path(item)
+    if p.is_file():
+        return p.stem, p
+    if "=" in item:
+        name, file = item.split("=", 1)
+        if not name.strip():
+            raise ValueError(f"--suite {item!r}: the name before '=' is empty")
+        if not Path(file).is_file():
+            raise ValueError(f"--suite {item!r}: {file} is not a scenario file")
+        return name.strip(), Path(file)
+    if item not in names() and (p.suffix or len(p.parts) > 1):
+        raise ValueError(f"--suite {item!r}: no such scenario file")
+    return item, path(item)  # a shipped name, or path()'s error listing the shipped ones
+
+
+def load_entries(entries: dict[str, Path]) -> dict:
+    """``{name: Scenario}`` of :func:`parse_entries`' result (shipped names by
+    :func:`load`, files by the scenario reader)."""
+    from ipp_opt import scenario_io
+
+    return {
+        n: load(n) if n in names() and f == path(n) else scenario_io.load(f)
+        for n, f in entries.items()
+    }
