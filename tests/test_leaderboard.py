@@ -174,7 +174,10 @@ def test_sweeps_of_one_scenario_in_separate_folders_are_one_scenario(study, tmp_
     """Split into three sweep folders, the formulations of one sweep rank, pair and
     check exactly as in the one folder: a second way to the same numbers."""
     folders = _split(study, tmp_path, {"a": [A], "b": [B], "c": [L]})
-    assert leaderboard.study_folders([str(f) for f in folders]) == {"a": folders}
+    assert leaderboard.study_folders([str(f) for f in folders]) == {"a": folders}  # nameless
+    assert leaderboard.study_folders([folders[2], f"x={folders[0]}", folders[1]]) == {
+        "x": [folders[0], folders[2], folders[1]]  # named after x, in the order of the first
+    }
     whole = leaderboard.scenario_rows(study / "one", "one")
     assert leaderboard.scenario_rows(folders, "one") == whole
     assert leaderboard.check_rows(folders, B, "one") == leaderboard.check_rows(
@@ -214,13 +217,25 @@ def test_folders_that_cannot_be_one_leaderboard_are_refused(study, tmp_path, cap
     sweep.prepare(other, spec)
     with pytest.raises(ValueError, match="the name 'x' is given to two different scenarios"):
         leaderboard.study_folders([f"x={a}", f"x={other}"])
-    with pytest.raises(ValueError, match="the name before '=' is empty"):
-        leaderboard.study_folders([f"={a}"])
+    for bad in ("", "a,b", "my field"):
+        with pytest.raises(ValueError, match=f"the name '{bad}' must be letters"):
+            leaderboard.study_folders([f"{bad}={a}"])
+    with pytest.raises(ValueError, match=r"'x=.*nope': .*nope is not a folder"):
+        leaderboard.study_folders([f"x={tmp_path / 'nope'}"])
+    with pytest.raises(ValueError, match=r"b is given twice \(also as .*b\)"):
+        leaderboard.study_folders([b, tmp_path / "." / "b"])
     with pytest.raises(ValueError, match="have their names already"):
         leaderboard.study_folders([f"s={study}"])
     assert main(["leaderboard", str(a), str(other)]) == 2  # nothing written without --out
     assert "out (--out) is needed when reading 2 folders" in capsys.readouterr().err
     assert not (a / "leaderboard.md").exists() and not (other / "leaderboard.md").exists()
+
+
+def test_one_named_folder_writes_into_that_folder(study, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["leaderboard", f"mine={study / 'one'}"]) == 0
+    assert (study / "one" / "leaderboard.md").is_file() and list(tmp_path.iterdir()) == []
+    assert "## mine (n = 8 seeds)" in (study / "one" / "leaderboard.md").read_text()
 
 
 # ------------------------------------------------------------------------- the check

@@ -245,8 +245,9 @@ def test_suite_study_refuses_a_sweep_folder_and_a_busy_folder(tmp_path):
 
 
 def test_sweep_suite_on_the_command_line_runs_resumes_and_summarises(tmp_path, monkeypatch, capsys):
-    real = suite.load
-    monkeypatch.setattr(suite, "load", lambda n: dataclasses.replace(real(n), budget_s=SHORT_S))
+    real = scenario_io.load
+    monkeypatch.setattr(scenario_io, "load",
+                        lambda p: dataclasses.replace(real(p), budget_s=SHORT_S))  # fmt: skip
     out = tmp_path / "study"
     argv = ["sweep", "--suite", "seed,crop-rows-mask", "--formulations",
             "information-none,lawnmower", "--seeds", "0,1", "--jobs", "1", "--out", str(out),
@@ -301,6 +302,18 @@ def test_a_suite_study_of_the_users_own_scenario_files(tmp_path, capsys):
 def test_bad_suite_entries_are_named(value, says):
     with pytest.raises(ValueError, match=says):
         suite.parse_entries(value)
+
+
+@pytest.mark.parametrize("stem", ["my field", "suite.json", "_x"])
+def test_a_file_whose_stem_cannot_name_a_folder_is_refused_before_anything_is_written(
+    stem, tmp_path, capsys
+):
+    (tmp_path / f"{stem}.toml").write_text(suite.path("seed").read_text())
+    out = tmp_path / "study"
+    assert main(["sweep", "--suite", str(tmp_path / f"{stem}.toml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"suite scenario name {stem!r} is not a valid folder name" in err and "NAME=FILE" in err
+    assert not out.exists()
 
 
 def test_the_crop_row_mask_is_what_its_script_makes():

@@ -63,11 +63,11 @@ def study_folders(paths) -> dict[str, list[Path]]:
     a path that exists is always taken as a path). The folders of one name are one
     scenario whose formulations are those of all of them, so formulations flown in
     separate sweeps are ranked and paired together. A folder without a name joins the
-    named scenario it flies (its digest), else it is a scenario of its own, named after
-    the folder. ``ValueError`` for a folder that is neither, a suite study without a sweep
-    for one of its scenarios, one name given to two different scenarios, a nameless
-    folder that flies the scenario of two names, and a formulation in two folders of one
-    scenario."""
+    named scenario it flies (its digest), else the other nameless folders of its scenario,
+    named after the first of them. ``ValueError`` for a folder that is neither, a suite
+    study without a sweep for one of its scenarios, a name that is not a label, a folder
+    given twice, one name given to two different scenarios, a nameless folder that flies
+    the scenario of two names, and a formulation in two folders of one scenario."""
     from ipp_opt.experiments.trials import read_settings
 
     named = _entries([paths] if isinstance(paths, str | Path) else paths)
@@ -88,7 +88,7 @@ def study_folders(paths) -> dict[str, list[Path]]:
             )
         groups.setdefault(name, []).append(path)
     first = {path: i for i, (_, path, _) in enumerate(named)}
-    out = dict(sorted(groups.items(), key=lambda kv: first[kv[1][0]]))
+    out = dict(sorted(groups.items(), key=lambda kv: min(first[p] for p in kv[1])))
     for folders in out.values():
         _specs(folders)  # a formulation in two folders of one scenario is refused here
     return out
@@ -97,16 +97,21 @@ def study_folders(paths) -> dict[str, list[Path]]:
 def _entries(paths) -> list[tuple[str, Path, bool]]:
     """``(name, sweep folder, name given?)`` of every sweep folder in ``paths``."""
     from ipp_opt.experiments.sweep import SUITE_FILE, read_suite
+    from ipp_opt.experiments.trials import LABEL
 
     named: list[tuple[str, Path, bool]] = []
     for item in paths:
-        name, path, given = None, Path(item), False
-        if not path.exists() and isinstance(item, str) and "=" in item:
-            name, path, given = item.split("=", 1)[0], Path(item.split("=", 1)[1]), True
-            if not name:
-                raise ValueError(f"{item!r}: the name before '=' is empty")
+        name, path, given = None, _path(item), False
+        if path != Path(item):
+            name, given = str(item).split("=", 1)[0], True
+            if not LABEL.fullmatch(name):
+                raise ValueError(
+                    f"{item!r}: the name {name!r} must be letters, digits and . _ + - "
+                    "(starting with a letter or digit)"
+                )
         if not path.is_dir():
-            raise ValueError(f"{path} is not a folder")
+            raise ValueError(f"{item!r} is not a folder" if not given else
+                             f"{item!r}: {path} is not a folder")  # fmt: skip
         if (path / SUITE_FILE).is_file():
             if given:
                 raise ValueError(f"{item!r}: a suite study's scenarios have their names already")
@@ -124,7 +129,20 @@ def _entries(paths) -> list[tuple[str, Path, bool]]:
                 f"{path} is neither a suite study folder (suite.json) nor a sweep folder "
                 "(sweep.json)"
             )
+    seen: dict[Path, Path] = {}
+    for _, path, _ in named:
+        if path.resolve() in seen:
+            raise ValueError(f"{path} is given twice (also as {seen[path.resolve()]})")
+        seen[path.resolve()] = path
     return named
+
+
+def _path(item) -> Path:
+    """The folder of a ``DIR`` argument: the item itself if it exists, else what
+    follows ``NAME=``."""
+    if Path(item).exists() or not isinstance(item, str) or "=" not in item:
+        return Path(item)
+    return Path(item.split("=", 1)[1])
 
 
 def _finished(folders) -> tuple[dict, list[str]]:
@@ -483,7 +501,7 @@ def write(study, out=None, check: str | None = None, tolerance: float = TOLERANC
                 checks.append(check_rows(folder, check, name, tolerance, greedy))
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
-    out = Path(study if out is None else out)
+    out = _path(study) if out is None else Path(out)
     out.mkdir(parents=True, exist_ok=True)
     md, csv, png = (out / f"leaderboard.{x}" for x in ("md", "csv", "png"))
     atomic_write_text(csv, _csv(rows))

@@ -664,8 +664,12 @@ def suite_specs(scenarios: dict, formulations, seeds) -> dict[str, SweepSpec]:
 
     specs = {}
     for name, scenario in scenarios.items():
-        if not LABEL.fullmatch(name):
-            raise ValueError(f"suite scenario name {name!r} is not a valid folder name")
+        if not LABEL.fullmatch(name) or name == SUITE_FILE:
+            raise ValueError(
+                f"suite scenario name {name!r} is not a valid folder name (letters, digits "
+                "and . _ + -, starting with a letter or digit; not suite.json); name a "
+                "file's scenario with NAME=FILE"
+            )
         specs[name] = SweepSpec.create(scenario, formulations, seeds)
     check_trial_count(len(specs) * len(next(iter(specs.values())).formulations), len(seeds))
     return specs

@@ -63,8 +63,9 @@ def resolve(value) -> Path:
 def parse_entries(text: str | None) -> dict[str, Path]:
     """``--suite``'s value as ``{scenario name: scenario file}``: None or empty for the
     whole shipped suite, else ``A,B,...``, each a shipped scenario's name, a scenario file
-    (named after its stem: ``fields/pentagon.toml`` is ``pentagon``) or ``NAME=FILE``.
-    A name may come once. ``ValueError`` naming the entry otherwise."""
+    (named after its stem: ``fields/pentagon.toml`` is ``pentagon``) or ``NAME=FILE``
+    (a path may not hold a comma). A name may come once. ``ValueError`` naming the entry
+    otherwise."""
     if text is None or not text.strip():
         return {n: path(n) for n in names()}
     out: dict[str, Path] = {}
@@ -95,11 +96,7 @@ def _entry(item: str) -> tuple[str, Path]:
 
 
 def load_entries(entries: dict[str, Path]) -> dict:
-    """``{name: Scenario}`` of :func:`parse_entries`' result (shipped names by
-    :func:`load`, files by the scenario reader)."""
+    """``{name: Scenario}`` of :func:`parse_entries`' result."""
     from ipp_opt import scenario_io
 
-    return {
-        n: load(n) if n in names() and f == path(n) else scenario_io.load(f)
-        for n, f in entries.items()
-    }
+    return {n: scenario_io.load(f) for n, f in entries.items()}
