@@ -231,6 +231,20 @@ def test_folders_that_cannot_be_one_leaderboard_are_refused(study, tmp_path, cap
     assert not (a / "leaderboard.md").exists() and not (other / "leaderboard.md").exists()
 
 
+def test_formulations_picks_whom_to_rank(study, tmp_path, capsys):
+    out = tmp_path / "lb"
+    assert main(["leaderboard", str(study), "--formulations", f"{A},{L}", "--out", str(out)]) == 0
+    with open(out / "leaderboard.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["formulation"] for r in rows} == {A, L}
+    one = [r for r in rows if r["scenario"] == "one"]
+    assert float(one[0]["diff_B"]) == 0.0 and one[0]["formulation"] == A
+    assert main(["leaderboard", str(study), "--formulations", f"{A},nope", "--out",
+                 str(tmp_path / "x")]) == 2  # fmt: skip
+    assert "formulations: nope finished no trial" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
 def test_one_named_folder_writes_into_that_folder(study, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["leaderboard", f"mine={study / 'one'}"]) == 0

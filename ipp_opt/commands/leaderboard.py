@@ -28,6 +28,8 @@ def register(subparsers):
         "F1 at B not shown worse than --greedy's; writes check.csv and a section of "
         "leaderboard.md, and prints the verdict per scenario",
     )
+    p.add_argument("--formulations", metavar="A,B,...",
+                   help="rank only these formulations (default: every one in the folders)")
     p.add_argument("--tolerance", type=float, default=2.0, metavar="PCT",
                    help="the check's tolerance in %% (default 2)")  # fmt: skip
     p.add_argument("--greedy", default="information-none-nlp", metavar="NAME",
@@ -38,7 +40,13 @@ def register(subparsers):
 def run(args) -> int:
     from ipp_opt.experiments import leaderboard
 
-    paths, checks = leaderboard.write(args.dir, args.out, args.check, args.tolerance, args.greedy)
+    only = None
+    if args.formulations is not None:
+        only = [f.strip() for f in args.formulations.split(",") if f.strip()]
+        if not only:
+            raise ValueError(f"--formulations names no formulation: {args.formulations!r}")
+    paths, checks = leaderboard.write(args.dir, args.out, args.check, args.tolerance,
+                                      args.greedy, only)  # fmt: skip
     print("wrote " + ", ".join(str(p) for p in paths))
     for c in checks:
         print(leaderboard.verdict(c, args.tolerance))

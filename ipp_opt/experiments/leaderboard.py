@@ -145,10 +145,10 @@ def _path(item) -> Path:
     return Path(item.split("=", 1)[1])
 
 
-def _finished(folders) -> tuple[dict, list[str]]:
+def _finished(folders, only=None) -> tuple[dict, list[str]]:
     """The trial records of the sweep folder(s) ``folders`` (one scenario) and the
-    formulations with a finished trial, in the sweeps' order; ``ValueError`` for a
-    formulation in two of them."""
+    formulations with a finished trial (of ``only``, if given), in the sweeps' order;
+    ``ValueError`` for a formulation in two of them."""
     from ipp_opt.experiments.trials import read_trials
 
     trials, order = {}, []
@@ -156,7 +156,7 @@ def _finished(folders) -> tuple[dict, list[str]]:
         trials.update(read_trials(folder, spec))
         order += spec.formulations
     ok = {f for (f, _), r in trials.items() if r["status"] == "ok"}
-    return trials, [f for f in order if f in ok]
+    return trials, [f for f in order if f in ok and (only is None or f in only)]
 
 
 def _specs(folders) -> list[tuple]:
@@ -191,15 +191,16 @@ def _checked_times(pc) -> list[int]:
     return [int(np.argmin(np.abs(pc.grid - fr * budget))) for fr in FRACTIONS]
 
 
-def scenario_rows(folder, scenario: str = "") -> list[dict]:
+def scenario_rows(folder, scenario: str = "", only=None) -> list[dict]:
     """The leaderboard rows (:data:`COLUMNS`) of the sweep folder ``folder`` (or a list of
-    sweep folders of one scenario), in rank order."""
+    sweep folders of one scenario), in rank order; ``only``: the formulations to rank
+    (default: every one with a finished trial)."""
     from scipy.stats import rankdata
 
     from ipp_opt.experiments.compare import paired_curves
     from ipp_opt.experiments.stats import sup_t_band
 
-    trials, names = _finished(folder)
+    trials, names = _finished(folder, only)
     if not names:
         raise ValueError(f"{_label(folder)}: no finished trials")
     pc = paired_curves(_folders(folder), names, "entropy_bits")
@@ -247,7 +248,7 @@ def scenario_rows(folder, scenario: str = "") -> list[dict]:
 
 
 def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TOLERANCE_PCT,
-               greedy: str = GREEDY) -> dict:  # fmt: skip
+               greedy: str = GREEDY, only=None) -> dict:  # fmt: skip
     """Is ``candidate`` within ``tolerance`` % of the best at B/3, 2B/3 and B, with F1 at B
     no worse than ``greedy``'s, on the sweep folder ``folder`` (or a list of sweep folders
     of one scenario)?
@@ -261,13 +262,14 @@ def check_rows(folder, candidate: str, scenario: str = "", tolerance: float = TO
     tolerance`` and ``f1_diff_high >= 0`` (F1 not shown worse). ``fields_needed``: about
     how many fields the entropy bands would need to pass at the means and spreads
     measured (:func:`fields_needed`; ``n`` when they pass, ``inf`` when a mean is above
-    ``tolerance``). Needs n >= 2 seeds."""
+    ``tolerance``). ``only``: the formulations compared (default: all). Needs n >= 2
+    seeds."""
     from scipy import stats as sps
 
     from ipp_opt.experiments.compare import paired_curves
     from ipp_opt.experiments.stats import sup_t_band
 
-    _, names = _finished(folder)
+    _, names = _finished(folder, only)
     if candidate not in names:
         raise ValueError(f"{_label(folder)}: no finished trials of the candidate {candidate!r}")
     others = [f for f in names if f != candidate]
@@ -479,12 +481,13 @@ def verdict(check: dict, tolerance: float = TOLERANCE_PCT) -> str:
 
 
 def write(study, out=None, check: str | None = None, tolerance: float = TOLERANCE_PCT,
-          greedy: str = GREEDY) -> tuple[tuple[Path, ...], list[dict]]:  # fmt: skip
+          greedy: str = GREEDY, only=None) -> tuple[tuple[Path, ...], list[dict]]:  # fmt: skip
     """Write ``leaderboard.md``, ``.csv`` and ``.png`` of the study folder ``study`` (or a
     list of suite study and sweep folders, :func:`study_folders`) into ``out`` (default:
     ``study``; needed with several folders); with ``check`` (a formulation's label) also
-    ``check.csv`` and a check section in the Markdown (:func:`check_rows` per scenario).
-    Returns the paths written and the check rows (empty without ``check``)."""
+    ``check.csv`` and a check section in the Markdown (:func:`check_rows` per scenario);
+    ``only``: the formulations to rank (default: all; each must have finished trials
+    somewhere). Returns the paths written and the check rows (empty without ``check``)."""
     if not (isinstance(tolerance, (int, float)) and 0.0 <= tolerance < math.inf):
         raise ValueError(f"tolerance must be a finite percentage >= 0, got {tolerance!r}")
     several = not isinstance(study, str | Path)
@@ -496,11 +499,14 @@ def write(study, out=None, check: str | None = None, tolerance: float = TOLERANC
     rows, checks = [], []
     for name, folder in folders.items():
         try:
-            rows += scenario_rows(folder, name)
+            rows += scenario_rows(folder, name, only)
             if check is not None:
-                checks.append(check_rows(folder, check, name, tolerance, greedy))
+                checks.append(check_rows(folder, check, name, tolerance, greedy, only))
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
+    absent = [f for f in only or () if f not in {r["formulation"] for r in rows}]
+    if absent:
+        raise ValueError(f"formulations: {', '.join(absent)} finished no trial in these folders")
     out = _path(study) if out is None else Path(out)
     out.mkdir(parents=True, exist_ok=True)
     md, csv, png = (out / f"leaderboard.{x}" for x in ("md", "csv", "png"))
