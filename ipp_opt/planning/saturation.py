@@ -168,17 +168,24 @@ class PaceGate:
     is flown). On a rectangle the grid's footprints tile the field, and greedy's
     viewpoints are already where the images fit; where the field cut the grid, the kept
     and added points fit it less well, and small moves round greedy's plan pay
-    (docs/suite.md has the fields that measured it)."""
+    (docs/suite.md has the fields that measured it).
+
+    ``irregular_start_threshold``: the start threshold where the field cut the lattice
+    (:attr:`ReplanContext.lattice_regular` False), in place of ``start_threshold`` there
+    (default ``None``: ``start_threshold`` everywhere). Where the kept and added points
+    fit the field less well, optimising every replan can pay on fields whose start pace
+    is a little above 1 (docs/suite.md, "The start threshold")."""
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0
     saturated: Optimiser | None = None
     start_threshold: float | None = 1.0
     saturated_on: str = "any"
+    irregular_start_threshold: float | None = None
 
     def __post_init__(self):
         _check_threshold(self.threshold)
-        for name in ("mission_threshold", "start_threshold"):
+        for name in ("mission_threshold", "start_threshold", "irregular_start_threshold"):
             if getattr(self, name) is not None:
                 _check_threshold(getattr(self, name), name)
         if self.saturated is not None and not isinstance(self.saturated, Optimiser):
@@ -200,11 +207,19 @@ class PaceGate:
             m = _to_mission(p, context)
             info["saturation_mission_pace"] = m
             opens = opens and m < self.mission_threshold
-        if self.start_threshold is not None:
+        start = self._start_threshold(context)
+        if start is not None:
             s = start_pace(context)
             info["saturation_start_pace"] = s
-            opens = opens or s < self.start_threshold
+            opens = opens or s < start
         return opens, info
+
+    def _start_threshold(self, context: ReplanContext) -> float | None:
+        """The start threshold of this replan's lattice: :attr:`irregular_start_threshold`
+        where the field cut it (when set), else :attr:`start_threshold`."""
+        if self.irregular_start_threshold is not None and context.lattice_regular is False:
+            return self.irregular_start_threshold
+        return self.start_threshold
 
     def select(self, context: ReplanContext, greedy, optimiser) -> tuple[object, dict]:
         """``optimiser`` when :meth:`opens`, else ``saturated`` where
