@@ -67,6 +67,10 @@ RECOMMENDED = "information-paced-nlp"
 (docs/suite.md has the evidence)."""
 TRUST = {"radius": 2.0, "sigma": (1.0, 1.0, 1.0), "popsize": 8, "iterations": 20}
 """CMA-ES within 2 m of the greedy plan, with a quarter of the evaluations."""
+IRREGULAR_START_THRESHOLD = 1.3
+"""The recommended formulation's start threshold where the field cut the lattice (a
+polygon, no-fly zones): below this start pace its gate is open at every replan there
+(1 on rectangles; docs/suite.md, "The start threshold", measured on held-out fields)."""
 
 _REGISTRY: dict[str, tuple[Callable[[], object], str]] = {}
 _PRESETS: list[str] = []
@@ -124,11 +128,14 @@ def _dominant_every() -> Rollout:
 
 
 def _paced_gate() -> PaceGate:
-    """The recommended formulation's gate: global CMA-ES while the pace says the mission
-    is short of time; on saturated maps greedy's plan, or the 2 m trust region where the
-    field cut the lattice's grid (docs/suite.md, "The trust region where the field cut
-    the lattice")."""
-    return PaceGate(saturated=CMAES(scope="local", **TRUST), saturated_on="irregular-lattice")
+    """The recommended formulation's gate: global CMA-ES at every replan of a mission
+    whose start pace is below 1 (below :data:`IRREGULAR_START_THRESHOLD` where the field
+    cut the lattice's grid), and in others while the pace says the mission is short of
+    time; on saturated maps greedy's plan, or the 2 m trust region where the field cut the
+    grid (docs/suite.md, "The trust region where the field cut the lattice", "The start
+    threshold")."""
+    return PaceGate(saturated=CMAES(scope="local", **TRUST), saturated_on="irregular-lattice",
+                    irregular_start_threshold=IRREGULAR_START_THRESHOLD)  # fmt: skip
 
 
 # the seed paper's study: three objectives with local CMA-ES, three optimisers with the

@@ -197,3 +197,24 @@ def test_the_suite_pages_check_tables_are_the_studys(study, scenarios):
             assert float(mean) == round(float(c[f"pct_{key}"]), 1)
             assert float(high) == round(float(c[f"pct_{key}_high"]), 1)
         assert (cells[-1] == "yes") == (c["within"] == "True")
+
+
+def test_the_start_pace_figures_fields_are_what_the_code_says_and_the_page_shows():
+    """docs/figures/start_pace.json (drawn from sweeps not shipped): each field's start
+    pace and whether the field cut its lattice, recomputed from the scenario the sweeps
+    recorded (the pace within 1e-6: arithmetic over one planned trajectory; which side of
+    the recommended formulation's thresholds, and the lattice, exactly); docs/suite.md's
+    table is the figure's rows."""
+    from ipp_opt import scenario_io
+
+    mod = _example("start_pace_figure")
+    data = _numbers("start_pace")
+    gate = formulations.get(formulations.RECOMMENDED).gate
+    assert len(data["fields"]) >= 5
+    for r in data["fields"]:
+        pace, regular = mod.start_regime(scenario_io.loads(r["scenario_toml"]))
+        assert pace == pytest.approx(r["start_pace"], rel=1e-6), r["field"]
+        assert (regular is False) == r["cut"], r["field"]
+        threshold = gate.irregular_start_threshold if r["cut"] else gate.start_threshold
+        assert (pace < threshold) == (r["start_pace"] < threshold), r["field"]
+    assert mod.table(data["fields"]) in (ROOT / "docs" / "suite.md").read_text()

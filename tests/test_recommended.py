@@ -38,6 +38,7 @@ def test_the_recommended_formulation_is_a_preset_with_its_parts():
     assert formulations.RECOMMENDED in formulations.presets()
     assert isinstance(f.gate, PaceGate) and f.gate.threshold == 1.0
     assert f.gate.mission_threshold == 2.0 and f.gate.start_threshold == 1.0
+    assert f.gate.irregular_start_threshold == 1.3  # where the field cut the lattice
     trust = formulations.get("information-local-trust-nlp").optimiser
     assert f.gate.saturated == trust  # the 2 m trust region on saturated maps ...
     assert f.gate.saturated_on == "irregular-lattice"  # ... where the field cut the grid

@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import formulations
-from ipp_opt import OccupancyGrid, Scenario, suite
+from ipp_opt import OccupancyGrid, Scenario, scenario_io, suite
 from ipp_opt.belief import entropy_bits
 from ipp_opt.constraints import NoFlyZone
 from ipp_opt.formulation_io import from_table, to_table
@@ -228,10 +228,13 @@ def test_gate_and_saturation_round_trip_through_toml():
     table = to_table(f)
     assert table["gate"] == {"kind": "pace", "threshold": 0.8, "mission_threshold": 2.0,
                              "saturated": {"kind": "none"}, "start_threshold": 1.0,
-                             "saturated_on": "any"}  # fmt: skip
+                             "saturated_on": "any",
+                             "irregular_start_threshold": "none"}  # fmt: skip
     assert table["acceptance"]["kind"] == "saturation"
     back = from_table(table)
     assert to_table(back) == table
+    two = dataclasses.replace(f, gate=PaceGate(irregular_start_threshold=1.3))
+    assert to_table(from_table(to_table(two)))["gate"]["irregular_start_threshold"] == 1.3
 
 
 def test_a_closed_gate_runs_its_saturated_optimiser_instead():
@@ -291,6 +294,32 @@ def test_saturated_on_an_irregular_lattice_runs_only_where_the_lattice_was_cut(r
     assert (chosen is None) == (not runs)
     assert gate.select(ctx, cand(rate / 2), own)[0] is own
     assert PaceGate(saturated=other).select(ctx, cand(rate * 2), own)[0] is other
+
+
+@pytest.mark.parametrize("regular", [True, None, False])
+@pytest.mark.parametrize("start", [0.9, 1.2, 1.4])
+def test_the_irregular_start_threshold_applies_only_where_the_lattice_was_cut(regular, start):
+    """``irregular_start_threshold = 1.3`` with ``start_threshold = 1``: a mission whose
+    start pace is 1.2 optimises at every replan where the field cut the lattice (False)
+    and not on a whole grid (True) or an unknown lattice (None); 0.9 opens everywhere and
+    1.4 nowhere. Unset, the start threshold is the same on every lattice."""
+    grid = OccupancyGrid(SCEN.field.shape)
+    ctx = dataclasses.replace(context(grid), lattice_regular=regular)
+    ctx.workspace.get(("start_pace", "information"), lambda: start)  # the mission's start pace
+    rate = grid.n_map_cells / SCEN.budget_s
+    saturated = cand(rate * 2)  # the replan's own pace is 2: closed by the per-replan rule
+    gate = PaceGate(irregular_start_threshold=1.3)
+    opens, info = gate.opens(ctx, saturated)
+    assert info["saturation_start_pace"] == start
+    assert opens == (start < 1.0 or (start < 1.3 and regular is False))
+    assert PaceGate().opens(ctx, saturated)[0] == (start < 1.0)
+    only = PaceGate(start_threshold=None, irregular_start_threshold=1.3)
+    assert only.opens(ctx, saturated)[0] == (start < 1.3 and regular is False)
+
+
+def test_a_bad_irregular_start_threshold_is_named():
+    with pytest.raises(ValueError, match="irregular_start_threshold must be a positive number"):
+        PaceGate(irregular_start_threshold=0.0)
 
 
 def test_a_bad_saturated_on_is_named():
@@ -453,17 +482,61 @@ def test_a_mission_short_of_time_from_the_start_optimises_at_every_replan():
             assert plan.status["saturation_start_pace"] < 1.0
 
 
+def test_the_pentagon_optimises_from_its_first_replan_and_the_wide_camera_does_not():
+    """Both start a little above 1 (1.09, 1.15). The pentagon's lattice is cut by its
+    boundary and zone, so the recommended gate's irregular start threshold (1.3) opens it
+    at the first replan, where the replan's own pace (> 1) would close it; without that
+    threshold it is closed. camera-wide-slow is a rectangle: closed either way."""
+    from pathlib import Path
+
+    pentagon = scenario_io.load(
+        Path(__file__).resolve().parents[1] / "examples" / "data" / "pentagon_field.toml"
+    )
+    base = formulations.get(formulations.RECOMMENDED)
+    for sc, irregular, opens in ((pentagon, 1.3, True), (pentagon, None, False),
+                                 (suite.load("camera-wide-slow"), 1.3, False)):  # fmt: skip
+        opt = CountingOptimiser(dataclasses.replace(base.optimiser, popsize=4, iterations=2))
+        gate = dataclasses.replace(base.gate, irregular_start_threshold=irregular,
+                                   saturated=None)  # fmt: skip
+        f = dataclasses.replace(base, optimiser=opt, gate=gate)
+        plan = f.plan(sc, sc.belief(), BoundaryState(sc.start.position), 0.0, 0.0,
+                      np.random.default_rng(3))  # fmt: skip
+        assert 1.0 < plan.status["saturation_start_pace"] < 1.3
+        assert plan.status["saturation_pace"] > 1.0
+        assert plan.status["gate"] == ("open" if opens else "closed")
+        assert opt.calls == int(opens)
+
+
+class StartLatticeProbe(StartProbe):
+    """Records the start pace and whether the replan's lattice is its whole grid."""
+
+    def select(self, context, greedy, optimiser):
+        self.regular = context.lattice_regular
+        return super().select(context, greedy, optimiser)
+
+
 def test_the_suites_missions_short_of_time_from_the_start():
-    """The start pace splits the suite as its study does (docs/suite.md): the fields the
-    budget cannot clear optimise throughout (crop rows among them, 0.80, since the
-    footprint lattice's top level is one point); the seed-like ones, and the wide camera
-    (1.15), keep the per-replan rule."""
-    f = formulations.get("information-paced-nlp")
+    """The recommended formulation's start thresholds (1, and 1.3 where the field cut the
+    lattice) split the suite and the held-out fields as their studies do (docs/suite.md,
+    "The start threshold"): the fields the budget cannot clear optimise throughout (crop
+    rows among them, 0.80, since the footprint lattice's top level is one point), and so
+    do the two polygons whose start pace is 1.09-1.14; the rectangles at 1.08-1.18 (the
+    wide camera among them), the seed-like fields (1.6-2.0) and the polygons at 1.38-1.70
+    keep the per-replan rule. Decisions, so compared exactly."""
+    from pathlib import Path
+
+    f = formulations.get(formulations.RECOMMENDED)
+    data = Path(__file__).resolve().parents[1] / "examples" / "data"
+    scenarios = {name: suite.load(name) for name in suite.names()}
+    for name in HELD_OUT_PACE:
+        scenarios[name] = scenario_io.load(data / f"{name}.toml")
     below = set()
-    for name in suite.names():
-        sc = suite.load(name)
-        probe, _ = _probe(f, sc, sc.belief(), BoundaryState(sc.start.position), 0.0)
-        if probe.start < 1.0:
+    for name, sc in scenarios.items():
+        probe = StartLatticeProbe()
+        dataclasses.replace(f, gate=probe).plan(sc, sc.belief(), BoundaryState(sc.start.position),
+                                                0.0, 0.0, np.random.default_rng(1))  # fmt: skip
+        irregular = probe.regular is False
+        if probe.start < (f.gate.irregular_start_threshold if irregular else 1.0):
             below.add(name)
     assert below == {
         "ha1-poisson-sparse",
@@ -471,4 +544,11 @@ def test_the_suites_missions_short_of_time_from_the_start():
         "ha4-fast-long",
         "camera-narrow-fast",
         "crop-rows-mask",
+        "pentagon_field",
+        "hexagon_field",
     }
+
+
+HELD_OUT_PACE = ("pentagon_field", "rect_thomas_field", "hexagon_field", "rect_wide_field",
+                 "u_field", "triangle_field", "trapezoid_zone_field",
+                 "parallelogram_fast_field")  # fmt: skip

@@ -53,7 +53,9 @@ def test_every_suite_scenario_validates_and_can_start(name):
     assert same(again, scenario)
 
 
-HELD_OUT = ("triangle_field", "pentagon_field", "u_field")  # examples/data: polygon study
+HELD_OUT = ("triangle_field", "pentagon_field", "u_field",  # examples/data: polygon study
+            "hexagon_field", "trapezoid_zone_field", "parallelogram_fast_field")  # fmt: skip
+HELD_OUT_RECTANGLES = ("rect_thomas_field", "rect_wide_field")  # the start-threshold study
 
 
 @pytest.mark.parametrize("name", HELD_OUT)
@@ -70,6 +72,18 @@ def test_the_held_out_polygon_fields_validate_and_cut_the_lattice(name):
     grid = lattice.grid(scenario.field, scenario.camera)
     points = lattice.points(scenario.field, scenario.camera)
     assert not np.array_equal(grid, points)
+
+
+@pytest.mark.parametrize("name", HELD_OUT_RECTANGLES)
+def test_the_held_out_rectangles_validate_and_keep_the_whole_grid(name):
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "data" / f"{name}.toml"
+    scenario = scenario_io.load(path)
+    check_mission_start(scenario)
+    lattice = formulations.get(formulations.RECOMMENDED).lattice
+    grid = lattice.grid(scenario.field, scenario.camera)
+    assert np.array_equal(grid, lattice.points(scenario.field, scenario.camera))
 
 
 def test_every_suite_scenario_flies_a_short_mission():

@@ -1,0 +1,150 @@
+"""Where optimising from the start pays: the paired entropy difference between a
+formulation whose pace gate is open at every replan and the same formulation with the
+gate as it is, per field, against the field's start pace (docs/suite.md, "The start
+threshold").
+
+Each field is a scenario of sweep folders that fly both formulations (suite studies,
+sweep folders or ``NAME=FOLDER``, grouped as ``ipp-opt leaderboard`` groups them). Per
+field: the mean paired difference of entropy, open minus as-is, in % of the as-is mean
+at B/3, 2B/3 and B, with 95 % t-intervals; and the start pace of the recommended
+formulation on the scenario (:func:`ipp_opt.planning.saturation.start_pace`).
+
+Run: ``python examples/start_pace_figure.py --open paced-open DIR [DIR ...] [--as-is
+information-paced-nlp] [--thresholds 1.0,1.3] [--out PATH | --docs]`` (default
+``out/start_pace.png``); prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+import formulations
+from ipp_opt.experiments import leaderboard
+from ipp_opt.experiments.compare import paired_curves
+from ipp_opt.experiments.trials import read_settings, read_settings_json
+from ipp_opt.planning.saturation import start_pace
+from ipp_opt.trajectory import BoundaryState
+
+HERE = Path(__file__).resolve().parent
+
+TAGS = ("B/3", "2B/3", "B")
+
+
+class _StartProbe:
+    """A gate that records the replan's start pace and lattice and flies greedy's plan."""
+
+    def select(self, context, greedy, optimiser):
+        self.start, self.regular = start_pace(context), context.lattice_regular
+        return None, {}
+
+
+def start_regime(scenario, formulation=None) -> tuple[float, bool | None]:
+    """``(start pace, lattice regular?)`` of ``formulation`` (default: the recommended
+    one) on ``scenario``: from its first replan, from the scenario's start on its prior
+    (the pace dimensionless; regular as :attr:`ReplanContext.lattice_regular`)."""
+    f = formulation or formulations.get(formulations.RECOMMENDED)
+    probe = _StartProbe()
+    dataclasses.replace(f, gate=probe).plan(
+        scenario, scenario.belief(), BoundaryState(scenario.start.position), 0.0, 0.0,
+        np.random.default_rng(0),
+    )  # fmt: skip
+    return float(probe.start), probe.regular
+
+
+def field_rows(dirs, as_is: str, opened: str) -> list[dict]:
+    """Per field (scenario of ``dirs``): name, start pace, whether the field cut the
+    lattice, n, the open − as-is paired % of as-is's mean entropy at B/3, 2B/3, B with
+    95 % t half-widths, and the scenario's TOML (as the sweep recorded it)."""
+    from scipy import stats
+
+    rows = []
+    for name, folders in leaderboard.study_folders(dirs).items():
+        pc = paired_curves(folders, [as_is, opened], "entropy_bits")
+        budget = float(pc.grid[-1])
+        idx = [int(np.argmin(np.abs(pc.grid - k * budget / 3))) for k in (1, 2, 3)]
+        ref, new = pc.values[as_is][:, idx], pc.values[opened][:, idx]
+        d = 100.0 * (new - ref) / ref.mean(axis=0)
+        n = d.shape[0]
+        half = stats.t.ppf(0.975, n - 1) * d.std(axis=0, ddof=1) / np.sqrt(n)
+        pace, regular = start_regime(read_settings(folders[0]).scenario)
+        rows.append({
+            "field": name,
+            "start_pace": pace,
+            "cut": regular is False,
+            "n": int(n),
+            "pct": [float(x) for x in d.mean(axis=0)],
+            "half": [float(x) for x in half],
+            "scenario_toml": read_settings_json(folders[0])["scenario"],
+        })  # fmt: skip
+    return sorted(rows, key=lambda r: r["start_pace"])
+
+
+def table(rows) -> str:
+    """The rows as the Markdown table of docs/suite.md ("The start threshold")."""
+    lines = ["| field | lattice | start pace | n | B/3 | 2B/3 | B |",
+             "|---|---|---:|---:|---|---|---|"]  # fmt: skip
+    for r in rows:
+        cells = [f"{r['pct'][k]:+.1f} ± {r['half'][k]:.1f} %" for k in range(3)]
+        lines.append(f"| `{r['field']}` | {'cut' if r['cut'] else 'whole grid'} | "
+                     f"{r['start_pace']:.2f} | {r['n']} | " + " | ".join(cells) + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def draw(rows, path, thresholds=()) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 4.2))
+    axes = fig.subplots(1, 3, sharey=True)
+    for k, ax in enumerate(axes):
+        for i, r in enumerate(rows):
+            ax.errorbar(r["start_pace"], r["pct"][k], yerr=r["half"][k], fmt="s" if r["cut"]
+                        else "o", color="C1" if r["cut"] else "C0", capsize=3)  # fmt: skip
+            ax.annotate(r["field"].removesuffix("_field"), (r["start_pace"], r["pct"][k]),
+                        fontsize=7, xytext=(4, 4 if i % 2 else -10),
+                        textcoords="offset points")  # fmt: skip
+        ax.axhline(0.0, color="k", lw=0.8)
+        for t, colour in thresholds:
+            ax.axvline(t, color=colour, ls="--", lw=0.8)
+        ax.set_title(f"at {TAGS[k]}")
+        ax.set_xlabel("start pace")
+    axes[0].set_ylabel("entropy, gate open throughout − as is (% of as is)")
+    fig.suptitle("circles: the lattice is the whole grid; squares: the field cut it "
+                 "(dashed: their start thresholds); bars: 95 % t-intervals")  # fmt: skip
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("dirs", nargs="+", metavar="DIR")
+    p.add_argument("--open", required=True, help="the label of the gate-open formulation")
+    p.add_argument("--as-is", default=formulations.RECOMMENDED)
+    p.add_argument("--thresholds", default="1.0,1.3", metavar="RECT,POLY",
+                   help="the start thresholds drawn: rectangles' and cut lattices' (default "
+                   "1.0,1.3, the recommended formulation's)")  # fmt: skip
+    p.add_argument("--out", default="out/start_pace.png")
+    p.add_argument("--docs", action="store_true", help="write docs/figures/start_pace.png")
+    args = p.parse_args(argv)
+    rows = field_rows(args.dirs, args.as_is, args.open)
+    out = Path(HERE.parent / "docs" / "figures" / "start_pace.png" if args.docs else args.out)
+    rect, poly = (float(x) for x in args.thresholds.split(","))
+    draw(rows, out, ((rect, "C0"), (poly, "C1")))
+    if args.docs:
+        from _docs import write_numbers
+
+        fields = " ".join(f"{r['field']}=SWEEP" for r in rows)
+        write_numbers(out, f"python examples/start_pace_figure.py --docs --open {args.open} "
+                      f"{fields} (sweeps of both formulations, seeds 0-49)",
+                      {"fields": rows, "as_is": args.as_is, "open": args.open})  # fmt: skip
+    print(table(rows))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
