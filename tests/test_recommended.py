@@ -9,13 +9,14 @@ most 1.3 times it, in total and on average per plan."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 import formulations
-from ipp_opt import Scenario
+from ipp_opt import Scenario, formulation_io
 from ipp_opt.cli import main
 from ipp_opt.planning.mission import run_mission
 from ipp_opt.planning.saturation import PaceGate
@@ -70,8 +71,6 @@ def test_the_docs_recipe_is_the_recommended_preset():
     import re
     from pathlib import Path
 
-    from ipp_opt import formulation_io
-
     doc = (Path(__file__).resolve().parents[1] / "docs" / "suite.md").read_text()
     (text,) = [b for b in re.findall(r"```toml\n(.*?)```", doc, flags=re.S) if "my-paced" in b]
     mine = formulation_io.to_table(formulation_io.loads(text, lookup=formulations.get))
@@ -79,3 +78,22 @@ def test_the_docs_recipe_is_the_recommended_preset():
     assert mine.pop("name") == "my-paced"
     preset.pop("name")
     assert mine == preset
+
+
+def test_the_shipped_open_gate_file_opens_on_every_lattice():
+    """examples/data/paced_open.toml (the start-threshold study's "paced-open"): the
+    recommended formulation with the gate open at every replan, on whole and cut
+    lattices alike (both start thresholds high), otherwise the preset."""
+    from pathlib import Path
+
+    from ipp_opt.planning.context import ReplanContext
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "data" / "paced_open.toml"
+    f = formulation_io.loads(path.read_text(), lookup=formulations.get)
+    preset = formulations.get(formulations.RECOMMENDED)
+    same = dataclasses.replace(f, name=preset.name, gate=preset.gate)
+    assert formulation_io.to_table(same) == formulation_io.to_table(preset)
+    sc = Scenario()
+    for regular in (True, False, None):
+        ctx = ReplanContext(sc, sc.belief(), None, 0.0, 1.0, lattice_regular=regular)
+        assert f.gate._start_threshold(ctx) >= 1e6

@@ -508,10 +508,15 @@ def test_the_pentagon_optimises_from_its_first_replan_and_the_wide_camera_does_n
 
 
 class StartLatticeProbe(StartProbe):
-    """Records the start pace and whether the replan's lattice is its whole grid."""
+    """Records the start pace, whether the replan's lattice is its whole grid, and the
+    start threshold ``gate`` reads for it."""
+
+    def __init__(self, gate):
+        self.gate = gate
 
     def select(self, context, greedy, optimiser):
         self.regular = context.lattice_regular
+        self.threshold = self.gate._start_threshold(context)
         return super().select(context, greedy, optimiser)
 
 
@@ -532,11 +537,11 @@ def test_the_suites_missions_short_of_time_from_the_start():
         scenarios[name] = scenario_io.load(data / f"{name}.toml")
     below = set()
     for name, sc in scenarios.items():
-        probe = StartLatticeProbe()
+        probe = StartLatticeProbe(f.gate)
         dataclasses.replace(f, gate=probe).plan(sc, sc.belief(), BoundaryState(sc.start.position),
                                                 0.0, 0.0, np.random.default_rng(1))  # fmt: skip
-        irregular = probe.regular is False
-        if probe.start < (f.gate.irregular_start_threshold if irregular else 1.0):
+        assert probe.threshold == (1.3 if probe.regular is False else 1.0), name
+        if probe.start < probe.threshold:
             below.add(name)
     assert below == {
         "ha1-poisson-sparse",

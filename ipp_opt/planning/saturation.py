@@ -22,7 +22,8 @@ entropy for the information objective, unclassified cells for classification);
 
 - :class:`PaceGate` (``[formulation.gate] kind = "pace"``) picks the replan's optimiser
   before it runs: the formulation's at every replan of a mission whose
-  :func:`start_pace` is below 1, and in other missions while both paces are low; else
+  :func:`start_pace` is below 1 (by default; ``irregular_start_threshold`` where the
+  field cut the lattice), and in other missions while both paces are low; else
   its ``saturated`` one (default none: greedy's plan);
 - :class:`Saturation` (``[formulation.acceptance] kind = "saturation"``) picks the
   acceptance rule by the pace instead.
@@ -170,9 +171,12 @@ class PaceGate:
     and added points fit it less well, and small moves round greedy's plan pay
     (docs/suite.md has the fields that measured it).
 
-    ``irregular_start_threshold``: the start threshold where the field cut the lattice
-    (:attr:`ReplanContext.lattice_regular` False), in place of ``start_threshold`` there
-    (default ``None``: ``start_threshold`` everywhere). Where the kept and added points
+    ``irregular_start_threshold``: the start threshold (a start pace, dimensionless) where
+    the field cut the lattice (:attr:`ReplanContext.lattice_regular` False), in place of
+    ``start_threshold`` there, not the larger of the two (default ``None``:
+    ``start_threshold`` everywhere; a lattice of unknown regularity, ``None``, uses
+    ``start_threshold``; with ``start_threshold = None`` only cut lattices are checked).
+    A gate open at every replan on every lattice sets both high. Where the kept and added points
     fit the field less well, optimising every replan can pay on fields whose start pace
     is a little above 1 (docs/suite.md, "The start threshold")."""
 
