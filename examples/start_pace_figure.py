@@ -10,7 +10,7 @@ at B/3, 2B/3 and B, with 95 % t-intervals; and the start pace of the recommended
 formulation on the scenario (:func:`ipp_opt.planning.saturation.start_pace`).
 
 Run: ``python examples/start_pace_figure.py --open paced-open DIR [DIR ...] [--as-is
-information-paced-nlp] [--thresholds 1.0,1.3] [--out PATH | --docs]`` (default
+information-paced-nlp] [--thresholds RECT,CUT] [--out PATH | --docs]`` (default
 ``out/start_pace.png``); prints the table.
 """
 
@@ -64,8 +64,7 @@ def field_rows(dirs, as_is: str, opened: str) -> list[dict]:
     rows = []
     for name, folders in leaderboard.study_folders(dirs).items():
         pc = paired_curves(folders, [as_is, opened], "entropy_bits")
-        budget = float(pc.grid[-1])
-        idx = [int(np.argmin(np.abs(pc.grid - k * budget / 3))) for k in (1, 2, 3)]
+        idx = leaderboard._checked_times(pc)
         ref, new = pc.values[as_is][:, idx], pc.values[opened][:, idx]
         d = 100.0 * (new - ref) / ref.mean(axis=0)
         n = d.shape[0]
@@ -124,9 +123,11 @@ def main(argv=None) -> int:
     p.add_argument("dirs", nargs="+", metavar="DIR")
     p.add_argument("--open", required=True, help="the label of the gate-open formulation")
     p.add_argument("--as-is", default=formulations.RECOMMENDED)
-    p.add_argument("--thresholds", default="1.0,1.3", metavar="RECT,POLY",
-                   help="the start thresholds drawn: rectangles' and cut lattices' (default "
-                   "1.0,1.3, the recommended formulation's)")  # fmt: skip
+    gate = formulations.get(formulations.RECOMMENDED).gate
+    p.add_argument("--thresholds", metavar="RECT,CUT",
+                   default=f"{gate.start_threshold},{gate.irregular_start_threshold}",
+                   help="the start thresholds drawn: whole grids' and cut lattices' (default: "
+                   "the recommended formulation's)")  # fmt: skip
     p.add_argument("--out", default="out/start_pace.png")
     p.add_argument("--docs", action="store_true", help="write docs/figures/start_pace.png")
     args = p.parse_args(argv)

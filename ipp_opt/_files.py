@@ -42,6 +42,7 @@ __all__ = [
     "exclusive_lock",
     "follow_symlinks",
     "pid_alive",
+    "split_named",
     "stale_siblings",
     "temporary_sibling",
 ]
@@ -91,6 +92,16 @@ def _kind(path: Path, fd: int | None) -> tuple[str, int | None]:
     if stat.S_ISREG(mode) and fd is None:
         return "file", mode
     return "stream", mode
+
+
+def split_named(item) -> tuple[str | None, Path]:
+    """``(name, path)`` of a command-line ``[NAME=]PATH``: a path that exists is always a
+    path (``None`` name, even with ``=`` in it); else the text before the first ``=`` is
+    the name (possibly empty, for the caller to refuse) and the rest the path."""
+    if Path(item).exists() or not isinstance(item, str) or "=" not in item:
+        return None, Path(item)
+    name, rest = item.split("=", 1)
+    return name, Path(rest)
 
 
 def check_output_path(path, option: str = "path") -> Path:

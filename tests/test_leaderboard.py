@@ -340,3 +340,13 @@ def test_the_check_says_how_many_fields_a_missing_band_would_need(close, tmp_pat
     assert "a mean is above 0.5 %, so more fields would not pass" in capsys.readouterr().out
     board = (tmp_path / "leaderboard.md").read_text()
     assert "| fields to pass |" in board and "| never | **no** |" in board
+
+
+def test_a_folder_whose_name_holds_an_equals_sign_is_a_path(study, tmp_path):
+    """split_named: an existing path is a path even with '=' in it; otherwise NAME=PATH."""
+    from ipp_opt._files import split_named
+
+    (a,) = _split(study, tmp_path, {"k=1": [A, L]})
+    assert split_named(str(a)) == (None, a)
+    assert split_named(f"x={a}") == ("x", a)
+    assert list(leaderboard.study_folders([str(a)])) == ["k=1"]

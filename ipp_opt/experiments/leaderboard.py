@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ipp_opt._files import atomic_write_text
+from ipp_opt._files import atomic_write_text, split_named
 
 __all__ = [
     "CHECK_COLUMNS", "COLUMNS", "FRACTIONS", "check_rows", "fields_needed", "mean_ranks",
@@ -101,9 +101,9 @@ def _entries(paths) -> list[tuple[str, Path, bool]]:
 
     named: list[tuple[str, Path, bool]] = []
     for item in paths:
-        name, path, given = None, _path(item), False
-        if path != Path(item):
-            name, given = str(item).split("=", 1)[0], True
+        name, path = split_named(item)
+        given = name is not None
+        if given:
             if not LABEL.fullmatch(name):
                 raise ValueError(
                     f"{item!r}: the name {name!r} must be letters, digits and . _ + - "
@@ -135,14 +135,6 @@ def _entries(paths) -> list[tuple[str, Path, bool]]:
             raise ValueError(f"{path} is given twice (also as {seen[path.resolve()]})")
         seen[path.resolve()] = path
     return named
-
-
-def _path(item) -> Path:
-    """The folder of a ``DIR`` argument: the item itself if it exists, else what
-    follows ``NAME=``."""
-    if Path(item).exists() or not isinstance(item, str) or "=" not in item:
-        return Path(item)
-    return Path(item.split("=", 1)[1])
 
 
 def _finished(folders, only=None) -> tuple[dict, list[str]]:
@@ -507,7 +499,7 @@ def write(study, out=None, check: str | None = None, tolerance: float = TOLERANC
     absent = [f for f in only or () if f not in {r["formulation"] for r in rows}]
     if absent:
         raise ValueError(f"formulations: {', '.join(absent)} finished no trial in these folders")
-    out = _path(study) if out is None else Path(out)
+    out = split_named(study)[1] if out is None else Path(out)
     out.mkdir(parents=True, exist_ok=True)
     md, csv, png = (out / f"leaderboard.{x}" for x in ("md", "csv", "png"))
     atomic_write_text(csv, _csv(rows))

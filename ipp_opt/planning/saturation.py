@@ -176,9 +176,9 @@ class PaceGate:
     ``start_threshold`` there, not the larger of the two (default ``None``:
     ``start_threshold`` everywhere; a lattice of unknown regularity, ``None``, uses
     ``start_threshold``; with ``start_threshold = None`` only cut lattices are checked).
-    A gate open at every replan on every lattice sets both high. Where the kept and added points
-    fit the field less well, optimising every replan can pay on fields whose start pace
-    is a little above 1 (docs/suite.md, "The start threshold")."""
+    Where the kept and added points fit the field less well, optimising every replan can
+    pay on fields whose start pace is a little above 1 (docs/suite.md, "The start
+    threshold"). A gate open at every replan on every lattice sets both high."""
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0

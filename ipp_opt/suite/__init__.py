@@ -80,16 +80,17 @@ def parse_entries(text: str | None) -> dict[str, Path]:
 
 
 def _entry(item: str) -> tuple[str, Path]:
-    p = Path(item)
-    if p.is_file():
+    from ipp_opt._files import split_named
+
+    name, p = split_named(item)
+    if name is None and p.is_file():
         return p.stem, p
-    if "=" in item:
-        name, file = item.split("=", 1)
+    if name is not None:
         if not name.strip():
             raise ValueError(f"--suite {item!r}: the name before '=' is empty")
-        if not Path(file).is_file():
-            raise ValueError(f"--suite {item!r}: {file} is not a scenario file")
-        return name.strip(), Path(file)
+        if not p.is_file():
+            raise ValueError(f"--suite {item!r}: {p} is not a scenario file")
+        return name.strip(), p
     if item not in names() and (p.suffix or len(p.parts) > 1):
         raise ValueError(f"--suite {item!r}: no such scenario file")
     return item, path(item)  # a shipped name, or path()'s error listing the shipped ones
