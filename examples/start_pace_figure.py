@@ -7,7 +7,8 @@ Each field is a scenario of sweep folders that fly both formulations (suite stud
 sweep folders or ``NAME=FOLDER``, grouped as ``ipp-opt leaderboard`` groups them). Per
 field: the mean paired difference of entropy, open minus as-is, in % of the as-is mean
 at B/3, 2B/3 and B, with 95 % t-intervals; and the start pace of the recommended
-formulation on the scenario (:func:`ipp_opt.planning.saturation.start_pace`).
+formulation on the scenario (:func:`ipp_opt.planning.saturation.start_regime`;
+``ipp-opt scenario FILE --regime`` prints it).
 
 Run: ``python examples/start_pace_figure.py --open paced-open DIR [DIR ...] [--as-is
 information-paced-nlp] [--thresholds RECT,CUT] [--out PATH | --docs]`` (default
@@ -17,7 +18,6 @@ information-paced-nlp] [--thresholds RECT,CUT] [--out PATH | --docs]`` (default
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -26,33 +26,18 @@ import formulations
 from ipp_opt.experiments import leaderboard
 from ipp_opt.experiments.compare import paired_curves
 from ipp_opt.experiments.trials import read_settings, read_settings_json
-from ipp_opt.planning.saturation import start_pace
-from ipp_opt.trajectory import BoundaryState
+from ipp_opt.planning import saturation
 
 HERE = Path(__file__).resolve().parent
 
 TAGS = ("B/3", "2B/3", "B")
 
 
-class _StartProbe:
-    """A gate that records the replan's start pace and lattice and flies greedy's plan."""
-
-    def select(self, context, greedy, optimiser):
-        self.start, self.regular = start_pace(context), context.lattice_regular
-        return None, {}
-
-
 def start_regime(scenario, formulation=None) -> tuple[float, bool | None]:
     """``(start pace, lattice regular?)`` of ``formulation`` (default: the recommended
-    one) on ``scenario``: from its first replan, from the scenario's start on its prior
-    (the pace dimensionless; regular as :attr:`ReplanContext.lattice_regular`)."""
-    f = formulation or formulations.get(formulations.RECOMMENDED)
-    probe = _StartProbe()
-    dataclasses.replace(f, gate=probe).plan(
-        scenario, scenario.belief(), BoundaryState(scenario.start.position), 0.0, 0.0,
-        np.random.default_rng(0),
-    )  # fmt: skip
-    return float(probe.start), probe.regular
+    one) on ``scenario`` (:func:`ipp_opt.planning.saturation.start_regime`)."""
+    r = saturation.start_regime(formulation or formulations.get(formulations.RECOMMENDED), scenario)
+    return r.pace, r.lattice_regular
 
 
 def field_rows(dirs, as_is: str, opened: str) -> list[dict]:

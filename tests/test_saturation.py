@@ -32,6 +32,7 @@ from ipp_opt.planning.saturation import (
     mission_pace,
     pace,
     start_pace,
+    start_regime,
 )
 from ipp_opt.trajectory import BoundaryState
 
@@ -430,6 +431,22 @@ def test_the_start_pace_is_the_planners_expected_greedy_rate_on_the_fresh_map():
     assert probe.pace == pytest.approx(probe.start, rel=1e-9)  # one number at the start
 
 
+def test_start_regime_of_a_formulation_without_a_gate():
+    """No gate: the start pace as the planner's own greedy rate gives it (independent of
+    the gate's path), no threshold, no claim to optimise throughout; a formulation with no
+    gate field (the lawnmower) is refused by name."""
+    f = dataclasses.replace(formulations.get("information-global"), gain="expected", optimiser=None)
+    grid = SCEN.belief()
+    probe, _ = _probe(f, SCEN, grid, BoundaryState(SCEN.start.position), 0.0)
+    bits = float(entropy_bits(grid.logodds).sum())
+    regime = start_regime(f, SCEN)
+    assert regime.pace == pytest.approx(probe.greedy_rate * SCEN.budget_s / bits, rel=1e-9)
+    assert (regime.lattice_regular, regime.threshold) == (True, None)
+    assert regime.optimises_throughout is None
+    with pytest.raises(TypeError, match="Lawnmower"):
+        start_regime(formulations.get("lawnmower"), SCEN)
+
+
 @settings(max_examples=5, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.floats(10.0, 280.0))
 def test_the_start_pace_is_the_same_at_every_replan_and_kept_once(seed, t):
@@ -543,6 +560,11 @@ def test_the_suites_missions_short_of_time_from_the_start():
         assert probe.threshold == (1.3 if probe.regular is False else 1.0), name
         if probe.start < probe.threshold:
             below.add(name)
+        # the public answer (from the start state, another generator) is the probe's
+        regime = start_regime(f, sc)
+        assert (regime.lattice_regular, regime.threshold) == (probe.regular, probe.threshold)
+        assert regime.pace == pytest.approx(probe.start, rel=1e-12), name
+        assert regime.optimises_throughout == (probe.start < probe.threshold), name
     assert below == {
         "ha1-poisson-sparse",
         "ha1-thomas-dense",

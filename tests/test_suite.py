@@ -104,6 +104,39 @@ def test_scenario_list_and_name(capsys):
     assert 'kind = "mask"' in out and "crop_rows_mask.npy" in out
 
 
+def test_scenario_regime_says_where_the_recommended_formulation_optimises(capsys):
+    """`scenario --regime` prints the start regime instead of the TOML: the crop rows
+    (start pace 0.80, whole grid) optimise throughout, the L (1.96, cut) does not, and a
+    formulation without a gate says so; the pace printed is start_regime's."""
+    from ipp_opt.planning.saturation import start_regime
+
+    assert main(["scenario", "crop-rows-mask", "--regime"]) == 0
+    out = capsys.readouterr().out
+    assert "information-paced-nlp" in out and "the whole grid" in out
+    assert "optimises at every replan" in out and "[field]" not in out
+    pace = start_regime(formulations.get(formulations.RECOMMENDED), suite.load("crop-rows-mask"))
+    assert f"{pace.pace:.3f}" in out
+    assert main(["scenario", "l-shaped-nofly", "--regime"]) == 0
+    out = capsys.readouterr().out
+    assert "cut by the field" in out and "per-replan rule" in out
+    assert main(["scenario", "seed", "--regime", "--formulation", "information-global"]) == 0
+    assert "gate         none" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["seed", "--regime", "--formulation", "lawnmower"], "lawnmower"),
+        (["seed", "--formulation", "information-global"], "--regime"),
+        (["--list", "--regime"], "--regime needs a scenario"),
+    ],
+)
+def test_scenario_regime_errors_are_one_line(argv, says, capsys):
+    assert main(["scenario", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and says in err
+
+
 def test_an_unknown_name_is_a_one_line_error(capsys):
     assert main(["scenario", "no-such-scenario"]) == 2
     err = capsys.readouterr().err.strip()

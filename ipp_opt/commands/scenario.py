@@ -46,7 +46,54 @@ def register(subparsers):
         metavar="M",
         help="with --field: the grid's cell side in metres (default 0.5)",
     )
+    p.add_argument(
+        "--regime",
+        action="store_true",
+        help="instead of the TOML, print the scenario's start regime for the formulation: "
+        "its start pace (greedy's expected rate x budget / the prior's value), whether the "
+        "field cut the lattice, and whether the pace gate optimises at every replan "
+        "(docs/suite.md, 'The start threshold')",
+    )
+    which = p.add_mutually_exclusive_group()
+    which.add_argument(
+        "--formulation",
+        default=None,
+        help="with --regime: a named formulation (default: the recommended one)",
+    )
+    which.add_argument(
+        "--formulation-file",
+        metavar="FILE.toml",
+        help="with --regime: the formulation in FILE's [formulation] table",
+    )
     p.set_defaults(func=run)
+
+
+def regime_text(formulation, scenario) -> str:
+    """Lines saying ``formulation``'s start regime on ``scenario``."""
+    from ipp_opt.planning.saturation import start_regime
+
+    try:
+        r = start_regime(formulation, scenario)
+    except TypeError:
+        raise ValueError(
+            f"--regime needs a planner formulation (with a gate); {formulation.name} is not one"
+        ) from None
+    lattice = {True: "the whole grid", False: "cut by the field's boundary or zones"}
+    if formulation.gate is None:
+        gate = "none: the formulation's optimiser (if any) runs at every replan"
+    elif r.threshold is None:
+        gate = "no start threshold: the gate decides at each replan"
+    elif r.optimises_throughout:
+        gate = f"start pace below {r.threshold:g}: optimises at every replan"
+    else:
+        gate = f"start pace at or above {r.threshold:g}: the per-replan rule decides"
+    return (
+        f"formulation  {formulation.name}\n"
+        f"start pace   {r.pace:.3f} (below 1: the budget cannot clear the prior at greedy's "
+        "pace)\n"
+        f"lattice      {lattice.get(r.lattice_regular, 'of unknown regularity')}\n"
+        f"gate         {gate}\n"
+    )
 
 
 def _from_field(args):
@@ -78,6 +125,10 @@ def run(args) -> int:
 
     if args.field is None and (args.origin is not None or args.cell_size != "0.5"):
         raise ValueError("--origin and --cell-size go with --field")
+    if not args.regime and (args.formulation is not None or args.formulation_file is not None):
+        raise ValueError("--formulation and --formulation-file go with --regime")
+    if args.regime and args.list:
+        raise ValueError("--regime needs a scenario: FILE, NAME, --default or --field")
     if args.list:
         listed = suite.entries()
         width = max(len(n) for n, _ in listed)
@@ -95,5 +146,10 @@ def run(args) -> int:
             check_mission_start(scenario)
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
+    if args.regime:
+        from ipp_opt.commands.mission import read_formulation
+
+        print(regime_text(read_formulation(args), scenario), end="")
+        return 0
     print(scenario_io.dumps(scenario), end="")
     return 0

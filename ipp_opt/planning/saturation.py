@@ -26,11 +26,14 @@ entropy for the information objective, unclassified cells for classification);
   field cut the lattice), and in other missions while both paces are low; else
   its ``saturated`` one (default none: greedy's plan);
 - :class:`Saturation` (``[formulation.acceptance] kind = "saturation"``) picks the
-  acceptance rule by the pace instead.
+  acceptance rule by the pace instead;
+- :func:`start_regime` says, before any flight, which regime a formulation's mission of a
+  scenario starts in (``ipp-opt scenario FILE --regime``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -276,3 +279,70 @@ class Saturation:
     def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
         """``saturated``'s further candidates (waypoints (H, 3), m, by label)."""
         return self.saturated.extra_candidates(greedy, optimised)
+
+
+@dataclass(frozen=True)
+class StartRegime:
+    """Where a mission starts: :func:`start_regime`'s answer.
+
+    ``pace``: the :func:`start_pace` (dimensionless; below 1 the whole budget cannot clear
+    the prior at greedy's pace). ``lattice_regular``: whether the replan's lattice is its
+    part's whole grid (:attr:`ReplanContext.lattice_regular`; ``False`` where the field's
+    boundary or zones cut it, ``None`` for a lattice that does not say). ``threshold``:
+    the start threshold the formulation's :class:`PaceGate` reads on that lattice
+    (``None``: no pace gate, or the gate does not check the start)."""
+
+    pace: float
+    lattice_regular: bool | None
+    threshold: float | None
+
+    @property
+    def optimises_throughout(self) -> bool | None:
+        """Whether the pace gate opens at every replan of the mission (start pace below
+        its threshold); ``None`` without a start threshold (no pace gate, or one that
+        decides per replan only)."""
+        return None if self.threshold is None else bool(self.pace < self.threshold)
+
+
+class _StartProbe:
+    """A gate that records what :func:`start_regime` reports and never opens."""
+
+    def __init__(self, gate):
+        self.gate = gate
+        self.regime: StartRegime | None = None
+
+    def select(self, context: ReplanContext, greedy, optimiser):
+        threshold = (
+            self.gate._start_threshold(context) if isinstance(self.gate, PaceGate) else None
+        )
+        self.regime = StartRegime(start_pace(context), context.lattice_regular, threshold)
+        return None, {}
+
+
+def start_regime(formulation, scenario) -> StartRegime:
+    """The start regime of ``formulation``'s missions of ``scenario``, without flying one:
+    its first replan from the scenario's start on its prior, planned greedily (nothing is
+    optimised, the gate is only asked). The same for every seed: the start pace draws
+    nothing, and the lattice flag is the first replan's.
+
+    ``formulation``: a planner formulation (a dataclass with a ``gate`` field and
+    ``plan``, as :class:`~ipp_opt.planning.planner.Formulation`)."""
+    if not dataclasses.is_dataclass(formulation) or not any(
+        f.name == "gate" for f in dataclasses.fields(formulation)
+    ):
+        raise TypeError(
+            f"start_regime needs a formulation with a gate field, got {type(formulation).__name__}"
+        )
+    probe = _StartProbe(formulation.gate)
+    start = scenario.start
+    dataclasses.replace(formulation, gate=probe).plan(
+        scenario,
+        scenario.belief(),
+        BoundaryState(start.position, start.velocity, start.acceleration),
+        0.0,
+        0.0,
+        np.random.default_rng(0),
+    )
+    if probe.regime is None:  # a planner that never asks its gate
+        raise TypeError(f"{formulation.name}: its planner did not ask the gate at its first replan")
+    return probe.regime
