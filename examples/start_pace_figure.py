@@ -11,7 +11,7 @@ formulation on the scenario (:func:`ipp_opt.planning.saturation.start_regime`;
 ``ipp-opt scenario FILE --regime`` prints it).
 
 Run: ``python examples/start_pace_figure.py --open paced-open DIR [DIR ...] [--as-is
-information-paced-nlp] [--thresholds RECT,CUT] [--out PATH | --docs]`` (default
+information-paced-nlp[,LABEL...]] [--thresholds RECT,CUT] [--out PATH | --docs]`` (default
 ``out/start_pace.png``); prints the table.
 """
 
@@ -40,17 +40,25 @@ def start_regime(scenario, formulation=None) -> tuple[float, bool | None]:
     return r.pace, r.lattice_regular
 
 
-def field_rows(dirs, as_is: str, opened: str) -> list[dict]:
+def field_rows(dirs, as_is, opened: str) -> list[dict]:
     """Per field (scenario of ``dirs``): name, start pace, whether the field cut the
     lattice, n, the open − as-is paired % of as-is's mean entropy at B/3, 2B/3, B with
-    95 % t half-widths, and the scenario's TOML (as the sweep recorded it)."""
+    95 % t half-widths, the as-is label used, and the scenario's TOML (as the sweep
+    recorded it). ``as_is``: a label, or labels of which each field takes the first its
+    folders hold (the same formulation flown under another name on some fields)."""
     from scipy import stats
 
+    labels = [as_is] if isinstance(as_is, str) else list(as_is)
     rows = []
     for name, folders in leaderboard.study_folders(dirs).items():
-        pc = paired_curves(folders, [as_is, opened], "entropy_bits")
+        held = leaderboard._finished(folders)[1]
+        ref_label = next((a for a in labels if a in held), None)
+        if ref_label is None or opened not in held:
+            raise ValueError(f"{name}: its folders hold {', '.join(held)}; need {opened} and "
+                             f"one of {', '.join(labels)}")  # fmt: skip
+        pc = paired_curves(folders, [ref_label, opened], "entropy_bits")
         idx = leaderboard._checked_times(pc)
-        ref, new = pc.values[as_is][:, idx], pc.values[opened][:, idx]
+        ref, new = pc.values[ref_label][:, idx], pc.values[opened][:, idx]
         d = 100.0 * (new - ref) / ref.mean(axis=0)
         n = d.shape[0]
         half = stats.t.ppf(0.975, n - 1) * d.std(axis=0, ddof=1) / np.sqrt(n)
@@ -62,6 +70,7 @@ def field_rows(dirs, as_is: str, opened: str) -> list[dict]:
             "n": int(n),
             "pct": [float(x) for x in d.mean(axis=0)],
             "half": [float(x) for x in half],
+            "as_is": ref_label,
             "scenario_toml": read_settings_json(folders[0])["scenario"],
         })  # fmt: skip
     return sorted(rows, key=lambda r: r["start_pace"])
@@ -107,7 +116,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("dirs", nargs="+", metavar="DIR")
     p.add_argument("--open", required=True, help="the label of the gate-open formulation")
-    p.add_argument("--as-is", default=formulations.RECOMMENDED)
+    p.add_argument("--as-is", default=formulations.RECOMMENDED, metavar="LABEL[,LABEL...]",
+                   help="the formulation as it is; per field the first label its folders "
+                   "hold (default: the recommended formulation)")  # fmt: skip
     gate = formulations.get(formulations.RECOMMENDED).gate
     p.add_argument("--thresholds", metavar="RECT,CUT",
                    default=f"{gate.start_threshold},{gate.irregular_start_threshold}",
@@ -116,7 +127,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="out/start_pace.png")
     p.add_argument("--docs", action="store_true", help="write docs/figures/start_pace.png")
     args = p.parse_args(argv)
-    rows = field_rows(args.dirs, args.as_is, args.open)
+    rows = field_rows(args.dirs, args.as_is.split(","), args.open)
     out = Path(HERE.parent / "docs" / "figures" / "start_pace.png" if args.docs else args.out)
     rect, poly = (float(x) for x in args.thresholds.split(","))
     draw(rows, out, ((rect, "C0"), (poly, "C1")))
@@ -125,7 +136,7 @@ def main(argv=None) -> int:
 
         fields = " ".join(f"{r['field']}=SWEEP" for r in rows)
         write_numbers(out, f"python examples/start_pace_figure.py --docs --open {args.open} "
-                      f"{fields} (sweeps of both formulations, seeds 0-49)",
+                      f"--as-is {args.as_is} {fields} (sweeps of both formulations, seeds 0-49)",
                       {"fields": rows, "as_is": args.as_is, "open": args.open})  # fmt: skip
     print(table(rows))
     print(f"wrote {out}")
