@@ -96,4 +96,4 @@ def test_the_shipped_open_gate_file_opens_on_every_lattice():
     sc = Scenario()
     for regular in (True, False, None):
         ctx = ReplanContext(sc, sc.belief(), None, 0.0, 1.0, lattice_regular=regular)
-        assert f.gate._start_threshold(ctx) >= 1e6
+        assert f.gate._start_threshold(ctx) == float("inf")

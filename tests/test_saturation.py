@@ -21,7 +21,7 @@ import formulations
 from ipp_opt import OccupancyGrid, Scenario, scenario_io, suite
 from ipp_opt.belief import entropy_bits
 from ipp_opt.constraints import NoFlyZone
-from ipp_opt.formulation_io import from_table, to_table
+from ipp_opt.formulation_io import dumps, from_table, loads, to_table
 from ipp_opt.geometry import Polygon
 from ipp_opt.planning.acceptance import ReplanDraws
 from ipp_opt.planning.context import ReplanContext, Workspace
@@ -137,8 +137,9 @@ def test_bad_thresholds_are_named(bad):
         Saturation(threshold=bad)
     with pytest.raises(ValueError, match="mission_threshold"):
         PaceGate(mission_threshold=bad)
-    with pytest.raises(ValueError, match="start_threshold"):
-        PaceGate(start_threshold=bad)
+    if bad != float("inf"):  # a start threshold may be inf: open at every replan
+        with pytest.raises(ValueError, match="start_threshold"):
+            PaceGate(start_threshold=bad)
 
 
 def test_saturation_needs_acceptance_rules():
@@ -321,6 +322,28 @@ def test_the_irregular_start_threshold_applies_only_where_the_lattice_was_cut(re
 def test_a_bad_irregular_start_threshold_is_named():
     with pytest.raises(ValueError, match="irregular_start_threshold must be a positive number"):
         PaceGate(irregular_start_threshold=0.0)
+    for bad in (float("nan"), -float("inf"), True, "1"):
+        with pytest.raises(ValueError, match="start_threshold must be a positive number or inf"):
+            PaceGate(start_threshold=bad)
+    with pytest.raises(ValueError, match="mission_threshold must be a positive number, got inf"):
+        PaceGate(mission_threshold=float("inf"))
+
+
+@pytest.mark.parametrize("regular", [True, None, False])
+def test_an_infinite_start_threshold_opens_at_any_start_pace(regular):
+    """``inf``: open at every replan whatever the start pace (1e9 here), on the lattices it
+    applies to; the TOML table writes and reads it back as ``inf``."""
+    grid = OccupancyGrid(SCEN.field.shape)
+    ctx = dataclasses.replace(context(grid), lattice_regular=regular)
+    ctx.workspace.get(("start_pace", "information"), lambda: 1e9)
+    saturated = cand(grid.n_map_cells / SCEN.budget_s * 2)
+    cut_only = PaceGate(irregular_start_threshold=float("inf"))
+    assert cut_only.opens(ctx, saturated)[0] == (regular is False)
+    assert PaceGate(start_threshold=float("inf")).opens(ctx, saturated)[0]
+    f = dataclasses.replace(formulations.get("information-global-nlp"), name="g", gate=cut_only)
+    text = dumps(f)
+    assert "irregular_start_threshold = inf" in text
+    assert loads(text).gate == cut_only
 
 
 def test_a_bad_saturated_on_is_named():

@@ -126,9 +126,12 @@ def _start_pace(context: ReplanContext) -> float:
     return _gain_rate(ev.evaluate(vps.waypoints)) * float(sc.budget_s) / total
 
 
-def _check_threshold(t, name: str = "threshold") -> None:
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not (0.0 < t < np.inf):
-        raise ValueError(f"{name} must be a positive number, got {t!r}")
+def _check_threshold(t, name: str = "threshold", infinite: bool = False) -> None:
+    """A positive number (``inf`` too where ``infinite``), else ``ValueError`` naming it."""
+    ok = not isinstance(t, bool) and isinstance(t, (int, float)) and 0.0 < t
+    if not ok or not (t < np.inf or (infinite and t == np.inf)):
+        what = "a positive number or inf" if infinite else "a positive number"
+        raise ValueError(f"{name} must be {what}, got {t!r}")
 
 
 def mission_pace(context: ReplanContext, candidates: dict) -> float:
@@ -174,6 +177,9 @@ class PaceGate:
     and added points fit it less well, and small moves round greedy's plan pay
     (docs/suite.md has the fields that measured it).
 
+    A start threshold of ``inf`` opens the gate at every replan of every mission it
+    applies to.
+
     ``irregular_start_threshold``: the start threshold (a start pace, dimensionless) where
     the field cut the lattice (:attr:`ReplanContext.lattice_regular` False), in place of
     ``start_threshold`` there, not the larger of the two (default ``None``:
@@ -194,7 +200,7 @@ class PaceGate:
         _check_threshold(self.threshold)
         for name in ("mission_threshold", "start_threshold", "irregular_start_threshold"):
             if getattr(self, name) is not None:
-                _check_threshold(getattr(self, name), name)
+                _check_threshold(getattr(self, name), name, infinite=name != "mission_threshold")
         if self.saturated is not None and not isinstance(self.saturated, Optimiser):
             raise ValueError(f"gate.saturated must be an optimiser or none, got {self.saturated!r}")
         if self.saturated_on not in SATURATED_ON:
