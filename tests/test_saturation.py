@@ -565,9 +565,10 @@ def test_the_suites_missions_short_of_time_from_the_start():
     lattice) split the suite and the held-out fields as their studies do (docs/suite.md,
     "The start threshold"): the fields the budget cannot clear optimise throughout (crop
     rows among them, 0.80, since the footprint lattice's top level is one point), and so
-    do the two polygons whose start pace is 1.09-1.14; the rectangles at 1.08-1.18 (the
-    wide camera among them), the seed-like fields (1.6-2.0) and the polygons at 1.38-1.70
-    keep the per-replan rule. Decisions, so compared exactly."""
+    do the three polygons whose start pace is 1.09-1.16 (the T among them); the
+    rectangles at 1.08-1.18 (the wide camera among them), the seed-like fields (1.6-2.0)
+    and the polygons at 1.38-1.70 keep the per-replan rule. Decisions, so compared
+    exactly."""
     from pathlib import Path
 
     f = formulations.get(formulations.RECOMMENDED)
@@ -596,9 +597,10 @@ def test_the_suites_missions_short_of_time_from_the_start():
         "crop-rows-mask",
         "pentagon_field",
         "hexagon_field",
+        "t_field",
     }
 
 
 HELD_OUT_PACE = ("pentagon_field", "rect_thomas_field", "hexagon_field", "rect_wide_field",
                  "u_field", "triangle_field", "trapezoid_zone_field",
-                 "parallelogram_fast_field")  # fmt: skip
+                 "parallelogram_fast_field", "t_field")  # fmt: skip

@@ -54,7 +54,8 @@ def test_every_suite_scenario_validates_and_can_start(name):
 
 
 HELD_OUT = ("triangle_field", "pentagon_field", "u_field",  # examples/data: polygon study
-            "hexagon_field", "trapezoid_zone_field", "parallelogram_fast_field")  # fmt: skip
+            "hexagon_field", "trapezoid_zone_field", "parallelogram_fast_field",
+            "t_field")  # fmt: skip
 HELD_OUT_RECTANGLES = ("rect_thomas_field", "rect_wide_field")  # the start-threshold study
 
 
