@@ -7,7 +7,7 @@ Each field is a scenario of sweep folders that fly both formulations (suite stud
 sweep folders or ``NAME=FOLDER``, grouped as ``ipp-opt leaderboard`` groups them). Per
 field: the mean paired difference of entropy, open minus as-is, in % of the as-is mean
 at B/3, 2B/3 and B, with 95 % t-intervals; and the start pace of the recommended
-formulation on the scenario (:func:`ipp_opt.planning.saturation.start_regime`;
+formulation on the scenario (:func:`ipp_opt.planning.regime.start_regime`;
 ``ipp-opt scenario FILE --regime`` prints it).
 
 Run: ``python examples/start_pace_figure.py --open paced-open DIR [DIR ...] [--as-is
@@ -26,17 +26,17 @@ import formulations
 from ipp_opt.experiments import leaderboard
 from ipp_opt.experiments.compare import paired_curves
 from ipp_opt.experiments.trials import read_settings, read_settings_json
-from ipp_opt.planning import saturation
+from ipp_opt.planning.regime import start_regime
 
 HERE = Path(__file__).resolve().parent
 
 TAGS = ("B/3", "2B/3", "B")
 
 
-def start_regime(scenario, formulation=None) -> tuple[float, bool | None]:
+def pace_and_lattice(scenario, formulation=None) -> tuple[float, bool | None]:
     """``(start pace, lattice regular?)`` of ``formulation`` (default: the recommended
-    one) on ``scenario`` (:func:`ipp_opt.planning.saturation.start_regime`)."""
-    r = saturation.start_regime(formulation or formulations.get(formulations.RECOMMENDED), scenario)
+    one) on ``scenario`` (:func:`ipp_opt.planning.regime.start_regime`)."""
+    r = start_regime(formulation or formulations.get(formulations.RECOMMENDED), scenario)
     return r.pace, r.lattice_regular
 
 
@@ -52,17 +52,18 @@ def field_rows(dirs, as_is, opened: str) -> list[dict]:
     rows = []
     for name, folders in leaderboard.study_folders(dirs).items():
         held = leaderboard._finished(folders)[1]
-        ref_label = next((a for a in labels if a in held), None)
-        if ref_label is None or opened not in held:
-            raise ValueError(f"{name}: its folders hold {', '.join(held)}; need {opened} and "
-                             f"one of {', '.join(labels)}")  # fmt: skip
+        refs = [a for a in labels if a in held]
+        if len(refs) != 1 or opened not in held:
+            raise ValueError(f"{name}: its folders hold {', '.join(held) or 'no finished trial'}"
+                             f"; need {opened} and exactly one of {', '.join(labels)}")  # fmt: skip
+        ref_label = refs[0]
         pc = paired_curves(folders, [ref_label, opened], "entropy_bits")
         idx = leaderboard._checked_times(pc)
         ref, new = pc.values[ref_label][:, idx], pc.values[opened][:, idx]
         d = 100.0 * (new - ref) / ref.mean(axis=0)
         n = d.shape[0]
         half = stats.t.ppf(0.975, n - 1) * d.std(axis=0, ddof=1) / np.sqrt(n)
-        pace, regular = start_regime(read_settings(folders[0]).scenario)
+        pace, regular = pace_and_lattice(read_settings(folders[0]).scenario)
         rows.append({
             "field": name,
             "start_pace": pace,

@@ -212,7 +212,7 @@ def test_the_start_pace_figures_fields_are_what_the_code_says_and_the_page_shows
     gate = formulations.get(formulations.RECOMMENDED).gate
     assert len(data["fields"]) >= 5
     for r in data["fields"]:
-        pace, regular = mod.start_regime(scenario_io.loads(r["scenario_toml"]))
+        pace, regular = mod.pace_and_lattice(scenario_io.loads(r["scenario_toml"]))
         assert pace == pytest.approx(r["start_pace"], rel=1e-6), r["field"]
         assert (regular is False) == r["cut"], r["field"]
         threshold = gate.irregular_start_threshold if r["cut"] else gate.start_threshold

@@ -26,13 +26,13 @@ from ipp_opt.geometry import Polygon
 from ipp_opt.planning.acceptance import ReplanDraws
 from ipp_opt.planning.context import ReplanContext, Workspace
 from ipp_opt.planning.objectives import Classification, Information
+from ipp_opt.planning.regime import NotAPlanner, start_regime
 from ipp_opt.planning.saturation import (
     PaceGate,
     Saturation,
     mission_pace,
     pace,
     start_pace,
-    start_regime,
 )
 from ipp_opt.trajectory import BoundaryState
 
@@ -325,7 +325,7 @@ def test_a_bad_irregular_start_threshold_is_named():
     for bad in (float("nan"), -float("inf"), True, "1"):
         with pytest.raises(ValueError, match="start_threshold must be a positive number or inf"):
             PaceGate(start_threshold=bad)
-    with pytest.raises(ValueError, match="mission_threshold must be a positive number, got inf"):
+    with pytest.raises(ValueError, match="mission_threshold must be a positive finite number"):
         PaceGate(mission_threshold=float("inf"))
 
 
@@ -466,8 +466,43 @@ def test_start_regime_of_a_formulation_without_a_gate():
     assert regime.pace == pytest.approx(probe.greedy_rate * SCEN.budget_s / bits, rel=1e-9)
     assert (regime.lattice_regular, regime.threshold) == (True, None)
     assert regime.optimises_throughout is None
-    with pytest.raises(TypeError, match="Lawnmower"):
+    with pytest.raises(NotAPlanner, match="'lawnmower' is not a planner formulation"):
         start_regime(formulations.get("lawnmower"), SCEN)
+
+
+@pytest.mark.parametrize("name", ["l-shaped-nofly", "crop-rows-mask"])
+def test_start_regime_is_what_a_real_missions_first_replan_decides(name):
+    """Another path: the flight stack's planner (OnlinePlanner, seed 3) replans from the
+    scenario's start; its first replan's recorded start pace and gate decision are the
+    ones start_regime gives without planning past the gate (closed on the L, open on the
+    crop rows)."""
+    from ipp_opt.planning.online import OnlinePlanner
+
+    sc = suite.load(name)
+    f = formulations.get(formulations.RECOMMENDED)
+    regime = start_regime(f, sc)
+    start = sc.start
+    state = (start.position, start.velocity, start.acceleration)
+    step = OnlinePlanner(sc, f, seed=3).plan(state, 0.0)
+    status = step.plan.status
+    assert status["saturation_start_pace"] == pytest.approx(regime.pace, rel=1e-12)
+    assert (status["gate"] == "open") == regime.optimises_throughout == (name == "crop-rows-mask")
+
+
+@pytest.mark.parametrize(
+    "start, threshold, opens",
+    [(1.2, 1.3, True), (1.3, 1.3, False), (1e9, float("inf"), True),
+     (float("inf"), float("inf"), True), (float("inf"), 1.3, False)],
+)  # fmt: skip
+def test_the_start_rule_with_finite_and_infinite_paces(start, threshold, opens):
+    """Below the threshold opens; an inf threshold opens whatever the start pace, inf
+    (a prior without value) included; the regime reports the gate's own rule."""
+    from ipp_opt.planning.regime import StartRegime
+    from ipp_opt.planning.saturation import opens_from_start
+
+    assert opens_from_start(start, threshold) is opens
+    assert StartRegime(start, False, threshold).optimises_throughout is opens
+    assert StartRegime(start, False, None).optimises_throughout is None
 
 
 @settings(max_examples=5, deadline=None)

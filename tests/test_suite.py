@@ -109,7 +109,10 @@ def test_scenario_regime_says_where_the_recommended_formulation_optimises(capsys
     """`scenario --regime` prints the start regime instead of the TOML: the crop rows
     (start pace 0.80, whole grid) optimise throughout, the L (1.96, cut) does not, and a
     formulation without a gate says so; the pace printed is start_regime's."""
-    from ipp_opt.planning.saturation import start_regime
+    from pathlib import Path
+
+    from ipp_opt.commands.scenario import regime_text
+    from ipp_opt.planning.regime import start_regime
 
     assert main(["scenario", "crop-rows-mask", "--regime"]) == 0
     out = capsys.readouterr().out
@@ -122,6 +125,14 @@ def test_scenario_regime_says_where_the_recommended_formulation_optimises(capsys
     assert "cut by the field" in out and "per-replan rule" in out
     assert main(["scenario", "seed", "--regime", "--formulation", "information-global"]) == 0
     assert "gate         none" in capsys.readouterr().out
+    # the default scenario, and a formulation file: the gate open on every lattice
+    opened = Path(__file__).resolve().parents[1] / "examples" / "data" / "paced_open.toml"
+    assert main(["scenario", "--default", "--regime", "--formulation-file", str(opened)]) == 0
+    out = capsys.readouterr().out
+    assert "paced-open" in out and "start threshold inf here: optimises at every replan" in out
+    preset = formulations.get(formulations.RECOMMENDED)
+    f = dataclasses.replace(preset, gate=dataclasses.replace(preset.gate, start_threshold=None))
+    assert "no start threshold: the gate decides at each replan" in regime_text(f, Scenario())
 
 
 @pytest.mark.parametrize(

@@ -16,7 +16,9 @@ def register(subparsers):
         "against the grid, the lawnmower reference's plan and, from a moving start, a way "
         "to stop inside the field; a file that passes can start every mission. --field "
         "reads a field polygon (and no-fly zones) drawn in WGS 84 and prints the default "
-        "scenario on it, in local metres with its [geo] origin (docs/field_input.md).",
+        "scenario on it, in local metres with its [geo] origin (docs/field_input.md). --regime "
+        "prints instead where a formulation's missions of the scenario start: its start pace, "
+        "its lattice and what the pace gate does there.",
     )
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument(
@@ -70,13 +72,13 @@ def register(subparsers):
 
 def regime_text(formulation, scenario) -> str:
     """Lines saying ``formulation``'s start regime on ``scenario``."""
-    from ipp_opt.planning.saturation import start_regime
+    from ipp_opt.planning.regime import NotAPlanner, start_regime
 
     try:
         r = start_regime(formulation, scenario)
-    except TypeError:
+    except NotAPlanner:
         raise ValueError(
-            f"--regime needs a planner formulation (with a gate); {formulation.name} is not one"
+            f"--regime needs a planner formulation (one with a gate); {formulation.name} is not one"
         ) from None
     lattice = {True: "the whole grid", False: "cut by the field's boundary or zones"}
     if formulation.gate is None:
@@ -84,13 +86,12 @@ def regime_text(formulation, scenario) -> str:
     elif r.threshold is None:
         gate = "no start threshold: the gate decides at each replan"
     elif r.optimises_throughout:
-        gate = f"start pace below {r.threshold:g}: optimises at every replan"
+        gate = f"start threshold {r.threshold:g} here: optimises at every replan"
     else:
-        gate = f"start pace at or above {r.threshold:g}: the per-replan rule decides"
+        gate = f"start threshold {r.threshold:g} here: the per-replan rule decides"
     return (
         f"formulation  {formulation.name}\n"
-        f"start pace   {r.pace:.3f} (below 1: the budget cannot clear the prior at greedy's "
-        "pace)\n"
+        f"start pace   {r.pace:.3f} (1: the whole budget clears the prior at greedy's pace)\n"
         f"lattice      {lattice.get(r.lattice_regular, 'of unknown regularity')}\n"
         f"gate         {gate}\n"
     )
@@ -135,6 +136,10 @@ def run(args) -> int:
         for name, why in listed:
             print(f"{name:<{width}}  {why}")
         return 0
+    if args.regime:  # the formulation first: a bad one fails before the scenario is read
+        from ipp_opt.commands.mission import read_formulation
+
+        formulation = read_formulation(args)
     if args.field is not None:
         scenario, name = _from_field(args), args.field
     elif args.default:
@@ -147,9 +152,7 @@ def run(args) -> int:
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
     if args.regime:
-        from ipp_opt.commands.mission import read_formulation
-
-        print(regime_text(read_formulation(args), scenario), end="")
+        print(regime_text(formulation, scenario), end="")
         return 0
     print(scenario_io.dumps(scenario), end="")
     return 0

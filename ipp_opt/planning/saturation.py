@@ -26,14 +26,15 @@ entropy for the information objective, unclassified cells for classification);
   field cut the lattice), and in other missions while both paces are low; else
   its ``saturated`` one (default none: greedy's plan);
 - :class:`Saturation` (``[formulation.acceptance] kind = "saturation"``) picks the
-  acceptance rule by the pace instead;
-- :func:`start_regime` says, before any flight, which regime a formulation's mission of a
-  scenario starts in (``ipp-opt scenario FILE --regime``).
+  acceptance rule by the pace instead.
+
+:mod:`ipp_opt.planning.regime` says, before any flight, which regime a formulation's
+missions of a scenario start in (``ipp-opt scenario FILE --regime``).
 """
 
 from __future__ import annotations
 
-import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -130,8 +131,15 @@ def _check_threshold(t, name: str = "threshold", infinite: bool = False) -> None
     """A positive number (``inf`` too where ``infinite``), else ``ValueError`` naming it."""
     ok = not isinstance(t, bool) and isinstance(t, (int, float)) and 0.0 < t
     if not ok or not (t < np.inf or (infinite and t == np.inf)):
-        what = "a positive number or inf" if infinite else "a positive number"
+        what = "a positive number or inf" if infinite else "a positive finite number"
         raise ValueError(f"{name} must be {what}, got {t!r}")
+
+
+def opens_from_start(start: float, threshold: float) -> bool:
+    """Whether a mission whose :func:`start_pace` is ``start`` optimises at every replan
+    under the start ``threshold``: ``start < threshold``, and always for ``inf`` (a start
+    pace may be ``inf`` itself, on a prior without value)."""
+    return bool(start < threshold or math.isinf(threshold))
 
 
 def mission_pace(context: ReplanContext, candidates: dict) -> float:
@@ -224,7 +232,7 @@ class PaceGate:
         if start is not None:
             s = start_pace(context)
             info["saturation_start_pace"] = s
-            opens = opens or s < start
+            opens = opens or opens_from_start(s, start)
         return opens, info
 
     def _start_threshold(self, context: ReplanContext) -> float | None:
@@ -286,69 +294,3 @@ class Saturation:
         """``saturated``'s further candidates (waypoints (H, 3), m, by label)."""
         return self.saturated.extra_candidates(greedy, optimised)
 
-
-@dataclass(frozen=True)
-class StartRegime:
-    """Where a mission starts: :func:`start_regime`'s answer.
-
-    ``pace``: the :func:`start_pace` (dimensionless; below 1 the whole budget cannot clear
-    the prior at greedy's pace). ``lattice_regular``: whether the replan's lattice is its
-    part's whole grid (:attr:`ReplanContext.lattice_regular`; ``False`` where the field's
-    boundary or zones cut it, ``None`` for a lattice that does not say). ``threshold``:
-    the start threshold the formulation's :class:`PaceGate` reads on that lattice
-    (``None``: no pace gate, or the gate does not check the start)."""
-
-    pace: float
-    lattice_regular: bool | None
-    threshold: float | None
-
-    @property
-    def optimises_throughout(self) -> bool | None:
-        """Whether the pace gate opens at every replan of the mission (start pace below
-        its threshold); ``None`` without a start threshold (no pace gate, or one that
-        decides per replan only)."""
-        return None if self.threshold is None else bool(self.pace < self.threshold)
-
-
-class _StartProbe:
-    """A gate that records what :func:`start_regime` reports and never opens."""
-
-    def __init__(self, gate):
-        self.gate = gate
-        self.regime: StartRegime | None = None
-
-    def select(self, context: ReplanContext, greedy, optimiser):
-        threshold = (
-            self.gate._start_threshold(context) if isinstance(self.gate, PaceGate) else None
-        )
-        self.regime = StartRegime(start_pace(context), context.lattice_regular, threshold)
-        return None, {}
-
-
-def start_regime(formulation, scenario) -> StartRegime:
-    """The start regime of ``formulation``'s missions of ``scenario``, without flying one:
-    its first replan from the scenario's start on its prior, planned greedily (nothing is
-    optimised, the gate is only asked). The same for every seed: the start pace draws
-    nothing, and the lattice flag is the first replan's.
-
-    ``formulation``: a planner formulation (a dataclass with a ``gate`` field and
-    ``plan``, as :class:`~ipp_opt.planning.planner.Formulation`)."""
-    if not dataclasses.is_dataclass(formulation) or not any(
-        f.name == "gate" for f in dataclasses.fields(formulation)
-    ):
-        raise TypeError(
-            f"start_regime needs a formulation with a gate field, got {type(formulation).__name__}"
-        )
-    probe = _StartProbe(formulation.gate)
-    start = scenario.start
-    dataclasses.replace(formulation, gate=probe).plan(
-        scenario,
-        scenario.belief(),
-        BoundaryState(start.position, start.velocity, start.acceleration),
-        0.0,
-        0.0,
-        np.random.default_rng(0),
-    )
-    if probe.regime is None:  # a planner that never asks its gate
-        raise TypeError(f"{formulation.name}: its planner did not ask the gate at its first replan")
-    return probe.regime
