@@ -97,3 +97,24 @@ def test_the_shipped_open_gate_file_opens_on_every_lattice():
     for regular in (True, False, None):
         ctx = ReplanContext(sc, sc.belief(), None, 0.0, 1.0, lattice_regular=regular)
         assert f.gate._start_threshold(ctx) == float("inf")
+
+
+@pytest.mark.parametrize(
+    "file, part, paper",
+    [("open_paper_lattice.toml", "lattice", "information-global"),
+     ("open_ramp.toml", "timing", "information-global")],
+)  # fmt: skip
+def test_the_2x2_files_differ_from_the_open_gate_in_one_part_each(file, part, paper):
+    """The lattice x timing study's two cells (docs/suite.md): each is paced-open with one
+    part, and that part is the paper's global CMA-ES's (its lattice, or its ramp timing)."""
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parents[1] / "examples" / "data"
+    opened = formulation_io.loads((data / "paced_open.toml").read_text(), lookup=formulations.get)
+    cell = formulation_io.loads((data / file).read_text(), lookup=formulations.get)
+    assert getattr(cell, part) == getattr(formulations.get(paper), part)
+    assert getattr(cell, part) != getattr(opened, part)
+    swapped = dataclasses.replace(cell, name=opened.name, gate=opened.gate,
+                                  **{part: getattr(opened, part)})  # fmt: skip
+    assert formulation_io.to_table(swapped) == formulation_io.to_table(opened)
+    assert cell.gate.start_threshold >= 1e6 and cell.gate.irregular_start_threshold >= 1e6
