@@ -44,8 +44,8 @@ def field_rows(dirs, as_is, opened: str) -> list[dict]:
     """Per field (scenario of ``dirs``): name, start pace, whether the field cut the
     lattice, n, the open − as-is paired % of as-is's mean entropy at B/3, 2B/3, B with
     95 % t half-widths, the as-is label used, and the scenario's TOML (as the sweep
-    recorded it). ``as_is``: a label, or labels of which each field takes the first its
-    folders hold (the same formulation flown under another name on some fields)."""
+    recorded it). ``as_is``: a label, or labels of which each field's folders must hold
+    exactly one (the same formulation flown under another name on some fields)."""
     from scipy import stats
 
     labels = [as_is] if isinstance(as_is, str) else list(as_is)
@@ -118,8 +118,8 @@ def main(argv=None) -> int:
     p.add_argument("dirs", nargs="+", metavar="DIR")
     p.add_argument("--open", required=True, help="the label of the gate-open formulation")
     p.add_argument("--as-is", default=formulations.RECOMMENDED, metavar="LABEL[,LABEL...]",
-                   help="the formulation as it is; per field the first label its folders "
-                   "hold (default: the recommended formulation)")  # fmt: skip
+                   help="the formulation as it is; each field's folders hold exactly one of "
+                   "the labels (default: the recommended formulation)")  # fmt: skip
     gate = formulations.get(formulations.RECOMMENDED).gate
     p.add_argument("--thresholds", metavar="RECT,CUT",
                    default=f"{gate.start_threshold},{gate.irregular_start_threshold}",

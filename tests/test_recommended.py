@@ -96,7 +96,7 @@ def test_the_shipped_open_gate_file_opens_on_every_lattice():
     sc = Scenario()
     for regular in (True, False, None):
         ctx = ReplanContext(sc, sc.belief(), None, 0.0, 1.0, lattice_regular=regular)
-        assert f.gate._start_threshold(ctx) == float("inf")
+        assert f.gate.start_threshold_for(ctx) == float("inf")
 
 
 @pytest.mark.parametrize(

@@ -591,7 +591,7 @@ class StartLatticeProbe(StartProbe):
 
     def select(self, context, greedy, optimiser):
         self.regular = context.lattice_regular
-        self.threshold = self.gate._start_threshold(context)
+        self.threshold = self.gate.start_threshold_for(context)
         return super().select(context, greedy, optimiser)
 
 

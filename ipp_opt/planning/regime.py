@@ -58,7 +58,7 @@ class _StartProbe:
 
     def select(self, context: ReplanContext, greedy, optimiser):
         threshold = (
-            self.gate._start_threshold(context) if isinstance(self.gate, PaceGate) else None
+            self.gate.start_threshold_for(context) if isinstance(self.gate, PaceGate) else None
         )
         self.regime = StartRegime(start_pace(context), context.lattice_regular, threshold)
         raise _Asked

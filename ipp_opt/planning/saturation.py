@@ -195,7 +195,7 @@ class PaceGate:
     ``start_threshold``; with ``start_threshold = None`` only cut lattices are checked).
     Where the kept and added points fit the field less well, optimising every replan can
     pay on fields whose start pace is a little above 1 (docs/suite.md, "The start
-    threshold"). A gate open at every replan on every lattice sets both high."""
+    threshold"). A gate open at every replan on every lattice sets both to ``inf``."""
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0
@@ -228,16 +228,17 @@ class PaceGate:
             m = _to_mission(p, context)
             info["saturation_mission_pace"] = m
             opens = opens and m < self.mission_threshold
-        start = self._start_threshold(context)
+        start = self.start_threshold_for(context)
         if start is not None:
             s = start_pace(context)
             info["saturation_start_pace"] = s
             opens = opens or opens_from_start(s, start)
         return opens, info
 
-    def _start_threshold(self, context: ReplanContext) -> float | None:
-        """The start threshold of this replan's lattice: :attr:`irregular_start_threshold`
-        where the field cut it (when set), else :attr:`start_threshold`."""
+    def start_threshold_for(self, context: ReplanContext) -> float | None:
+        """The start threshold of this replan's lattice (``None``: not checked):
+        :attr:`irregular_start_threshold` where the field cut it (when set), else
+        :attr:`start_threshold`."""
         if self.irregular_start_threshold is not None and context.lattice_regular is False:
             return self.irregular_start_threshold
         return self.start_threshold
@@ -293,4 +294,3 @@ class Saturation:
     def extra_candidates(self, greedy: np.ndarray, optimised: np.ndarray) -> dict:
         """``saturated``'s further candidates (waypoints (H, 3), m, by label)."""
         return self.saturated.extra_candidates(greedy, optimised)
-
