@@ -111,6 +111,7 @@ def test_the_part_classes_satisfy_their_protocols():
         _check(objective, parts.Objective)
     _check(SurrogateRefinement(), parts.Refinement)
     _check(PaceGate(), parts.OptimiserGate)
+    _check(PaceGate(), parts.TimingGate)
     _check(Saturation(), parts.AcceptanceRule)
 
 

@@ -231,12 +231,104 @@ def test_gate_and_saturation_round_trip_through_toml():
     assert table["gate"] == {"kind": "pace", "threshold": 0.8, "mission_threshold": 2.0,
                              "saturated": {"kind": "none"}, "start_threshold": 1.0,
                              "saturated_on": "any",
-                             "irregular_start_threshold": "none"}  # fmt: skip
+                             "irregular_start_threshold": "none",
+                             "open_timing": "formulation"}  # fmt: skip
     assert table["acceptance"]["kind"] == "saturation"
     back = from_table(table)
     assert to_table(back) == table
-    two = dataclasses.replace(f, gate=PaceGate(irregular_start_threshold=1.3))
-    assert to_table(from_table(to_table(two)))["gate"]["irregular_start_threshold"] == 1.3
+    two = dataclasses.replace(f, gate=PaceGate(irregular_start_threshold=1.3, open_timing="ramp"))
+    back = to_table(from_table(to_table(two)))["gate"]
+    assert (back["irregular_start_threshold"], back["open_timing"]) == (1.3, "ramp")
+
+
+def _small_global_nlp():
+    base = formulations.get("information-global-nlp")
+    return dataclasses.replace(base, optimiser=dataclasses.replace(base.optimiser, popsize=4,
+                                                                   iterations=2))  # fmt: skip
+
+
+def _same_plan(a, b) -> bool:
+    return (
+        np.array_equal(a.waypoints, b.waypoints)
+        and np.array_equal(a.trajectory.coeffs, b.trajectory.coeffs)
+        and np.array_equal(a.trajectory.segment_times, b.trajectory.segment_times)
+        and a.objective_after == b.objective_after
+        and a.status["path"] == b.status["path"]
+        and a.status["timing"] == b.status["timing"]
+    )
+
+
+@pytest.mark.parametrize("t", [0.0, 150.0])
+def test_open_timing_ramp_plans_an_open_replan_as_the_formulation_without_timing(t):
+    """``open_timing = "ramp"``: a replan the gate opens is scored and flown with the
+    velocity ramp — the same plan, bit for bit, as the formulation without a timing part
+    makes (a second formulation of the same replan), with one more evaluation (greedy's,
+    scored first with the NLP's time shape for the gate)."""
+    f = _small_global_nlp()
+    gate = PaceGate(start_threshold=np.inf, open_timing="ramp")
+    v = dataclasses.replace(f, gate=gate)
+    ref = dataclasses.replace(f, timing=None, gate=PaceGate(start_threshold=np.inf))
+    grid, state = SCEN.belief(), BoundaryState(SCEN.start.position)
+    got = v.plan(SCEN, grid, state, t, 1.0, np.random.default_rng(5))
+    want = ref.plan(SCEN, grid, state, t, 1.0, np.random.default_rng(5))
+    assert got.status["gate"] == want.status["gate"] == "open"
+    assert _same_plan(got, want) and got.status["timing"] != "nlp"
+    assert got.evaluations == want.evaluations + 1
+    nlp = dataclasses.replace(f, gate=PaceGate(start_threshold=np.inf)).plan(
+        SCEN, grid, state, t, 1.0, np.random.default_rng(5)
+    )
+    assert nlp.status["timing"] == "nlp" and not _same_plan(got, nlp)  # the test can fail
+
+
+def test_open_timing_ramp_leaves_a_closed_replan_as_the_formulations_timing_plans_it():
+    """At the seed's start the gate is closed (the map is saturated): the closed gate's
+    trust region is scored and flown with the formulation's NLP timing, as without
+    ``open_timing``."""
+    f = dataclasses.replace(_small_global_nlp(), gate=PaceGate(saturated=_small_global_nlp(
+        ).optimiser))  # fmt: skip
+    v = dataclasses.replace(f, gate=dataclasses.replace(f.gate, open_timing="ramp"))
+    grid, state = SCEN.belief(), BoundaryState(SCEN.start.position)
+    got = v.plan(SCEN, grid, state, 0.0, 1.0, np.random.default_rng(5))
+    want = f.plan(SCEN, grid, state, 0.0, 1.0, np.random.default_rng(5))
+    assert got.status["gate"] == "closed" and got.status["optimiser"] != "none"
+    assert _same_plan(got, want) and got.evaluations == want.evaluations
+
+
+def test_timings_for_swap_the_timing_only_on_opened_replans_and_a_bad_value_is_named():
+    own, other, timing = object(), object(), object()
+    for kind, opened in (("ramp", (None,)), ("both", (None, timing))):
+        gate = PaceGate(open_timing=kind)
+        assert gate.timings_for(own, own, timing) == opened
+        assert gate.timings_for(own, own, None) == (None,)  # the formulation's is the ramp
+        assert gate.timings_for(other, own, timing) == (timing,)  # closed: saturated's
+        assert gate.timings_for(None, own, timing) == (timing,)  # closed: greedy's plan
+        assert gate.timings_for(None, None, timing) == (timing,)  # no optimiser at all
+    assert PaceGate().timings_for(own, own, timing) == (timing,)
+    with pytest.raises(ValueError, match="gate.open_timing must be one of formulation, ramp, "
+                                         "both, got 'nlp'"):  # fmt: skip
+        PaceGate(open_timing="nlp")
+
+
+@pytest.mark.parametrize("t", [0.0, 150.0])
+def test_open_timing_both_flies_the_best_of_the_ramp_plans_and_the_nlp_timed_ones(t):
+    """``open_timing = "both"``: the optimiser searches as with ``"ramp"`` (the same
+    viewpoints), and the flown plan is the best as flown of greedy's and the optimiser's
+    paths, each with the ramp and with the NLP: at least the ``"ramp"`` replan's plan and
+    greedy's NLP-timed plan (the ``"formulation"`` replan's ``objective_before``)."""
+    f = _small_global_nlp()
+    grid, state = SCEN.belief(), BoundaryState(SCEN.start.position)
+
+    def plan(kind):
+        g = dataclasses.replace(f, gate=PaceGate(start_threshold=np.inf, open_timing=kind))
+        return g.plan(SCEN, grid, state, t, 1.0, np.random.default_rng(5))
+
+    both, ramp, nlp = plan("both"), plan("ramp"), plan("formulation")
+    assert np.array_equal(both.optimised_waypoints, ramp.optimised_waypoints)
+    assert both.objective_before == ramp.objective_before  # greedy's ramp plan: "greedy"
+    assert both.objective_after >= max(ramp.objective_after, nlp.objective_before)
+    assert both.status["path"] in ("greedy", "optimised", "greedy-retimed", "optimised-retimed")
+    if not both.status["path"].endswith("-retimed"):  # a ramp plan: never the NLP's timing
+        assert both.status["timing"] != "nlp"
 
 
 def test_a_closed_gate_runs_its_saturated_optimiser_instead():

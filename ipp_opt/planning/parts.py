@@ -44,6 +44,7 @@ __all__ = [
     "TerminalFactory",
     "TerminalValue",
     "Timing",
+    "TimingGate",
     "TrajectoryGenerator",
     "Verdict",
 ]
@@ -192,6 +193,20 @@ class OptimiserGate(Protocol):
         """``(the optimiser to run or None, numbers for the replan record)`` from the
         replan's context, greedy's scored :class:`~ipp_opt.planning.evaluation.Candidate`
         and the formulation's ``optimiser`` (or None)."""
+        ...
+
+
+@runtime_checkable
+class TimingGate(OptimiserGate, Protocol):
+    """A gate that also picks the segment timings of a replan
+    (:class:`~ipp_opt.planning.saturation.PaceGate` with ``open_timing``)."""
+
+    def timings_for(self, chosen, optimiser, timing) -> tuple:
+        """The timing parts of a replan where the gate chose ``chosen`` (from
+        :meth:`select`) for the formulation's ``optimiser``, whose own is ``timing``
+        (``None`` in the tuple: the velocity ramp, uniformly scaled): the replan's
+        candidates are scored with the first, and the greedy and optimised paths made
+        flyable with each (the acceptance rule chooses among them all); non-empty."""
         ...
 
 

@@ -50,6 +50,7 @@ from ipp_opt.planning.parts import (
     Retimer,
     TerminalFactory,
     Timing,
+    TimingGate,
     TrajectoryGenerator,
 )
 from ipp_opt.planning.routing import admissible
@@ -91,15 +92,16 @@ class PlanResult:
     waypoints : (H, 3) m; is_global : (H,) bool.
     objective : name of the objective the optimiser scored with.
     objective_before, objective_after : utility (gain per second) of the greedy
-        path and of the returned path as they would be flown, on the same
-        evaluator (``objective_before`` is NaN if the greedy path could not be
-        flown).
+        path (with the replan's first timing) and of the returned path as they would
+        be flown, on the same evaluator (``objective_before`` is NaN if the greedy path
+        could not be flown).
     evaluations : candidate evaluations (greedy + optimiser).
     wall_s : wall-clock seconds of the replan.
     status : solver statuses: ``optimiser`` (pycma's stop reasons or "none"),
         ``path`` ("optimised", "greedy", a shrunk optimised plan "optimised-<a>"
-        (``Rollout(candidates=Shrink(...))``), or a safe plan's kind: "straight",
-        "brake", "hover"), ``timing`` ("scale", "stretch", "qp", "nlp" or "safe"),
+        (``Rollout(candidates=Shrink(...))``), either made flyable with a gate's second
+        timing "<label>-retimed" (:class:`~ipp_opt.planning.parts.TimingGate`), or a safe
+        plan's kind: "straight", "brake", "hover"), ``timing`` ("scale", "stretch", "qp", "nlp" or "safe"),
         ``repair`` ("none", "densify-<k>" or the safe plan's kind), ``dynamics``
         ("ok"), ``toppra`` (toppra's return code), ``toppra_min_duration_s``,
         ``toppra_gap``, ``fits_budget``, ``rejected_<path>`` with the reason when a
@@ -165,7 +167,8 @@ class Formulation:
         plan alone.
     timing : optional segment timing of the flown plan,
         :class:`~ipp_opt.planning.flyable.NLPTiming` (near time-optimal, IPOPT);
-        ``None`` (the default) flies the uniformly scaled plan.
+        ``None`` (the default) flies the uniformly scaled plan.  A
+        :class:`~ipp_opt.planning.parts.TimingGate` may pick others for a replan.
     refine : optional gradient refinement after the optimiser (or after greedy),
         e.g. :class:`~ipp_opt.planning.refine.SurrogateRefinement` (information replans
         only: with a time-varying objective its classification draws are not refined,
@@ -257,16 +260,23 @@ class Formulation:
         context, vps = self._context(
             scenario, grid, state, t, first_image_s, rng, objective_rng, constraints, workspace
         )
-        ev = self._evaluator(context, vps)
+        ev = self._evaluator(context, vps, self.timing)
         greedy = ev.evaluate(vps.waypoints)
         status: dict = {}
-        optimiser = self.optimiser if self.gate is None else self._gated(context, greedy, status)
+        optimiser, timings = self.optimiser, (self.timing,)
+        if self.gate is not None:
+            optimiser, timings = self._gated(context, greedy, status)
+        evaluations = 0
+        if timings[0] is not self.timing:  # the gate chose another timing: score with it
+            evaluations = ev.evaluations
+            ev = self._evaluator(context, vps, timings[0])
+            greedy = ev.evaluate(vps.waypoints)
         best = self._optimise(ev, vps, greedy, context, status, optimiser)
         if optimiser is None and self.optimiser is not None:  # the gate held it back
             status["optimiser"] = "gated"
         if self.refine is not None:  # gradient refinement on a smooth surrogate
             best = self._refine(context, ev, best, status)
-        final, knot_of, before = self._flown(context, ev, greedy, best, status)
+        final, knot_of, before = self._flown(context, ev, greedy, best, status, timings)
         traj = final.trajectory
         status["dynamics"] = "ok"
         if self.retimer is not None:
@@ -279,7 +289,7 @@ class Formulation:
             objective=context.objective.name,
             objective_before=before,
             objective_after=final.utility,
-            evaluations=ev.evaluations,
+            evaluations=evaluations + ev.evaluations,
             wall_s=time.perf_counter() - wall0,
             status=status,
             greedy_waypoints=greedy.waypoints,
@@ -393,12 +403,13 @@ class Formulation:
         moving state on: leave headroom."""
         return 1.0 if self.replan_after is None and self.generator.ends_at_rest else HEADROOM
 
-    def _evaluator(self, context: ReplanContext, vps) -> PathEvaluator:
-        """The replan's :class:`PathEvaluator`: candidates timed like the flown plan
-        (with a timing part, the NLP's time shape on the greedy viewpoints)."""
+    def _evaluator(self, context: ReplanContext, vps, timing: Timing | None) -> PathEvaluator:
+        """The replan's :class:`PathEvaluator`: candidates timed like the plan flown with
+        ``timing`` (a timing part: its time shape on the greedy viewpoints; ``None``: the
+        velocity ramp, uniformly scaled)."""
         shape = None
-        if self.timing is not None:
-            shape = self.timing.time_shape(
+        if timing is not None:
+            shape = timing.time_shape(
                 context.scenario,
                 self.generator,
                 context.state,
@@ -415,11 +426,19 @@ class Formulation:
         return PathEvaluator(context, sim, terminal=terminal, time_shape=shape)
 
     def _gated(self, context: ReplanContext, greedy, status: dict):
-        """The optimiser the gate picks for this replan (the formulation's, another, or
-        ``None``), its numbers recorded in ``status``."""
+        """``(optimiser, timings)`` the gate picks for this replan: the formulation's
+        optimiser, another, or ``None``, its numbers recorded in ``status``; the timing
+        parts the replan is scored with (the first) and flown with (each), the
+        formulation's alone unless the gate is a
+        :class:`~ipp_opt.planning.parts.TimingGate` that picks others."""
         optimiser, info = self.gate.select(context, greedy, self.optimiser)
         status.update(info)
-        return optimiser
+        timings = (self.timing,)
+        if isinstance(self.gate, TimingGate):
+            timings = tuple(self.gate.timings_for(optimiser, self.optimiser, self.timing))
+            if not timings:
+                raise ValueError(f"gate {self.gate!r} chose no timing for the replan")
+        return optimiser, timings
 
     def _optimise(self, ev, vps, greedy, context: ReplanContext, status, optimiser):
         """``optimiser``'s candidate (``greedy`` if there is none or it found nothing),
@@ -459,9 +478,11 @@ class Formulation:
         )
         return ev.evaluate(ref.waypoints) if ref.accepted else best
 
-    def _flown(self, context: ReplanContext, ev: PathEvaluator, greedy, best, status):
+    def _flown(self, context: ReplanContext, ev: PathEvaluator, greedy, best, status, timings):
         """The plan to fly: the greedy and the optimised paths (and the acceptance rule's
-        ``extra_candidates``) made flyable (exact timing, repairs,
+        ``extra_candidates``) made flyable with each of ``timings`` (the first under the
+        path's own label, the others as ``<label>-retimed``, ``<label>-retimed2``, ...;
+        exact timing, repairs,
         checks), one chosen by the acceptance rule; if none can be flown, a safe plan.
         Returns ``(candidate, knot_of, greedy utility)`` (knot_of: the trajectory knot of
         the start and of each viewpoint, ``None`` for a safe plan flown whole; the
@@ -476,14 +497,19 @@ class Formulation:
                 greedy.waypoints, best.waypoints
             ).items():
                 tries.append((label, ev.evaluate(w)))
-        for label, cand in tries:
+        tries = [
+            (label if k == 0 else f"{label}-retimed{k if k > 1 else ''}", cand, timing)
+            for label, cand in tries
+            for k, timing in enumerate(timings)
+        ]
+        for label, cand, timing in tries:
             got, why = make_flyable(
                 scenario,
                 self.generator,
                 state,
                 cand.waypoints,
                 context.limit_fraction,
-                self.timing,
+                timing,
                 constraints=context.constraints,
                 repairs=self.repairs,
                 workspace=context.workspace,

@@ -157,6 +157,7 @@ def _to_mission(p: float, context: ReplanContext) -> float:
 
 
 SATURATED_ON = ("any", "irregular-lattice")  # PaceGate.saturated_on
+OPEN_TIMINGS = ("formulation", "ramp", "both")  # PaceGate.open_timing
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,17 @@ class PaceGate:
     ``start_threshold``; with ``start_threshold = None`` only cut lattices are checked).
     Where the kept and added points fit the field less well, optimising every replan can
     pay on fields whose start pace is a little above 1 (docs/suite.md, "The start
-    threshold"). A gate open at every replan on every lattice sets both to ``inf``."""
+    threshold"). A gate open at every replan on every lattice sets both to ``inf``.
+
+    ``open_timing``: the segment timing of the replans the gate opens (where the
+    formulation's optimiser runs) — ``"formulation"`` (default: the formulation's timing
+    part), ``"ramp"`` (the velocity ramp, uniformly scaled: the evaluator scores the
+    optimiser's candidates with the timing they are flown with, not with a time shape
+    the timing NLP found for greedy's viewpoints) or ``"both"`` (scored with the ramp;
+    greedy's and the optimiser's paths each made flyable with the ramp and with the
+    formulation's timing, and the acceptance rule chooses among the four: a ramp plan
+    routed round a zone can be much slower than the NLP's). Closed replans keep the
+    formulation's timing (docs/suite.md, "The timing of the replans the gate opens")."""
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0
@@ -203,6 +214,7 @@ class PaceGate:
     start_threshold: float | None = 1.0
     saturated_on: str = "any"
     irregular_start_threshold: float | None = None
+    open_timing: str = "formulation"
 
     def __post_init__(self):
         _check_threshold(self.threshold)
@@ -215,6 +227,11 @@ class PaceGate:
             raise ValueError(
                 f"gate.saturated_on must be one of {', '.join(SATURATED_ON)}, "
                 f"got {self.saturated_on!r}"
+            )
+        if self.open_timing not in OPEN_TIMINGS:
+            raise ValueError(
+                f"gate.open_timing must be one of {', '.join(OPEN_TIMINGS)}, "
+                f"got {self.open_timing!r}"
             )
 
     def opens(self, context: ReplanContext, greedy) -> tuple[bool, dict]:
@@ -252,6 +269,16 @@ class PaceGate:
             **info,
             "gate": "open" if opens else "closed",
         }
+
+    def timings_for(self, chosen, optimiser, timing) -> tuple:
+        """``(timing,)`` (the formulation's), except on a replan the gate opened
+        (``chosen`` is the formulation's ``optimiser``): ``(None,)`` (the velocity ramp)
+        for :attr:`open_timing` ``"ramp"``, ``(None, timing)`` for ``"both"`` (``(None,)``
+        when the formulation's is the ramp too)."""
+        opened = chosen is not None and chosen is optimiser
+        if not opened or self.open_timing == "formulation":
+            return (timing,)
+        return (None,) if self.open_timing == "ramp" or timing is None else (None, timing)
 
     def _closed(self, context: ReplanContext):
         """The closed gate's optimiser: ``saturated`` where :attr:`saturated_on` admits
