@@ -120,17 +120,25 @@ def test_the_2x2_files_differ_from_the_open_gate_in_one_part_each(file, part, pa
     assert cell.gate.start_threshold >= 1e6 and cell.gate.irregular_start_threshold >= 1e6
 
 
-@pytest.mark.parametrize("file, kind", [("paced_ramp_open.toml", "ramp"),
-                                        ("paced_both_open.toml", "both")])  # fmt: skip
-def test_the_open_timing_files_differ_from_the_recommended_in_open_timing_only(file, kind):
+@pytest.mark.parametrize(
+    "file, kind, on",
+    [
+        ("paced_ramp_open.toml", "ramp", "any"),
+        ("paced_both_open.toml", "both", "any"),
+        ("paced_both_cut.toml", "both", "irregular-lattice"),
+    ],
+)
+def test_the_open_timing_files_differ_from_the_recommended_in_open_timing_only(file, kind, on):
     """The timing study's variants (docs/suite.md, "The timing of the replans the gate
-    opens"): the recommended formulation with ``gate.open_timing`` set, nothing else."""
+    opens"): the recommended formulation with ``gate.open_timing`` (and
+    ``open_timing_on``) set, nothing else."""
     from pathlib import Path
 
     data = Path(__file__).resolve().parents[1] / "examples" / "data"
     variant = formulation_io.loads((data / file).read_text(), lookup=formulations.get)
     rec = formulations.get(formulations.RECOMMENDED)
     assert variant.gate.open_timing == kind != rec.gate.open_timing
-    gate = dataclasses.replace(variant.gate, open_timing="formulation")
+    assert variant.gate.open_timing_on == on
+    gate = dataclasses.replace(variant.gate, open_timing="formulation", open_timing_on="any")
     back = dataclasses.replace(variant, name=rec.name, gate=gate)
     assert formulation_io.to_table(back) == formulation_io.to_table(rec)

@@ -232,7 +232,7 @@ def test_gate_and_saturation_round_trip_through_toml():
                              "saturated": {"kind": "none"}, "start_threshold": 1.0,
                              "saturated_on": "any",
                              "irregular_start_threshold": "none",
-                             "open_timing": "formulation"}  # fmt: skip
+                             "open_timing": "formulation", "open_timing_on": "any"}  # fmt: skip
     assert table["acceptance"]["kind"] == "saturation"
     back = from_table(table)
     assert to_table(back) == table
@@ -294,19 +294,54 @@ def test_open_timing_ramp_leaves_a_closed_replan_as_the_formulations_timing_plan
     assert _same_plan(got, want) and got.evaluations == want.evaluations
 
 
-def test_timings_for_swap_the_timing_only_on_opened_replans_and_a_bad_value_is_named():
+@pytest.mark.parametrize("name, cut", [("seed", False), ("l-shaped-nofly", True)])
+def test_open_timing_on_a_cut_lattice_only_leaves_whole_grids_to_the_formulations_timing(
+    name, cut
+):
+    """``open_timing_on = "irregular-lattice"``: on the seed's rectangle (a whole grid) an
+    open replan is the formulation's own, bit for bit; round the L's zones (a cut lattice)
+    it is the ``open_timing = "both"`` replan's."""
+    scen = suite.load(name)
+    f = dataclasses.replace(_small_global_nlp(), lattice=formulations.get(
+        formulations.RECOMMENDED).lattice)  # fmt: skip
+    grid, state = scen.belief(), BoundaryState(scen.start.position)
+
+    def plan(**gate):
+        opened = PaceGate(start_threshold=np.inf, irregular_start_threshold=np.inf, **gate)
+        g = dataclasses.replace(f, gate=opened)
+        return g.plan(scen, grid, state, 0.0, 1.0, np.random.default_rng(7))
+
+    got = plan(open_timing="both", open_timing_on="irregular-lattice")
+    own, both = plan(), plan(open_timing="both")
+    assert got.status["gate"] == "open"
+    want = both if cut else own
+    assert _same_plan(got, want) and got.evaluations == want.evaluations
+    assert not _same_plan(own, both)  # the two differ here: the test can fail
+
+
+@pytest.mark.parametrize("regular", [True, None, False])
+def test_timings_for_swap_the_timing_only_on_opened_replans_and_a_bad_value_is_named(regular):
+    """The formulation's timing on closed replans, the ramp (and, for "both", the
+    formulation's too) on opened ones; with ``open_timing_on = "irregular-lattice"`` only
+    where the lattice was cut (False), not on a whole grid (True) or an unknown one."""
     own, other, timing = object(), object(), object()
-    for kind, opened in (("ramp", (None,)), ("both", (None, timing))):
-        gate = PaceGate(open_timing=kind)
-        assert gate.timings_for(own, own, timing) == opened
-        assert gate.timings_for(own, own, None) == (None,)  # the formulation's is the ramp
-        assert gate.timings_for(other, own, timing) == (timing,)  # closed: saturated's
-        assert gate.timings_for(None, own, timing) == (timing,)  # closed: greedy's plan
-        assert gate.timings_for(None, None, timing) == (timing,)  # no optimiser at all
-    assert PaceGate().timings_for(own, own, timing) == (timing,)
+    ctx = dataclasses.replace(context(OccupancyGrid(SCEN.field.shape)), lattice_regular=regular)
+    for on in ("any", "irregular-lattice"):
+        admitted = on == "any" or regular is False
+        for kind, opened in (("ramp", (None,)), ("both", (None, timing))):
+            gate = PaceGate(open_timing=kind, open_timing_on=on)
+            assert gate.timings_for(ctx, own, own, timing) == (opened if admitted else (timing,))
+            assert gate.timings_for(ctx, own, own, None) == (None,)  # the formulation's: ramp
+            assert gate.timings_for(ctx, other, own, timing) == (timing,)  # closed: saturated
+            assert gate.timings_for(ctx, None, own, timing) == (timing,)  # closed: greedy's
+            assert gate.timings_for(ctx, None, None, timing) == (timing,)  # no optimiser
+    assert PaceGate().timings_for(ctx, own, own, timing) == (timing,)
     with pytest.raises(ValueError, match="gate.open_timing must be one of formulation, ramp, "
                                          "both, got 'nlp'"):  # fmt: skip
         PaceGate(open_timing="nlp")
+    with pytest.raises(ValueError, match="gate.open_timing_on must be one of any, "
+                                         "irregular-lattice, got 'cut'"):  # fmt: skip
+        PaceGate(open_timing_on="cut")
 
 
 @pytest.mark.parametrize("t", [0.0, 150.0])

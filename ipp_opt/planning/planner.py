@@ -101,7 +101,8 @@ class PlanResult:
         ``path`` ("optimised", "greedy", a shrunk optimised plan "optimised-<a>"
         (``Rollout(candidates=Shrink(...))``), either made flyable with a gate's second
         timing "<label>-retimed" (:class:`~ipp_opt.planning.parts.TimingGate`), or a safe
-        plan's kind: "straight", "brake", "hover"), ``timing`` ("scale", "stretch", "qp", "nlp" or "safe"),
+        plan's kind: "straight", "brake", "hover"), ``timing`` ("scale", "stretch",
+        "qp", "nlp" or "safe"),
         ``repair`` ("none", "densify-<k>" or the safe plan's kind), ``dynamics``
         ("ok"), ``toppra`` (toppra's return code), ``toppra_min_duration_s``,
         ``toppra_gap``, ``fits_budget``, ``rejected_<path>`` with the reason when a
@@ -435,7 +436,7 @@ class Formulation:
         status.update(info)
         timings = (self.timing,)
         if isinstance(self.gate, TimingGate):
-            timings = tuple(self.gate.timings_for(optimiser, self.optimiser, self.timing))
+            timings = tuple(self.gate.timings_for(context, optimiser, self.optimiser, self.timing))
             if not timings:
                 raise ValueError(f"gate {self.gate!r} chose no timing for the replan")
         return optimiser, timings

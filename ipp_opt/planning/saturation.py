@@ -206,7 +206,12 @@ class PaceGate:
     greedy's and the optimiser's paths each made flyable with the ramp and with the
     formulation's timing, and the acceptance rule chooses among the four: a ramp plan
     routed round a zone can be much slower than the NLP's). Closed replans keep the
-    formulation's timing (docs/suite.md, "The timing of the replans the gate opens")."""
+    formulation's timing (docs/suite.md, "The timing of the replans the gate opens").
+
+    ``open_timing_on``: where ``open_timing`` applies — ``"any"`` (default: every lattice)
+    or ``"irregular-lattice"`` (only where the replan's lattice was cut,
+    :attr:`ReplanContext.lattice_regular` False; elsewhere the formulation's timing), as
+    :attr:`saturated_on` does for the closed gate."""
 
     threshold: float = 1.0
     mission_threshold: float | None = 2.0
@@ -215,6 +220,7 @@ class PaceGate:
     saturated_on: str = "any"
     irregular_start_threshold: float | None = None
     open_timing: str = "formulation"
+    open_timing_on: str = "any"
 
     def __post_init__(self):
         _check_threshold(self.threshold)
@@ -223,11 +229,12 @@ class PaceGate:
                 _check_threshold(getattr(self, name), name, infinite=name != "mission_threshold")
         if self.saturated is not None and not isinstance(self.saturated, Optimiser):
             raise ValueError(f"gate.saturated must be an optimiser or none, got {self.saturated!r}")
-        if self.saturated_on not in SATURATED_ON:
-            raise ValueError(
-                f"gate.saturated_on must be one of {', '.join(SATURATED_ON)}, "
-                f"got {self.saturated_on!r}"
-            )
+        for name in ("saturated_on", "open_timing_on"):
+            if getattr(self, name) not in SATURATED_ON:
+                raise ValueError(
+                    f"gate.{name} must be one of {', '.join(SATURATED_ON)}, "
+                    f"got {getattr(self, name)!r}"
+                )
         if self.open_timing not in OPEN_TIMINGS:
             raise ValueError(
                 f"gate.open_timing must be one of {', '.join(OPEN_TIMINGS)}, "
@@ -270,13 +277,15 @@ class PaceGate:
             "gate": "open" if opens else "closed",
         }
 
-    def timings_for(self, chosen, optimiser, timing) -> tuple:
+    def timings_for(self, context: ReplanContext, chosen, optimiser, timing) -> tuple:
         """``(timing,)`` (the formulation's), except on a replan the gate opened
-        (``chosen`` is the formulation's ``optimiser``): ``(None,)`` (the velocity ramp)
-        for :attr:`open_timing` ``"ramp"``, ``(None, timing)`` for ``"both"`` (``(None,)``
+        (``chosen`` is the formulation's ``optimiser``) on a lattice
+        :attr:`open_timing_on` admits: ``(None,)`` (the velocity ramp) for
+        :attr:`open_timing` ``"ramp"``, ``(None, timing)`` for ``"both"`` (``(None,)``
         when the formulation's is the ramp too)."""
         opened = chosen is not None and chosen is optimiser
-        if not opened or self.open_timing == "formulation":
+        admitted = self.open_timing_on == "any" or context.lattice_regular is False
+        if not opened or not admitted or self.open_timing == "formulation":
             return (timing,)
         return (None,) if self.open_timing == "ramp" or timing is None else (None, timing)
 
