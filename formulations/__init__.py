@@ -132,10 +132,13 @@ def _paced_gate() -> PaceGate:
     whose start pace is below 1 (below :data:`IRREGULAR_START_THRESHOLD` where the field
     cut the lattice's grid), and in others while the pace says the mission is short of
     time; on saturated maps greedy's plan, or the 2 m trust region where the field cut the
-    grid (docs/suite.md, "The trust region where the field cut the lattice", "The start
-    threshold")."""
+    grid. Where the field cut the grid, its open replans are scored with the velocity ramp
+    and flown with the better of the ramp and the timing NLP (docs/suite.md, "The trust
+    region where the field cut the lattice", "The start threshold", "The timing of the
+    replans the gate opens")."""
     return PaceGate(saturated=CMAES(scope="local", **TRUST), saturated_on="irregular-lattice",
-                    irregular_start_threshold=IRREGULAR_START_THRESHOLD)  # fmt: skip
+                    irregular_start_threshold=IRREGULAR_START_THRESHOLD,
+                    open_timing="both", open_timing_on="irregular-lattice")  # fmt: skip
 
 
 # the seed paper's study: three objectives with local CMA-ES, three optimisers with the

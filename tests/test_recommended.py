@@ -43,6 +43,7 @@ def test_the_recommended_formulation_is_a_preset_with_its_parts():
     trust = formulations.get("information-local-trust-nlp").optimiser
     assert f.gate.saturated == trust  # the 2 m trust region on saturated maps ...
     assert f.gate.saturated_on == "irregular-lattice"  # ... where the field cut the grid
+    assert (f.gate.open_timing, f.gate.open_timing_on) == ("both", "irregular-lattice")
     assert type(f.lattice).__name__ == "FootprintLattice"
     assert f.optimiser.scope == "global" and f.timing is not None
 
@@ -131,14 +132,15 @@ def test_the_2x2_files_differ_from_the_open_gate_in_one_part_each(file, part, pa
 def test_the_open_timing_files_differ_from_the_recommended_in_open_timing_only(file, kind, on):
     """The timing study's variants (docs/suite.md, "The timing of the replans the gate
     opens"): the recommended formulation with ``gate.open_timing`` (and
-    ``open_timing_on``) set, nothing else."""
+    ``open_timing_on``) set, nothing else; ``paced_both_cut.toml`` is the recommended
+    formulation itself, under the study's name."""
     from pathlib import Path
 
     data = Path(__file__).resolve().parents[1] / "examples" / "data"
     variant = formulation_io.loads((data / file).read_text(), lookup=formulations.get)
     rec = formulations.get(formulations.RECOMMENDED)
-    assert variant.gate.open_timing == kind != rec.gate.open_timing
-    assert variant.gate.open_timing_on == on
-    gate = dataclasses.replace(variant.gate, open_timing="formulation", open_timing_on="any")
+    assert variant.gate.open_timing == kind and variant.gate.open_timing_on == on
+    gate = dataclasses.replace(variant.gate, open_timing=rec.gate.open_timing,
+                               open_timing_on=rec.gate.open_timing_on)  # fmt: skip
     back = dataclasses.replace(variant, name=rec.name, gate=gate)
     assert formulation_io.to_table(back) == formulation_io.to_table(rec)
