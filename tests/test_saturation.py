@@ -320,28 +320,53 @@ def test_open_timing_on_a_cut_lattice_only_leaves_whole_grids_to_the_formulation
 
 
 @pytest.mark.parametrize("regular", [True, None, False])
-def test_timings_for_swap_the_timing_only_on_opened_replans_and_a_bad_value_is_named(regular):
+def test_the_timings_swap_only_on_opened_replans_and_a_bad_value_is_named(regular):
     """The formulation's timing on closed replans, the ramp (and, for "both", the
     formulation's too) on opened ones; with ``open_timing_on = "irregular-lattice"`` only
-    where the lattice was cut (False), not on a whole grid (True) or an unknown one."""
-    own, other, timing = object(), object(), object()
-    ctx = dataclasses.replace(context(OccupancyGrid(SCEN.field.shape)), lattice_regular=regular)
+    where the lattice was cut (False), not on a whole grid (True) or an unknown one.
+    ``select_timed`` decides both from one opening: its optimiser is ``select``'s."""
+    timing = object()
+    grid = OccupancyGrid(SCEN.field.shape)
+    ctx = dataclasses.replace(context(grid), lattice_regular=regular)
+    rate = grid.n_map_cells / SCEN.budget_s
+    trust = formulations.get("information-local-trust-nlp").optimiser
+    own, other = CountingOptimiser(trust), CountingOptimiser(trust)
     for on in ("any", "irregular-lattice"):
         admitted = on == "any" or regular is False
         for kind, opened in (("ramp", (None,)), ("both", (None, timing))):
-            gate = PaceGate(open_timing=kind, open_timing_on=on)
-            assert gate.timings_for(ctx, own, own, timing) == (opened if admitted else (timing,))
-            assert gate.timings_for(ctx, own, own, None) == (None,)  # the formulation's: ramp
-            assert gate.timings_for(ctx, other, own, timing) == (timing,)  # closed: saturated
-            assert gate.timings_for(ctx, None, own, timing) == (timing,)  # closed: greedy's
-            assert gate.timings_for(ctx, None, None, timing) == (timing,)  # no optimiser
-    assert PaceGate().timings_for(ctx, own, own, timing) == (timing,)
+            gate = PaceGate(open_timing=kind, open_timing_on=on, saturated=own)
+            assert gate.timings(ctx, True, timing) == (opened if admitted else (timing,))
+            assert gate.timings(ctx, True, None) == (None,)  # the formulation's: the ramp
+            assert gate.timings(ctx, False, timing) == (timing,)  # closed
+            # the saturated optimiser may be the formulation's own object: the gate's
+            # decision, not the object, says whether it opened
+            chosen, timings, info = gate.select_timed(ctx, cand(rate * 2), own, timing)
+            assert (chosen, timings, info["gate"]) == (own, (timing,), "closed")
+            chosen, timings, info = gate.select_timed(ctx, cand(rate / 2), own, timing)
+            assert (chosen, info["gate"]) == (own, "open")
+            assert timings == (opened if admitted else (timing,))
+            assert gate.select(ctx, cand(rate / 2), other)[0] is other
+    assert PaceGate().timings(ctx, True, timing) == (timing,)
     with pytest.raises(ValueError, match="gate.open_timing must be one of formulation, ramp, "
                                          "both, got 'nlp'"):  # fmt: skip
         PaceGate(open_timing="nlp")
     with pytest.raises(ValueError, match="gate.open_timing_on must be one of any, "
                                          "irregular-lattice, got 'cut'"):  # fmt: skip
         PaceGate(open_timing_on="cut")
+
+
+def test_several_timings_need_an_acceptance_rule_that_takes_the_best_of_any_candidates():
+    """A rollout's verdicts compare optimised plans with one greedy plan: a gate that
+    flies two timings is refused with them, named; the seed's rule and the hold-out take it."""
+    from ipp_opt.planning.acceptance import HoldOut, Rollout
+
+    f = _small_global_nlp()
+    both = PaceGate(open_timing="both")
+    for rule in (ReplanDraws(), HoldOut()):
+        dataclasses.replace(f, gate=both, acceptance=rule)
+    dataclasses.replace(f, gate=PaceGate(open_timing="ramp"), acceptance=Rollout())
+    with pytest.raises(ValueError, match="several timings.*got acceptance Rollout"):
+        dataclasses.replace(f, gate=both, acceptance=Rollout())
 
 
 @pytest.mark.parametrize("t", [0.0, 150.0])

@@ -9,7 +9,8 @@ replan has none):
 ``format``            ``"ipp-opt-replay"``; ``format_version``: 1
 ``formulation``       the formulation's name; ``seed`` (int64), ``budget_s``, ``cell_size_m``
 ``t``                 (K,) s, mission time of each replan
-``path``              (K,) str, the plan flown: "greedy", "optimised", a safe plan's kind,
+``path``              (K,) str, the plan flown: "greedy", "optimised" (or a variant of
+                      either: "-retimed", "optimised-<a>"), a safe plan's kind,
                       "coverage" (lawnmower) or "fallback" (the previous plan's rest)
 ``belief``            (K, ny, nx) float32 log-odds of the map *before* each replan
 ``belief_final``      (ny, nx) float32 log-odds at the end

@@ -169,7 +169,8 @@ class ReplanTrace:
     (None without).  ``optimised`` : (H', 3) m, the optimiser's (or refinement's)
     viewpoints when they differ from greedy's, else None.  ``waypoints`` : (H'', 3) m,
     those of the plan flown (the lawnmower's corners).  ``path`` : which was flown
-    (``status["path"]``: "greedy", "optimised", a safe plan's kind, or "fallback").
+    (``status["path"]``: "greedy", "optimised", either with "-retimed" (a gate's second
+    timing) or a shrunk plan's "optimised-<a>", a safe plan's kind, or "fallback").
     ``piece`` : the trajectory flown (local time 0 = ``t``).
     """
 

@@ -201,12 +201,12 @@ class TimingGate(OptimiserGate, Protocol):
     """A gate that also picks the segment timings of a replan
     (:class:`~ipp_opt.planning.saturation.PaceGate` with ``open_timing``)."""
 
-    def timings_for(self, context: ReplanContext, chosen, optimiser, timing) -> tuple:
-        """The timing parts of the replan ``context`` where the gate chose ``chosen``
-        (from :meth:`select`) for the formulation's ``optimiser``, whose own is ``timing``
-        (``None`` in the tuple: the velocity ramp, uniformly scaled): the replan's
-        candidates are scored with the first, and the greedy and optimised paths made
-        flyable with each (the acceptance rule chooses among them all); non-empty."""
+    def select_timed(self, context: ReplanContext, greedy, optimiser, timing):
+        """``(the optimiser to run or None, timings, numbers for the replan record)``:
+        :meth:`select`'s choice and, decided with it, the replan's timing parts (a
+        non-empty tuple; ``None`` in it: the velocity ramp, uniformly scaled) for the
+        formulation's own ``timing``: the candidates are scored with the first, and the
+        greedy and optimised paths made flyable with each."""
         ...
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ipp_opt.constraints import DerivativeNorm, NoFlyZone, Region, geometric, limits_of
-from ipp_opt.planning.acceptance import ReplanDraws
+from ipp_opt.planning.acceptance import HoldOut, ReplanDraws
 from ipp_opt.planning.cmaes import CMAES
 from ipp_opt.planning.context import ReplanContext, Workspace
 from ipp_opt.planning.evaluation import HEADROOM, PathEvaluator
@@ -65,6 +65,11 @@ from ipp_opt.trajectory import (
 )
 
 __all__ = ["BOX_TOL_M", "Formulation", "PlanResult", "PlanningError", "flight_box"]
+
+SEVERAL_TIMINGS_RULES = (ReplanDraws, HoldOut)
+"""The acceptance rules that choose among any candidates by their own score, so a gate
+that flies a replan's paths with several timings (``several_timings``) may be combined
+with them; the rollout's verdicts compare the optimised plans with one greedy plan."""
 
 
 @dataclass(frozen=True)
@@ -217,6 +222,16 @@ class Formulation:
             lo = 1 if name == "horizon" else 0
             if isinstance(v, bool) or int(v) != v or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if getattr(self.gate, "several_timings", False) and not isinstance(
+            self.acceptance, SEVERAL_TIMINGS_RULES
+        ):
+            raise ValueError(
+                f"gate {self.gate!r} flies a replan's paths with several timings, which only "
+                f"an acceptance rule that takes the best of any candidates can choose among "
+                f"({', '.join(r.__name__ for r in SEVERAL_TIMINGS_RULES)}), got acceptance "
+                f"{self.acceptance!r}: set the gate's open_timing to 'ramp' or 'formulation', "
+                f"or change the acceptance rule"
+            )
         if self.refine is not None and not self.refine.refines(self.objective):
             raise ValueError(
                 f"refine {type(self.refine).__name__} refines no replan scored with the "
@@ -432,13 +447,17 @@ class Formulation:
         parts the replan is scored with (the first) and flown with (each), the
         formulation's alone unless the gate is a
         :class:`~ipp_opt.planning.parts.TimingGate` that picks others."""
-        optimiser, info = self.gate.select(context, greedy, self.optimiser)
-        status.update(info)
-        timings = (self.timing,)
         if isinstance(self.gate, TimingGate):
-            timings = tuple(self.gate.timings_for(context, optimiser, self.optimiser, self.timing))
+            optimiser, timings, info = self.gate.select_timed(
+                context, greedy, self.optimiser, self.timing
+            )
+            timings = tuple(timings)
             if not timings:
                 raise ValueError(f"gate {self.gate!r} chose no timing for the replan")
+        else:
+            optimiser, info = self.gate.select(context, greedy, self.optimiser)
+            timings = (self.timing,)
+        status.update(info)
         return optimiser, timings
 
     def _optimise(self, ev, vps, greedy, context: ReplanContext, status, optimiser):
@@ -498,11 +517,14 @@ class Formulation:
                 greedy.waypoints, best.waypoints
             ).items():
                 tries.append((label, ev.evaluate(w)))
+        suffixes = ("", *(f"-{t}" for t in _retimed_suffixes(timings)))
         tries = [
-            (label if k == 0 else f"{label}-retimed{k if k > 1 else ''}", cand, timing)
+            (label + suffix, cand, timing)
             for label, cand in tries
-            for k, timing in enumerate(timings)
+            for suffix, timing in zip(suffixes, timings, strict=True)
         ]
+        if len({label for label, _, _ in tries}) != len(tries):
+            raise ValueError(f"candidate labels collide: {[label for label, _, _ in tries]}")
         for label, cand, timing in tries:
             got, why = make_flyable(
                 scenario,
@@ -519,7 +541,9 @@ class Formulation:
                 status[f"rejected_{label}"] = why
             else:
                 flown[label] = (ev.score(got.trajectory, cand.waypoints), got)
-        before = flown["greedy"][0].utility if "greedy" in flown else float("nan")
+        labels = ("greedy", *(f"greedy-{t}" for t in _retimed_suffixes(timings)))
+        greedy_flown = [k for k in labels if k in flown]
+        before = flown[greedy_flown[0]][0].utility if greedy_flown else float("nan")
         if flown:
             path, info = (
                 self.acceptance.choose(context, {k: v[0] for k, v in flown.items()})
@@ -560,6 +584,12 @@ class Formulation:
             later = knots[knots >= period_s]
             execute = later[0] if later.size else knots[-1]
         return float(execute)
+
+
+def _retimed_suffixes(timings) -> list[str]:
+    """The label suffixes (without the dash) of a replan's second, third, ... timing:
+    ``retimed``, ``retimed2``, ..."""
+    return ["retimed" if k == 1 else f"retimed{k}" for k in range(1, len(timings))]
 
 
 def _toppra_report(retimer, traj, limits, remaining_s: float) -> dict:

@@ -204,8 +204,10 @@ class PaceGate:
     optimiser's candidates with the timing they are flown with, not with a time shape
     the timing NLP found for greedy's viewpoints) or ``"both"`` (scored with the ramp;
     greedy's and the optimiser's paths each made flyable with the ramp and with the
-    formulation's timing, and the acceptance rule chooses among the four: a ramp plan
-    routed round a zone can be much slower than the NLP's). Closed replans keep the
+    formulation's timing, and the acceptance rule chooses among them all — an acceptance
+    rule that takes the best of any candidates, the seed's or the hold-out, else the
+    formulation is refused: a ramp plan routed round a zone can be much slower than the
+    NLP's). Closed replans keep the
     formulation's timing (docs/suite.md, "The timing of the replans the gate opens").
 
     ``open_timing_on``: where ``open_timing`` applies — ``"any"`` (default: every lattice)
@@ -271,23 +273,33 @@ class PaceGate:
         """``optimiser`` when :meth:`opens`, else ``saturated`` where
         :attr:`saturated_on` admits the replan's lattice and ``None`` (greedy's plan)
         where it does not (``gate`` in the info: ``"open"`` or ``"closed"``)."""
-        opens, info = self.opens(context, greedy)
-        return (optimiser if opens else self._closed(context)), {
-            **info,
-            "gate": "open" if opens else "closed",
-        }
+        chosen, _, info = self.select_timed(context, greedy, optimiser, None)
+        return chosen, info
 
-    def timings_for(self, context: ReplanContext, chosen, optimiser, timing) -> tuple:
-        """``(timing,)`` (the formulation's), except on a replan the gate opened
-        (``chosen`` is the formulation's ``optimiser``) on a lattice
-        :attr:`open_timing_on` admits: ``(None,)`` (the velocity ramp) for
+    def select_timed(self, context: ReplanContext, greedy, optimiser, timing):
+        """:meth:`select` and the replan's timings in one decision: ``(optimiser, timings,
+        info)``, the timings :meth:`timings` gives for whether the gate opened."""
+        opens, info = self.opens(context, greedy)
+        chosen = optimiser if opens else self._closed(context)
+        info = {**info, "gate": "open" if opens else "closed"}
+        return chosen, self.timings(context, opens, timing), info
+
+    def timings(self, context: ReplanContext, opened: bool, timing) -> tuple:
+        """``(timing,)`` (the formulation's), except on a replan the gate ``opened`` on a
+        lattice :attr:`open_timing_on` admits: ``(None,)`` (the velocity ramp) for
         :attr:`open_timing` ``"ramp"``, ``(None, timing)`` for ``"both"`` (``(None,)``
         when the formulation's is the ramp too)."""
-        opened = chosen is not None and chosen is optimiser
         admitted = self.open_timing_on == "any" or context.lattice_regular is False
         if not opened or not admitted or self.open_timing == "formulation":
             return (timing,)
         return (None,) if self.open_timing == "ramp" or timing is None else (None, timing)
+
+    @property
+    def several_timings(self) -> bool:
+        """Whether an opened replan may be flown with two timings (``"both"``): the
+        acceptance rule then chooses among more candidates than greedy's and the
+        optimiser's."""
+        return self.open_timing == "both"
 
     def _closed(self, context: ReplanContext):
         """The closed gate's optimiser: ``saturated`` where :attr:`saturated_on` admits
