@@ -172,7 +172,7 @@ def test_the_planning_page_table_is_the_5_seed_figures_numbers():
 
 @pytest.mark.parametrize(
     "study, scenarios",
-    [("suite50", 9), ("polygons50", 4), ("hexagon50", 1), ("t50", 1), ("cut50", 5), ("l50", 1)],
+    [("suite50", 9), ("polygons50", 4), ("hexagon50", 1), ("t50", 1), ("cut50", 7), ("l50", 1)],
 )
 def test_the_suite_pages_check_tables_are_the_studys(study, scenarios):
     """docs/suite.md's check tables are the shipped studies' leaderboards' (figures/suite50
