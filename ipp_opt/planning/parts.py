@@ -199,7 +199,10 @@ class OptimiserGate(Protocol):
 @runtime_checkable
 class TimingGate(OptimiserGate, Protocol):
     """A gate that also picks the segment timings of a replan
-    (:class:`~ipp_opt.planning.saturation.PaceGate` with ``open_timing``)."""
+    (:class:`~ipp_opt.planning.saturation.PaceGate` with ``open_timing``).  One that may
+    pick more than one says so with a true ``several_timings`` attribute: the formulation
+    then refuses acceptance rules that compare the optimised plans with one greedy plan
+    (:data:`~ipp_opt.planning.planner.SEVERAL_TIMINGS_RULES`)."""
 
     def select_timed(self, context: ReplanContext, greedy, optimiser, timing):
         """``(the optimiser to run or None, timings, numbers for the replan record)``:

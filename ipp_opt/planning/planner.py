@@ -517,7 +517,7 @@ class Formulation:
                 greedy.waypoints, best.waypoints
             ).items():
                 tries.append((label, ev.evaluate(w)))
-        suffixes = ("", *(f"-{t}" for t in _retimed_suffixes(timings)))
+        suffixes = _timing_suffixes(timings)
         tries = [
             (label + suffix, cand, timing)
             for label, cand in tries
@@ -541,8 +541,7 @@ class Formulation:
                 status[f"rejected_{label}"] = why
             else:
                 flown[label] = (ev.score(got.trajectory, cand.waypoints), got)
-        labels = ("greedy", *(f"greedy-{t}" for t in _retimed_suffixes(timings)))
-        greedy_flown = [k for k in labels if k in flown]
+        greedy_flown = [f"greedy{suffix}" for suffix in suffixes if f"greedy{suffix}" in flown]
         before = flown[greedy_flown[0]][0].utility if greedy_flown else float("nan")
         if flown:
             path, info = (
@@ -586,10 +585,10 @@ class Formulation:
         return float(execute)
 
 
-def _retimed_suffixes(timings) -> list[str]:
-    """The label suffixes (without the dash) of a replan's second, third, ... timing:
-    ``retimed``, ``retimed2``, ..."""
-    return ["retimed" if k == 1 else f"retimed{k}" for k in range(1, len(timings))]
+def _timing_suffixes(timings) -> list[str]:
+    """The label suffix of a candidate made flyable with each of a replan's ``timings``:
+    none for the first, ``-retimed``, ``-retimed2``, ... for the others."""
+    return ["" if k == 0 else "-retimed" if k == 1 else f"-retimed{k}" for k in range(len(timings))]
 
 
 def _toppra_report(retimer, traj, limits, remaining_s: float) -> dict:

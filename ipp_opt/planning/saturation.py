@@ -289,8 +289,8 @@ class PaceGate:
         lattice :attr:`open_timing_on` admits: ``(None,)`` (the velocity ramp) for
         :attr:`open_timing` ``"ramp"``, ``(None, timing)`` for ``"both"`` (``(None,)``
         when the formulation's is the ramp too)."""
-        admitted = self.open_timing_on == "any" or context.lattice_regular is False
-        if not opened or not admitted or self.open_timing == "formulation":
+        applies = opened and _admits(self.open_timing_on, context)
+        if not applies or self.open_timing == "formulation":
             return (timing,)
         return (None,) if self.open_timing == "ramp" or timing is None else (None, timing)
 
@@ -304,9 +304,13 @@ class PaceGate:
     def _closed(self, context: ReplanContext):
         """The closed gate's optimiser: ``saturated`` where :attr:`saturated_on` admits
         this replan's lattice, else ``None`` (greedy's plan)."""
-        if self.saturated_on == "irregular-lattice" and context.lattice_regular is not False:
-            return None
-        return self.saturated
+        return self.saturated if _admits(self.saturated_on, context) else None
+
+
+def _admits(where: str, context: ReplanContext) -> bool:
+    """Whether a part set to apply ``where`` (:data:`SATURATED_ON`: ``"any"`` lattice, or
+    only an ``"irregular-lattice"``, one the field cut) applies to this replan's lattice."""
+    return where == "any" or context.lattice_regular is False
 
 
 @dataclass(frozen=True)
